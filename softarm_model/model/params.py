@@ -86,6 +86,7 @@ class ArmParams:
     sensor_offset: float = 0.0      # tracker sensor beyond the tip along the tangent [m]
     time_offset: float = 0.0        # tracker stamp minus the tension stamp it shows [s]
     tension_bias: float = 0.0       # measured minus actual tension [N]
+    direction_threshold: float = 0.1  # tension reversal [N] that flips a tendon's direction
 
     def __post_init__(self):
         _check('length', self.length, 0.0, 10.0, low_open=True)
@@ -117,6 +118,7 @@ class ArmParams:
         _check('sensor_offset', self.sensor_offset, -1.0, 1.0)
         _check('time_offset', self.time_offset, -10.0, 10.0)
         _check('tension_bias', self.tension_bias, -100.0, 100.0)
+        _check('direction_threshold', self.direction_threshold, 0.0, 100.0)
 
     def replace(self, **changes):
         """Return a validated copy with ``changes`` applied."""
@@ -133,7 +135,7 @@ class ArmParams:
 # Flat ROS parameter names <-> ArmParams. Laws become two parameters each.
 _SCALARS = ('length', 'tendon_offset', 'mass', 'nodes', 'tolerance', 'max_iterations', 'mu',
             'payload_mass', 'base_tilt', 'ei_scale', 'sensor_offset', 'time_offset',
-            'tension_bias')
+            'tension_bias', 'direction_threshold')
 _INTS = ('nodes', 'max_iterations')
 
 

@@ -1,0 +1,23 @@
+"""Matplotlib figures (headless, Agg backend); imported only by commands that plot."""
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def plot_shapes(results, labels, path, title='Predicted centroidal curves'):
+    """Draw centroidal curves in the bending plane, base at the top, gravity down."""
+    fig, ax = plt.subplots(figsize=(5, 6))
+    for result, label in zip(results, labels):
+        ax.plot(result.y, result.x, label=label)
+        ax.plot(result.y[-1], result.x[-1], 'o', ms=3, color=ax.lines[-1].get_color())
+    ax.set_xlabel('y [m] (toward tendon_1)')
+    ax.set_ylabel('x [m] (along gravity)')
+    ax.invert_yaxis()
+    ax.set_aspect('equal')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
