@@ -13,7 +13,7 @@ softarm_shape:
     sensor_offset: 0.0
     time_offset: 0.0
     tension_bias: 0.0
-    direction_threshold: 0.1
+    direction_threshold: 0.3
     gravity: [9.81, 0.0]
     ei:
       coefficients: [0.0013, 0.025]

@@ -86,7 +86,7 @@ class ArmParams:
     sensor_offset: float = 0.0      # tracker sensor beyond the tip along the tangent [m]
     time_offset: float = 0.0        # tracker stamp minus the tension stamp it shows [s]
     tension_bias: float = 0.0       # measured minus actual tension [N]
-    direction_threshold: float = 0.1  # tension reversal [N] that flips a tendon's direction
+    direction_threshold: float = 0.3  # tension reversal [N] that flips a tendon's direction
 
     def __post_init__(self):
         _check('length', self.length, 0.0, 10.0, low_open=True)

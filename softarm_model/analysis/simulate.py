@@ -1,0 +1,126 @@
+"""Digital twin: SYNTHETIC recordings from the model with effects, noise and clock faults.
+
+Arrays in, a ``Recording`` out (``synthetic=True``); ``softarm simulate`` writes it as a bag.
+The true arm is the model with ``truth`` params (any catalog effect switched on); the
+recorded tensions carry the tension bias and noise, the tracker its noise, jitter, its own
+rate and the clock offset.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from softarm_model.analysis.recording import Recording
+from softarm_model.model import solve
+from softarm_model.model.directions import infer_directions
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Measurement imperfections of a recording (standard deviations, SI units)."""
+
+    tension_n: float = 0.03        # load-cell noise per sample [N]
+    tracker_m: float = 0.0005      # tracker position noise per axis [m]
+    tracker_rad: float = 0.003     # tracker angle noise [rad]
+    jitter_s: float = 0.0005       # stamp jitter of both streams [s]
+    tension_rate_hz: float = 100.0
+    tracker_rate_hz: float = 50.0
+
+
+def hold_profile(levels, hold_s=3.0, ramp_s=1.0, rate_hz=200.0, second=None):
+    """Piecewise-linear tensions through ``levels`` [N]: ramp, hold, ramp, hold, ...
+
+    ``second`` gives tendon_2 levels (same length) or None for a slack tendon_2. Returns
+    (stamps (m,), tensions (m, 2)) sampled finely; the arm follows them quasi-statically.
+    """
+    levels = np.asarray(levels, dtype=float)
+    second = np.zeros_like(levels) if second is None else np.asarray(second, dtype=float)
+    knots_t, knots_1, knots_2 = [0.0], [levels[0]], [second[0]]
+    t = hold_s
+    knots_t.append(t)
+    knots_1.append(levels[0])
+    knots_2.append(second[0])
+    for a, b in zip(levels[1:], second[1:]):
+        t += ramp_s
+        knots_t.append(t)
+        knots_1.append(a)
+        knots_2.append(b)
+        t += hold_s
+        knots_t.append(t)
+        knots_1.append(a)
+        knots_2.append(b)
+    stamps = np.arange(0.0, t + 0.5 / rate_hz, 1.0 / rate_hz)
+    tensions = np.stack([np.interp(stamps, knots_t, knots_1),
+                         np.interp(stamps, knots_t, knots_2)], axis=-1)
+    return stamps, tensions
+
+
+def sweep_levels(low, high, steps, cycles=1):
+    """Levels up from ``low`` to ``high`` and back down, ``cycles`` times (loading/unloading)."""
+    up = np.linspace(low, high, steps)
+    one = np.concatenate([up, up[-2::-1]])
+    return np.concatenate([one] + [one[1:]] * (cycles - 1))
+
+
+def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
+             description='synthetic recording', tip_disturbance=None, markers=0):
+    """Record a SYNTHETIC experiment of the arm ``truth`` driven by true base tensions.
+
+    ``stamps``/``tensions`` describe the true tensions (fine sampling). ``tip_disturbance``
+    is an optional callable (tracker stamps, true arm tensions, result) -> (n, 2) added to
+    the true sensor position: a way to put effects outside the catalog into test data.
+    ``markers`` > 0 also records that many positions along the arm (flanges).
+    """
+    rng = np.random.default_rng(seed)
+    stamps = np.asarray(stamps, dtype=float)
+    tensions = np.asarray(tensions, dtype=float)
+    duration = stamps[-1] - stamps[0]
+
+    def grid(rate):
+        base = np.arange(stamps[0], stamps[0] + duration, 1.0 / rate)
+        jittered = base + rng.normal(0.0, noise.jitter_s, base.size) if noise.jitter_s else base
+        return np.sort(jittered)
+
+    # Tension stream: the measured value is what reaches the arm plus the bias and noise.
+    tension_stamps = grid(noise.tension_rate_hz)
+    true_at_sensor = np.stack([np.interp(tension_stamps, stamps, tensions[:, j])
+                               for j in range(2)], axis=-1)
+    measured = true_at_sensor + truth.tension_bias + \
+        rng.normal(0.0, noise.tension_n, true_at_sensor.shape)
+
+    # Tracker stream: a pose stamped t shows the arm at tension time t - time_offset.
+    tracker_stamps = grid(noise.tracker_rate_hz)
+    tracker_stamps = tracker_stamps[(tracker_stamps - truth.time_offset >= stamps[0]) &
+                                    (tracker_stamps - truth.time_offset <= stamps[-1])]
+    arm_time = tracker_stamps - truth.time_offset
+    arm = np.stack([np.interp(arm_time, stamps, tensions[:, j]) for j in range(2)], axis=-1)
+    true_dirs = infer_directions(tensions, truth.direction_threshold)
+    index = np.clip(np.searchsorted(stamps, arm_time, side='right') - 1, 0, stamps.size - 1)
+    # Solve the true arm on the tensions that reach it (the bias is a sensor fault only).
+    result = solve(truth.replace(tension_bias=0.0), arm, directions=true_dirs[index])
+    if not np.all(result.ok):
+        raise ValueError(f'simulated arm did not solve: {result.message}')
+    sensor = result.sensor.copy()
+    if tip_disturbance is not None:
+        sensor += tip_disturbance(tracker_stamps, arm, result)
+    n = tracker_stamps.size
+    tip = np.zeros((n, 3))
+    tip[:, :2] = sensor
+    tip += rng.normal(0.0, noise.tracker_m, tip.shape)
+    tip_phi = result.phi[:, -1] + rng.normal(0.0, noise.tracker_rad, n)
+
+    marker_stamps = marker_positions = None
+    if markers:
+        pick = np.linspace(0, truth.nodes - 1, markers + 1).round().astype(int)[1:]
+        marker_stamps = tracker_stamps
+        marker_positions = np.zeros((n, markers, 3))
+        marker_positions[..., 0] = result.x[:, pick]
+        marker_positions[..., 1] = result.y[:, pick]
+        marker_positions += rng.normal(0.0, noise.tracker_m, marker_positions.shape)
+
+    shift = start_time - stamps[0]
+    return Recording(tension_stamps=tension_stamps + shift, tensions=measured,
+                     tracker_stamps=tracker_stamps + shift, tip=tip, tip_phi=tip_phi,
+                     marker_stamps=None if marker_stamps is None else marker_stamps + shift,
+                     markers=marker_positions, synthetic=True, description=description,
+                     metadata={'synthetic': True, 'seed': seed,
+                               'noise': vars(noise).copy()})
