@@ -1,4 +1,5 @@
-"""Static holds: plateaus of steady tension, the trials of Table I and of calibration.
+"""
+Static holds: plateaus of steady tension, the trials of Table I and of calibration.
 
 One detector for replay's hold table, calibration's trials and discovery's noise floor.
 """
@@ -21,7 +22,7 @@ class Hold:
 
     @property
     def samples(self):
-        """Number of tracker samples in the hold."""
+        """Return the number of tracker samples in the hold."""
         return int(self.tracker_index.size)
 
 
@@ -35,7 +36,8 @@ def _rolling_range(values, window):
 
 def find_holds(recording, window_s=0.5, tolerance_n=None, min_duration_s=0.5, settle_s=0.2,
                min_samples=1):
-    """Return the static holds of ``recording`` in time order.
+    """
+    Return the static holds of ``recording`` in time order.
 
     A tension sample is steady when, over a centred ``window_s`` window, each tendon's
     smoothed tension varies by less than ``tolerance_n`` (default: 0.05 N plus 6x the

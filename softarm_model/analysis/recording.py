@@ -1,4 +1,5 @@
-"""A recording as plain arrays, and the one prediction path from it (no ROS, no files).
+"""
+A recording as plain arrays, and the one prediction path from it (no ROS, no files).
 
 Bag readers produce a ``Recording``; replay, discovery, calibration and the simulator all
 predict through ``predict`` so that every tool applies the model and its effects the same
@@ -14,7 +15,8 @@ from softarm_model.model.directions import infer_directions
 
 @dataclass(frozen=True)
 class Recording:
-    """Time series of one experiment, stamps in seconds (header stamps), sorted.
+    """
+    Time series of one experiment, stamps in seconds (header stamps), sorted.
 
     ``tip`` is the tracker sensor position (x, y, z) in softarm_base and ``tip_phi`` its
     orientation angle about z. ``markers`` (optional) holds positions along the arm.
@@ -82,7 +84,8 @@ class Prediction:
 
 
 def predict(params, recording, stamps=None, initial=None):
-    """Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
+    """
+    Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
 
     Applies every effect in ``params``: the clock offset here (a pose stamped t shows the arm
     at tension stamp t - time_offset), the others inside ``solve``.

@@ -1,4 +1,5 @@
-"""Digital twin: SYNTHETIC recordings from the model with effects, noise and clock faults.
+"""
+Digital twin: SYNTHETIC recordings from the model with effects, noise and clock faults.
 
 Arrays in, a ``Recording`` out (``synthetic=True``); ``softarm simulate`` writes it as a bag.
 The true arm is the model with ``truth`` params (any catalog effect switched on); the
@@ -27,7 +28,8 @@ class Noise:
 
 
 def hold_profile(levels, hold_s=3.0, ramp_s=1.0, rate_hz=200.0, second=None):
-    """Piecewise-linear tensions through ``levels`` [N]: ramp, hold, ramp, hold, ...
+    """
+    Piecewise-linear tensions through ``levels`` [N]: ramp, hold, ramp, hold, ...
 
     ``second`` gives tendon_2 levels (same length) or None for a slack tendon_2. Returns
     (stamps (m,), tensions (m, 2)) sampled finely; the arm follows them quasi-statically.
@@ -63,7 +65,8 @@ def sweep_levels(low, high, steps, cycles=1):
 
 def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
              description='synthetic recording', tip_disturbance=None, markers=0):
-    """Record a SYNTHETIC experiment of the arm ``truth`` driven by true base tensions.
+    """
+    Record a SYNTHETIC experiment of the arm ``truth`` driven by true base tensions.
 
     ``stamps``/``tensions`` describe the true tensions (fine sampling). ``tip_disturbance``
     is an optional callable (tracker stamps, true arm tensions, result) -> (n, 2) added to

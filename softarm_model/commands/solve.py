@@ -17,7 +17,7 @@ def add_arguments(parser):
 
 
 def result_dict(result):
-    """The CONTRACT.md JSON form of a single SolveResult."""
+    """Return the CONTRACT.md JSON form of a single SolveResult."""
     curve = {name: getattr(result, name) for name in
              ('X', 'x', 'y', 'phi', 'N', 'M', 'Q', 'lam', 'T1', 'T2')}
     x, y, phi = result.tip

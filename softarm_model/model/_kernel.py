@@ -1,4 +1,5 @@
-"""Compiled shooting solver: fixed-step RK4 along X, secant iteration on M(0).
+"""
+Compiled shooting solver: fixed-step RK4 along X, secant iteration on M(0).
 
 State along X: (x, y, phi, T1, T2, M); N, Q and lambda are closed forms (MODEL.md).
 Everything here is plain numba on float arrays; ``solver.py`` is the public face.
@@ -60,7 +61,8 @@ def _rhs(X, x, y, phi, t1, t2, m, k, ei_c, ae_c, out):
 
 @numba.njit(cache=True)
 def integrate(m0, t1, t2, k, ei_c, ae_c, nodes, curve):
-    """Integrate from the base with M(0) = m0, storing the state at every node.
+    """
+    Integrate from the base with M(0) = m0, storing the state at every node.
 
     Returns the tip moment residual M(L) + (T1(L) - T2(L)) Rc, or NaN if non-physical.
     """
@@ -106,7 +108,8 @@ def integrate(m0, t1, t2, k, ei_c, ae_c, nodes, curve):
 
 @numba.njit(cache=True)
 def shoot(t1, t2, k, ei_c, ae_c, nodes, tol, max_iter, m_guess, slope_guess, curve, info):
-    """Solve for M(0) by secant iteration; the curve holds the last (accepted) integration.
+    """
+    Solve for M(0) by secant iteration; the curve holds the last (accepted) integration.
 
     ``info`` receives (status, iterations, residual, m0, slope). A NaN ``m_guess`` asks for
     a cold start from the straight arm, eq. (30) with l = 0.

@@ -1,4 +1,5 @@
-"""Direction of tendon motion (pulling +1 / releasing -1) from a noisy tension history.
+"""
+Direction of tendon motion (pulling +1 / releasing -1) from a noisy tension history.
 
 Friction (eq. 1) depends on the direction of impending motion. A tendon keeps its last
 direction until its tension has moved back by more than ``threshold`` from the extreme it

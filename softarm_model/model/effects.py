@@ -1,4 +1,5 @@
-"""The catalog of effects the model can be extended with (CONTRACT.md), registered once.
+"""
+The catalog of effects the model can be extended with (CONTRACT.md), registered once.
 
 Each effect is one ArmParams field, neutral at ``null``. Its physics lives where that field
 is read: the mechanics ones (friction, payload, tilt, stiffness) in the solver, the

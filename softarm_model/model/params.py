@@ -10,7 +10,8 @@ NODE_NAME = 'softarm_shape'
 
 @dataclass(frozen=True)
 class StiffnessLaw:
-    """A stiffness law k(T) = polyval(coefficients, T), highest power first (eq. 35-36).
+    """
+    A stiffness law k(T) = polyval(coefficients, T), highest power first (eq. 35-36).
 
     ``calibrated_range`` is the tension interval [N] the law was fitted on; the solver
     flags evaluations outside it.
@@ -64,7 +65,8 @@ def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
 
 @dataclass(frozen=True)
 class ArmParams:
-    """Everything the solver needs, in SI units. Defaults: the seed paper's I-Support module.
+    """
+    Everything the solver needs, in SI units. Defaults: the seed paper's I-Support module.
 
     The last six fields are the effects of CONTRACT.md (see ``effects.EFFECTS``); each is
     neutral at its default.
@@ -154,7 +156,8 @@ MODEL_PARAMETER_NAMES = tuple(to_ros_parameters(ArmParams()))
 
 
 def from_ros_parameters(values, base=None):
-    """Return ``base`` (default: paper values) updated from flat ROS parameters.
+    """
+    Return ``base`` (default: paper values) updated from flat ROS parameters.
 
     Keys that are not model parameters are ignored (the node keeps its own there).
     Raises ValueError naming the field for a bad value.

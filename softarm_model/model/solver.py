@@ -23,7 +23,8 @@ METHODS = ('shooting', 'functional')
 
 @dataclass(frozen=True)
 class SolveResult:
-    """Centroidal curve and tip for one tension pair, or for a batch (leading axis).
+    """
+    Centroidal curve and tip for one tension pair, or for a batch (leading axis).
 
     Curve arrays have shape ``batch + (nodes,)``; ``X`` is the undeformed arc length.
     Samples whose ``status`` is not OK hold NaN, never a shape.
@@ -50,7 +51,7 @@ class SolveResult:
 
     @property
     def ok(self):
-        """True (per sample) where the solve converged."""
+        """Return True (per sample) where the solve converged."""
         return self.status == Status.OK
 
     @property
@@ -60,7 +61,7 @@ class SolveResult:
 
     @property
     def warnings(self):
-        """Human-readable warnings (tuple of str), e.g. laws outside their range."""
+        """Return human-readable warnings as a tuple of str, e.g. laws out of range."""
         n_out = int(np.count_nonzero(self.out_of_range))
         if not n_out:
             return ()
@@ -113,7 +114,8 @@ def _constants(params, directions):
 
 
 def solve(params, tensions, *, directions=None, initial=None, method='shooting'):
-    """Solve the static shape for measured base tensions (T1, T2) [N].
+    """
+    Solve the static shape for measured base tensions (T1, T2) [N].
 
     ``tensions`` has shape (2,) or (n, 2); ``directions`` (+1 pulling, -1 releasing, per
     tendon, same shape) sets the sign of friction, eq. (1); ``initial`` is a previous result
@@ -210,7 +212,8 @@ def _solve_functional(params, arm, dirs):
 
 
 def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, atol=1e-14):
-    """The paper's Fig. 5: iterate l (here the gravity moment about the base) to a fixed point.
+    """
+    Run the paper's Fig. 5: iterate l (here the gravity moment about the base) to a fixed point.
 
     Each pass integrates the ODEs with scipy's DOP853 from M(0) of eq. (30), then recomputes
     the weight's moment about the base from the new shape. Fills ``curve`` (nodes, 6) and

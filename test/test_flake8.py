@@ -1,0 +1,17 @@
+"""ament_flake8 over the package, as ROS packages run it (99 columns, single quotes)."""
+import os
+
+from ament_flake8.main import main_with_errors
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.mark.flake8
+@pytest.mark.linter
+def test_flake8():
+    """No flake8 findings in the package, tests, benchmarks or scripts."""
+    paths = [os.path.join(ROOT, p) for p in ('softarm_model', 'test', 'benchmarks', 'scripts',
+                                             'setup.py')]
+    rc, errors = main_with_errors(argv=[p for p in paths if os.path.exists(p)])
+    assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
