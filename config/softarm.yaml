@@ -3,7 +3,7 @@ softarm_shape:
     length: 0.15
     tendon_offset: 0.03
     mass: 0.14
-    nodes: 41
+    nodes: 16
     tolerance: 1.0e-10
     max_iterations: 30
     mu: 0.0

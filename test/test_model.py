@@ -219,9 +219,12 @@ def test_batch_equals_one_by_one():
     params = PAPER.replace(mu=0.1)
     batch = solve(params, tensions, directions=directions)
     assert batch.tip.shape == (64, 3) and batch.x.shape == (64, params.nodes)
-    for i in range(0, 64, 7):
+    # Each converges to the same tolerance |residual| <= 1e-10 N m from different starts
+    # (the batch continues from its neighbours), so they agree far below 1e-9 m.
+    for i in range(64):
         single = solve(params, tensions[i], directions=directions[i])
-        np.testing.assert_allclose(batch.tip[i], single.tip, atol=1e-13, rtol=0)
+        np.testing.assert_allclose(batch.tip[i], single.tip, atol=1e-9, rtol=0)
+        assert abs(batch.residual[i]) <= params.tolerance
     # A batch warm-started from itself converges at once to the same answer.
     again = solve(params, tensions, directions=directions, initial=batch)
     np.testing.assert_allclose(again.tip, batch.tip, atol=1e-10, rtol=0)

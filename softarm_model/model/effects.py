@@ -3,7 +3,7 @@ The catalog of effects the model can be extended with (CONTRACT.md), registered 
 
 Each effect is one ArmParams field, neutral at ``null``. Its physics lives where that field
 is read: the mechanics ones (friction, payload, tilt, stiffness) in the solver, the
-measurement ones (sensor offset, tension bias) in ``solve`` and ``sensor_position``, the
+measurement ones (sensor offset, tension bias) in ``solve`` (``SolveResult.sensor``), the
 clock one (time offset) where tracker stamps are aligned with tensions. The simulator, the
 solver and discovery all go through this table, so adding an effect is one entry here plus
 the field it names.

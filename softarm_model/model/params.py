@@ -78,7 +78,7 @@ class ArmParams:
     gravity: tuple = (9.81, 0.0)    # gravity vector in softarm_base [m/s^2]
     ei: StiffnessLaw = PAPER_EI     # EI(|T1 - T2|) [N m^2], eq. (35)
     ae: StiffnessLaw = PAPER_AE     # AE(T1 + T2) [N], eq. (36)
-    nodes: int = 41                 # integration nodes along X (nodes - 1 RK4 steps)
+    nodes: int = 16                 # integration nodes along X (nodes - 1 RK4 steps)
     tolerance: float = 1e-10        # tip moment residual [N m] for convergence
     max_iterations: int = 30
     mu: float = 0.0                 # tendon friction coefficient, eq. (1)

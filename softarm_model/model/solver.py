@@ -1,8 +1,10 @@
 """The one solve entry point, its result type, and the paper's reference method."""
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import enum
+import functools
 import math
 
+import numba
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -87,9 +89,10 @@ def _tensions(tensions):
     arr = np.asarray(tensions, dtype=float)
     if arr.ndim == 0 or arr.shape[-1] != 2 or arr.ndim > 2:
         raise ValueError(f'tensions must have shape (2,) or (n, 2), got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    lowest = arr.min()
+    if not math.isfinite(lowest) or not math.isfinite(arr.max()):
         raise ValueError('tensions must be finite')
-    if np.any(arr < 0):
+    if lowest < 0:
         raise ValueError('tensions must be non-negative (a tendon cannot push)')
     return arr
 
@@ -97,20 +100,28 @@ def _tensions(tensions):
 def _directions(directions, shape):
     if directions is None:
         return np.ones(shape)
-    arr = np.broadcast_to(np.asarray(directions, dtype=float), shape)
-    if not np.all(np.isin(arr, (-1.0, 1.0))):
+    arr = np.asarray(directions, dtype=float)
+    if arr.shape != shape:
+        arr = np.broadcast_to(arr, shape)
+    if not ((arr == 1.0) | (arr == -1.0)).all():
         raise ValueError('directions must be +1 (pulling) or -1 (releasing) per tendon')
     return arr
 
 
-def _constants(params, directions):
+@functools.lru_cache(maxsize=32)
+def _compiled(params):
+    """Kernel inputs derived from ``params`` once: constants row, law coefficients, X."""
     gx, gy = params.gravity_vector
     row = np.array([params.length, params.tendon_offset, params.mass / params.length,
-                    params.payload_mass, gx, gy, params.mu, params.ei_scale, 1.0, 1.0])
-    k = np.repeat(row[None, :], directions.shape[0], axis=0)
-    k[:, _kernel.C_S1] = directions[:, 0]
-    k[:, _kernel.C_S2] = directions[:, 1]
-    return k
+                    params.payload_mass, gx, gy, params.mu, params.ei_scale, 1.0, 1.0,
+                    params.sensor_offset, *params.ei.calibrated_range,
+                    *params.ae.calibrated_range])
+    ei_c = np.asarray(params.ei.coefficients, dtype=float)
+    ae_c = np.asarray(params.ae.coefficients, dtype=float)
+    X = np.linspace(0.0, params.length, params.nodes)
+    for array in (row, ei_c, ae_c, X):
+        array.setflags(write=False)
+    return row, ei_c, ae_c, X
 
 
 def solve(params, tensions, *, directions=None, initial=None, method='shooting'):
@@ -130,85 +141,70 @@ def solve(params, tensions, *, directions=None, initial=None, method='shooting')
     if method not in METHODS:
         raise ValueError(f'method must be one of {METHODS}, got {method!r}')
     measured = _tensions(tensions)
+    dirs = _directions(directions, measured.shape)
     single = measured.ndim == 1
-    measured = np.atleast_2d(measured)
-    dirs = np.atleast_2d(_directions(directions, measured.shape if not single else (2,)))
     # tension_offset: the arm receives the measured tension less the bias, never below zero.
-    arm = np.maximum(measured - params.tension_bias, 0.0)
-    if method == 'functional':
-        result = _solve_functional(params, arm, dirs)
-    else:
-        result = _solve_shooting(params, arm, dirs, initial)
-    result = replace(result, sensor=sensor_position(params, result))
-    if single:
-        result = SolveResult(**{name: (value[0] if isinstance(value, np.ndarray)
-                                       and name != 'X' else value)
-                                for name, value in vars(result).items()})
-    return result
-
-
-def sensor_position(params, result):
-    """Tracker sensor position (x, y): tip plus ``sensor_offset`` along the tip tangent."""
-    tip = result.tip
-    return tip[..., :2] + params.sensor_offset * np.stack(
-        [np.cos(tip[..., 2]), np.sin(tip[..., 2])], axis=-1)
-
-
-def _warm(initial, n):
-    if initial is None:
-        return np.full(n, np.nan), np.zeros(n)
-    m0 = np.broadcast_to(np.asarray(initial.m0, dtype=float), (n,)).copy()
-    slope = np.broadcast_to(np.asarray(initial.slope, dtype=float), (n,)).copy()
-    ok = np.broadcast_to(np.asarray(initial.status) == Status.OK, (n,))
-    m0[~ok] = np.nan
-    return m0, slope
-
-
-def _solve_shooting(params, arm, dirs, initial):
+    arm = np.maximum(np.atleast_2d(measured) - params.tension_bias, 0.0)
+    dirs = np.atleast_2d(dirs)
     n = arm.shape[0]
-    nodes = params.nodes
-    k = _constants(params, dirs)
-    ei_c = np.asarray(params.ei.coefficients, dtype=float)
-    ae_c = np.asarray(params.ae.coefficients, dtype=float)
-    m_guess, slope_guess = _warm(initial, n)
-    curves = np.empty((n, nodes, _kernel.N_STATE))
-    info = np.empty((n, 5))
-    if n == 1:
-        _kernel.shoot(arm[0, 0], arm[0, 1], k[0], ei_c, ae_c, nodes, params.tolerance,
-                      params.max_iterations, m_guess[0], slope_guess[0], curves[0], info[0])
+    row, ei_c, ae_c, X = _compiled(params)
+    curves = np.empty((n, params.nodes, _kernel.N_CURVE))
+    info = np.empty((n, _kernel.N_INFO))
+    if method == 'functional':
+        for i in range(n):
+            k = row.copy()
+            k[_kernel.C_S1], k[_kernel.C_S2] = dirs[i]
+            info[i] = functional_iteration(params, arm[i], dirs[i], curves[i])
+            _kernel.finish(curves[i], k, ae_c, params.nodes, info[i])
     else:
-        _kernel.shoot_batch(arm[:, 0], arm[:, 1], k, ei_c, ae_c, nodes, params.tolerance,
-                            params.max_iterations, m_guess, slope_guess, curves, info)
-    return _assemble(params, curves, info, 'shooting')
+        _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info)
+    if single:
+        curves, info = curves[0], info[0]
+    return _result(X, curves, info, method)
 
 
-def _assemble(params, curves, info, method):
-    """Build a SolveResult from node states (n, nodes, 6) and per-sample info rows."""
-    X = np.linspace(0.0, params.length, params.nodes)
-    status = info[:, 0].astype(np.int8)
-    curves = curves.copy()
-    curves[status != Status.OK] = np.nan
-    x, y, phi, t1, t2, m = np.moveaxis(curves, -1, 0)
-    gx, gy = params.gravity_vector
-    w = params.mass / params.length * (params.length - X) + params.payload_mass
-    c, s = np.cos(phi), np.sin(phi)
-    n_axial = -(t1 + t2) + w * (c * gx + s * gy)
-    q = w * (c * gy - s * gx)
-    lam = np.sqrt(1.0 + 2.0 * n_axial / params.ae(t1 + t2))
-    with np.errstate(invalid='ignore'):
-        out = ~(params.ei.in_range(np.abs(t1 - t2)) & params.ae.in_range(t1 + t2)).all(axis=-1)
-    out &= status == Status.OK
-    return SolveResult(X=X, x=x, y=y, phi=phi, T1=t1, T2=t2, M=m, N=n_axial, Q=q, lam=lam,
-                       status=status, iterations=info[:, 1].astype(int), residual=info[:, 2],
-                       m0=info[:, 3], slope=info[:, 4], out_of_range=out, method=method)
+def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
+    n = arm.shape[0]
+    if n == 1:
+        k = row.copy()
+        k[_kernel.C_S1], k[_kernel.C_S2] = dirs[0]
+        m_guess, slope_guess = math.nan, 0.0
+        if initial is not None and np.size(initial.status) == 1 and initial.ok:
+            m_guess, slope_guess = float(initial.m0), float(initial.slope)
+        _kernel.shoot(arm[0, 0], arm[0, 1], k, ei_c, ae_c, params.nodes, params.tolerance,
+                      params.max_iterations, m_guess, slope_guess, curves[0], info[0])
+        return
+    if initial is None:
+        m_guess, slope_guess = np.full(n, np.nan), np.zeros(n)
+    else:
+        ok = np.broadcast_to(np.asarray(initial.status) == Status.OK, (n,))
+        m_guess = np.where(ok, np.broadcast_to(initial.m0, (n,)), np.nan)
+        slope_guess = np.broadcast_to(np.asarray(initial.slope, dtype=float), (n,)).copy()
+    k = np.repeat(row[None, :], n, axis=0)
+    k[:, _kernel.C_S1] = dirs[:, 0]
+    k[:, _kernel.C_S2] = dirs[:, 1]
+    # Neighbours in this order are close, so each sample warm-starts from the previous one.
+    order = np.lexsort((arm[:, 0] + arm[:, 1], arm[:, 0] - arm[:, 1], dirs[:, 1], dirs[:, 0]))
+    chunks = min(numba.get_num_threads(), max(1, n // 64))
+    _kernel.shoot_batch(arm[:, 0], arm[:, 1], k, ei_c, ae_c, params.nodes, params.tolerance,
+                        params.max_iterations, m_guess, slope_guess, order, chunks, curves,
+                        info)
 
 
-def _solve_functional(params, arm, dirs):
-    curves = np.empty((arm.shape[0], params.nodes, _kernel.N_STATE))
-    info = np.empty((arm.shape[0], 5))
-    for i in range(arm.shape[0]):
-        info[i] = functional_iteration(params, arm[i], dirs[i], curves[i])
-    return _assemble(params, curves, info, 'functional')
+def _result(X, curves, info, method):
+    """Wrap kernel output (batch..., nodes, N_CURVE) and info rows in a SolveResult."""
+    return SolveResult(X=X, x=curves[..., _kernel.S_X], y=curves[..., _kernel.S_Y],
+                       phi=curves[..., _kernel.S_PHI], T1=curves[..., _kernel.S_T1],
+                       T2=curves[..., _kernel.S_T2], M=curves[..., _kernel.S_M],
+                       N=curves[..., _kernel.K_N], Q=curves[..., _kernel.K_Q],
+                       lam=curves[..., _kernel.K_LAM],
+                       status=info[..., _kernel.I_STATUS].astype(np.int8),
+                       iterations=info[..., _kernel.I_ITER].astype(int),
+                       residual=info[..., _kernel.I_RESIDUAL], m0=info[..., _kernel.I_M0],
+                       slope=info[..., _kernel.I_SLOPE],
+                       out_of_range=info[..., _kernel.I_OUT_OF_RANGE] > 0,
+                       sensor=info[..., _kernel.I_SENSOR_X:_kernel.I_SENSOR_Y + 1],
+                       method=method)
 
 
 def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, atol=1e-14):
@@ -216,8 +212,8 @@ def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, at
     Run the paper's Fig. 5: iterate l (here the gravity moment about the base) to a fixed point.
 
     Each pass integrates the ODEs with scipy's DOP853 from M(0) of eq. (30), then recomputes
-    the weight's moment about the base from the new shape. Fills ``curve`` (nodes, 6) and
-    returns the info row (status, iterations, residual, m0, slope).
+    the weight's moment about the base from the new shape. Fills ``curve`` (nodes,
+    N_CURVE) and returns the kernel's info row.
     """
     t1, t2 = (float(v) for v in arm_tensions)
     rc, length = params.tendon_offset, params.length
@@ -249,21 +245,30 @@ def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, at
         # m_p r(L) x g + rho0 * integral(r dX) x g   (2-D cross product)
         return mp * (x_l * gy - y_l * gx) + rho0 * (ix * gy - iy * gx)
 
+    info = np.full(_kernel.N_INFO, np.nan)
     m0 = -(t1 - t2) * rc                 # eq. (30) with l = 0
-    status = Status.NOT_CONVERGED
+    info[_kernel.I_STATUS] = Status.NOT_CONVERGED
     for iteration in range(1, 10 * params.max_iterations + 1):
+        info[_kernel.I_ITER] = iteration
         try:
             sol = solve_ivp(rhs, (0.0, length), [0, 0, 0, t1, t2, m0, 0, 0], method='DOP853',
                             t_eval=X, rtol=rtol, atol=atol)
         except FloatingPointError:
-            curve[:] = np.nan
-            return (Status.NONPHYSICAL, iteration, np.nan, m0, np.nan)
-        curve[:] = sol.y[:6].T
+            info[_kernel.I_STATUS] = Status.NONPHYSICAL
+            break
         m0_next = -(t1 - t2) * rc - moment_of_weight(sol)     # eq. (30): -(T1-T2) Rc + l W
         # Integrating eq. (19) shows the tip residual M(L) + (T1-T2)(L) Rc is m0 - m0_next.
-        residual = m0 - m0_next
-        if abs(residual) <= 1e-3 * params.tolerance:
-            status = Status.OK
+        info[_kernel.I_RESIDUAL], info[_kernel.I_M0] = m0 - m0_next, m0
+        if abs(m0 - m0_next) <= 1e-3 * params.tolerance:
+            info[_kernel.I_STATUS] = Status.OK
             break
         m0 = m0_next
-    return (status, iteration, residual, m0, np.nan)
+    x, y, phi, ta, tb, m = sol.y[:6]
+    w = rho0 * (length - X) + mp
+    c, s = np.cos(phi), np.sin(phi)
+    n = -(ta + tb) + w * (c * gx + s * gy)
+    curve[:, :_kernel.N_STATE] = np.column_stack([x, y, phi, c, s, ta, tb, m])
+    curve[:, _kernel.K_N] = n
+    curve[:, _kernel.K_Q] = w * (c * gy - s * gx)
+    curve[:, _kernel.K_LAM] = np.sqrt(1.0 + 2.0 * n / params.ae(ta + tb))
+    return info
