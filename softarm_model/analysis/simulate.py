@@ -112,6 +112,7 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     tip_phi = result.phi[:, -1] + rng.normal(0.0, noise.tracker_rad, n)
 
     marker_stamps = marker_positions = None
+    metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
     if markers:
         pick = np.linspace(0, truth.nodes - 1, markers + 1).round().astype(int)[1:]
         marker_stamps = tracker_stamps
@@ -119,11 +120,12 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
         marker_positions[..., 0] = result.x[:, pick]
         marker_positions[..., 1] = result.y[:, pick]
         marker_positions += rng.normal(0.0, noise.tracker_m, marker_positions.shape)
+        # Where the markers sit along the undeformed arm (the nodes picked), for replay.
+        metadata['marker_arc_positions'] = result.X[pick].tolist()
 
     shift = start_time - stamps[0]
     return Recording(tension_stamps=tension_stamps + shift, tensions=measured,
                      tracker_stamps=tracker_stamps + shift, tip=tip, tip_phi=tip_phi,
                      marker_stamps=None if marker_stamps is None else marker_stamps + shift,
                      markers=marker_positions, synthetic=True, description=description,
-                     metadata={'synthetic': True, 'seed': seed,
-                               'noise': vars(noise).copy()})
+                     metadata=metadata)
