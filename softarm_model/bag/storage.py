@@ -124,13 +124,15 @@ def _prepare_directory(path):
     os.makedirs(path, exist_ok=True)
 
 
-def write_bag(path, topics, custom_data=None, compression=None, qos=None):
+def write_bag(path, topics, custom_data=None, compression=None, qos=None,
+              chunk_size=1024 * 1024):
     """
     Write a rosbag2 directory: ``metadata.yaml`` plus ``<dir>_0.mcap``.
 
     ``topics`` is a list of ``Topic``; messages are stored in log-time order across topics.
     ``compression`` is None, 'zstd' or 'lz4' (chunk compression, as rosbag2's storage
-    presets do; metadata.yaml then still says compression_format ""). Returns the path.
+    presets do; metadata.yaml then still says compression_format ""); ``chunk_size`` is the
+    uncompressed chunk size [bytes]. Returns the path.
     """
     if compression not in COMPRESSIONS:
         raise ValueError(f'compression must be None, "zstd" or "lz4", got {compression!r}')
@@ -165,7 +167,7 @@ def write_bag(path, topics, custom_data=None, compression=None, qos=None):
         'ros_distro': ROS_DISTRO,
     }
     with open(os.path.join(path, name), 'wb') as stream:
-        writer = Writer(stream, compression=COMPRESSIONS[compression])
+        writer = Writer(stream, compression=COMPRESSIONS[compression], chunk_size=chunk_size)
         writer.start(profile='ros2', library='softarm_model (mcap-python)')
         schemas, channels = {}, []
         for topic in topics:

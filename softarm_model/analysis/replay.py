@@ -1,0 +1,131 @@
+"""
+Replay statistics: how well the model predicts a recording (arrays in, dicts out).
+
+The paper's Table I compares measured and predicted tips at static tensions; Fig. 10 the
+shape along the arm. Here: error statistics over every tracker sample, a table per static
+hold, the shape error at the markers, and the message account completed with what the
+prediction could not use.
+"""
+import numpy as np
+
+
+def error_stats(errors):
+    """Mean, RMS, 95th percentile and max of the finite ``errors`` (None when empty)."""
+    errors = np.asarray(errors, dtype=float)
+    errors = errors[np.isfinite(errors)]
+    if not errors.size:
+        return {'mean': None, 'rms': None, 'p95': None, 'max': None}
+    return {'mean': float(errors.mean()), 'rms': float(np.sqrt(np.mean(errors ** 2))),
+            'p95': float(np.percentile(errors, 95)), 'max': float(errors.max())}
+
+
+def scale_stats(stats, factor):
+    """Return ``stats`` with every value multiplied by ``factor`` (unit changes)."""
+    return {k: (None if v is None else v * factor) for k, v in stats.items()}
+
+
+def tip_errors(measured, predicted):
+    """3-D distance between measured and predicted positions (..., 3) [m]."""
+    return np.linalg.norm(np.asarray(measured) - np.asarray(predicted), axis=-1)
+
+
+def angle_errors(measured, predicted):
+    """Absolute angle difference wrapped to [0, pi] [rad]."""
+    diff = np.asarray(measured) - np.asarray(predicted)
+    return np.abs(np.angle(np.exp(1j * diff)))
+
+
+def loading(tensions, directions):
+    """
+    Per sample: the more loaded tendon's tension, and +1 loading / -1 unloading.
+
+    Loading means that tendon is being pulled in (direction +1 of eq. 1), so friction acts
+    against it; unloading means it is being released.
+    """
+    tensions = np.asarray(tensions, dtype=float)
+    dominant = np.argmax(tensions, axis=1)
+    rows = np.arange(tensions.shape[0])
+    return tensions[rows, dominant], np.asarray(directions)[rows, dominant]
+
+
+def marker_arc_positions(length, n_markers, given=None):
+    """Undeformed arc positions X of the markers: ``given``, or flanges at L*k/n, k=1..n."""
+    if given is not None:
+        arc = np.asarray(given, dtype=float)
+        if arc.shape != (n_markers,) or np.any(arc < 0) or np.any(arc > length):
+            raise ValueError(f'marker arc positions must be {n_markers} values in [0, L], '
+                             f'got {given!r}')
+        return arc
+    return length * np.arange(1, n_markers + 1) / n_markers
+
+
+def points_along(X, x, y, arc):
+    """Curve positions (n, len(arc), 3) at arc positions ``arc``, linear along X (n, nodes)."""
+    X = np.asarray(X, dtype=float)
+    index = np.clip(np.searchsorted(X, arc, side='right') - 1, 0, X.size - 2)
+    weight = (arc - X[index]) / (X[index + 1] - X[index])
+    out = np.zeros((x.shape[0], len(arc), 3))
+    for axis, values in enumerate((x, y)):
+        out[..., axis] = values[:, index] * (1 - weight) + values[:, index + 1] * weight
+    return out
+
+
+def shape_stats(measured, predicted, length):
+    """Shape error at the markers: overall statistics and RMS per marker [m]."""
+    errors = tip_errors(measured, predicted)
+    per_marker = [error_stats(errors[:, j])['rms'] for j in range(errors.shape[1])]
+    stats = error_stats(errors)
+    return {'error_m': stats, 'error_percent_length': scale_stats(stats, 100.0 / length),
+            'per_marker_rms_m': per_marker, 'samples': int(np.isfinite(errors).any(1).sum())}
+
+
+def hold_table(holds, tracker_stamps, measured, predicted, directions, start=0.0):
+    """
+    Rows like the paper's Table I, one per static hold with tracker samples.
+
+    ``holds`` from ``analysis.holds.find_holds``; ``measured``/``predicted`` (n, 3) at the
+    tracker stamps (NaN where not predicted); ``directions`` (n, 2) from the prediction.
+    Each row gives the mean tensions, the mean measured and predicted tips and the norm of
+    their difference (the paper's error norm).
+    """
+    rows = []
+    for hold in holds:
+        idx = hold.tracker_index
+        idx = idx[np.all(np.isfinite(predicted[idx]), axis=1)]
+        if not idx.size:
+            continue
+        meas, pred = measured[idx].mean(axis=0), predicted[idx].mean(axis=0)
+        _, sign = loading(hold.tensions[None, :], directions[idx[:1]])
+        rows.append({'start_s': float(hold.start - start), 'end_s': float(hold.end - start),
+                     'tension_n': [float(t) for t in hold.tensions],
+                     'direction': 'loading' if sign[0] > 0 else 'unloading',
+                     'samples': int(idx.size),
+                     'measured': {'x': float(meas[0]), 'y': float(meas[1])},
+                     'predicted': {'x': float(pred[0]), 'y': float(pred[1])},
+                     'error_m': float(np.linalg.norm(meas - pred)),
+                     'sample_rms_m': error_stats(tip_errors(measured[idx],
+                                                            predicted[idx]))['rms']})
+    return rows
+
+
+def complete_account(account, topic, covered, valid):
+    """
+    Move the samples of ``topic`` that replay could not use from used to rejected.
+
+    ``covered`` (n,) is True inside the tension coverage, ``valid`` where the solve also
+    succeeded. Returns a new account; used + sum(rejected) == read still holds.
+    """
+    covered, valid = np.asarray(covered, bool), np.asarray(valid, bool)
+    reasons = {'outside_tension_coverage': int(np.count_nonzero(~covered)),
+               'solver_failed': int(np.count_nonzero(covered & ~valid))}
+    out = dict(account, rejected=dict(account['rejected']))
+    out['topics'] = {k: dict(v, rejected=dict(v['rejected']))
+                     for k, v in account.get('topics', {}).items()}
+    parts = [out] + ([out['topics'][topic]] if topic in out['topics'] else [])
+    for part in parts:
+        for reason, count in reasons.items():
+            if count:
+                part['used'] -= count
+                part['rejected'][reason] = part['rejected'].get(reason, 0) + count
+        part['rejected'] = dict(sorted(part['rejected'].items()))
+    return out

@@ -1,0 +1,215 @@
+"""Replay a recorded bag through the model and report how well it predicts the tip."""
+import os
+import sys
+import time
+
+import numpy as np
+
+from softarm_model.analysis import replay as stats
+from softarm_model.analysis.holds import find_holds
+from softarm_model.analysis.recording import predict
+from softarm_model.bag import read_recording, write_recording
+from softarm_model.bag.recording_io import MARKERS, SYNTHETIC_LABEL, TRACKER
+from softarm_model.cli import CommandError
+from softarm_model.commands.common import add_params_argument, dump_json, params_from
+from softarm_model.model import EFFECTS
+
+
+def add_arguments(parser):
+    """Declare the options of ``softarm replay``."""
+    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a .mcap file')
+    add_params_argument(parser)
+    parser.add_argument('--out', metavar='DIR', default=os.path.join('out', 'replay'),
+                        help='output directory (default: out/replay)')
+    parser.add_argument('--salvage', action='store_true',
+                        help='use the readable part of a truncated or corrupt bag')
+    parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+    parser.add_argument('--through-node', action='store_true',
+                        help='also play the tensions through a running shape_node and '
+                             'compare its outputs with the offline predictions')
+
+
+class _Progress:
+    """Stage progress on stderr (tqdm), silent when stderr is not a terminal."""
+
+    def __init__(self, stages):
+        from tqdm import tqdm
+        self.bar = tqdm(total=stages, file=sys.stderr, disable=not sys.stderr.isatty(),
+                        unit='step', leave=False)
+
+    def stage(self, name):
+        self.bar.set_description(name)
+
+    def done(self):
+        self.bar.update()
+
+    def close(self):
+        self.bar.close()
+
+
+def _markers(params, recording, prediction):
+    """Predicted marker positions at the marker stamps, and their validity."""
+    n_markers = recording.markers.shape[1]
+    arc = stats.marker_arc_positions(params.length, n_markers,
+                                     recording.metadata.get('marker_arc_positions'))
+    same = np.array_equal(recording.marker_stamps, recording.tracker_stamps)
+    at = prediction if same else predict(params, recording, stamps=recording.marker_stamps)
+    points = np.full(recording.markers.shape, np.nan)
+    if at.result is not None:
+        points[at.covered] = stats.points_along(at.result.X, at.result.x, at.result.y, arc)
+    points[~at.valid] = np.nan
+    return arc, points, at
+
+
+def _effects(params):
+    return {name: effect.value(params) for name, effect in EFFECTS.items()
+            if effect.value(params) != effect.null}
+
+
+def analyse(params, recording, account):
+    """Predict every tracker (and marker) sample; return (report dict, arrays for output)."""
+    started = time.perf_counter()
+    prediction = predict(params, recording)
+    solve_s = time.perf_counter() - started
+    account = stats.complete_account(account, TRACKER, prediction.covered, prediction.valid)
+    errors = stats.tip_errors(recording.tip, prediction.sensor)
+    valid = prediction.valid
+    tip = stats.error_stats(errors[valid])
+    report = {
+        'bag': recording.metadata.get('bag'),
+        'synthetic': bool(recording.synthetic),
+        'data_label': SYNTHETIC_LABEL if recording.synthetic else 'measured data',
+        'description': recording.description,
+        'length_m': params.length,
+        'effects': _effects(params),
+        'samples': int(np.count_nonzero(valid)),
+        'tip_error_m': tip,
+        'tip_error_mm': stats.scale_stats(tip, 1e3),
+        'tip_error_percent_length': stats.scale_stats(tip, 100.0 / params.length),
+        'orientation_error_deg': stats.scale_stats(stats.error_stats(
+            stats.angle_errors(recording.tip_phi, prediction.phi)[valid]), 180.0 / np.pi),
+        'shape': None,
+        'holds': stats.hold_table(find_holds(recording), recording.tracker_stamps,
+                                  recording.tip, prediction.sensor, prediction.directions,
+                                  start=_start(recording)),
+        'solve_time_s': solve_s,
+    }
+    arrays = {'prediction': prediction, 'errors': errors}
+    if recording.markers is not None and recording.markers.shape[0]:
+        arc, points, at = _markers(params, recording, prediction)
+        account = stats.complete_account(account, MARKERS, at.covered, at.valid)
+        report['shape'] = dict(stats.shape_stats(recording.markers, points, params.length),
+                               marker_arc_positions_m=arc.tolist())
+    report['messages'] = account
+    return report, arrays
+
+
+def _start(recording):
+    stamps = [s[0] for s in (recording.tension_stamps, recording.tracker_stamps) if s.size]
+    return min(stamps) if stamps else 0.0
+
+
+def _fmt(value, scale=1.0, digits=2):
+    return '-' if value is None else f'{value * scale:.{digits}f}'
+
+
+def print_report(report, stream=sys.stdout):
+    """Print the summary and the hold table (the paper's Table I layout)."""
+    label = 'SYNTHETIC data' if report['synthetic'] else 'measured data'
+    msgs = report['messages']
+    rejected = ', '.join(f'{k}={v}' for k, v in msgs['rejected'].items()) or 'none'
+    tip, pct = report['tip_error_mm'], report['tip_error_percent_length']
+    ori = report['orientation_error_deg']
+    lines = [f'{report["bag"]}: {label}. {report["description"]}'.rstrip(),
+             f'messages: {msgs["read"]} read, {msgs["used"]} used, rejected: {rejected}'
+             + (f'; {msgs["reordered"]} out of order (sorted)' if msgs['reordered'] else ''),
+             f'tip error over {report["samples"]} samples [mm]: mean {_fmt(tip["mean"])}, '
+             f'RMS {_fmt(tip["rms"])}, p95 {_fmt(tip["p95"])}, max {_fmt(tip["max"])} '
+             f'(RMS {_fmt(pct["rms"])} %, max {_fmt(pct["max"])} % of L)',
+             f'orientation error [deg]: mean {_fmt(ori["mean"])}, RMS {_fmt(ori["rms"])}, '
+             f'max {_fmt(ori["max"])}']
+    shape = report['shape']
+    if shape:
+        err = shape['error_m']
+        lines.append(f'shape error at {len(shape["per_marker_rms_m"])} markers [mm]: mean '
+                     f'{_fmt(err["mean"], 1e3)}, RMS {_fmt(err["rms"], 1e3)}, max '
+                     f'{_fmt(err["max"], 1e3)} (max '
+                     f'{_fmt(shape["error_percent_length"]["max"])} % of L)')
+    if report['holds']:
+        lines.append(f'{"hold":>4} {"t [s]":>7} {"T1 [N]":>7} {"T2 [N]":>7} {"dir":<9} '
+                     f'{"x_meas":>8} {"y_meas":>8} {"x_pred":>8} {"y_pred":>8} '
+                     f'{"err [mm]":>8} {"n":>5}')
+        for i, row in enumerate(report['holds'], 1):
+            lines.append(
+                f'{i:>4} {row["start_s"]:>7.1f} {row["tension_n"][0]:>7.2f} '
+                f'{row["tension_n"][1]:>7.2f} {row["direction"]:<9} '
+                f'{row["measured"]["x"]:>8.4f} {row["measured"]["y"]:>8.4f} '
+                f'{row["predicted"]["x"]:>8.4f} {row["predicted"]["y"]:>8.4f} '
+                f'{row["error_m"] * 1e3:>8.2f} {row["samples"]:>5}')
+    print('\n'.join(lines), file=stream)
+
+
+def _prediction_arrays(recording, prediction, errors):
+    """Collect the predicted curves at every tracker stamp for the predictions bag."""
+    n, result = recording.tracker_stamps.size, prediction.result
+    nodes = result.x.shape[-1] if result is not None else 1
+    curves = {k: np.full((n, nodes), np.nan) for k in ('x', 'y', 'phi')}
+    if result is not None:
+        for key in curves:
+            curves[key][prediction.covered] = getattr(result, key)
+    return dict(curves, stamps=recording.tracker_stamps, tip_error=errors)
+
+
+def run(args):
+    """Replay the bag: print the summary, write replay.json, the predictions bag, plots."""
+    params = params_from(args)
+    progress = _Progress(4 if args.no_plots else 5)
+    try:
+        progress.stage('reading bag')
+        recording, account = read_recording(args.bag, salvage=args.salvage)
+        progress.done()
+        if not recording.tracker_stamps.size or not recording.tension_stamps.size:
+            raise ValueError(f'{args.bag}: no usable tension or tracker messages '
+                             f'(read {account["read"]}, rejected {account["rejected"]})')
+        progress.stage(f'solving {recording.tracker_stamps.size} poses')
+        report, arrays = analyse(params, recording, account)
+        progress.done()
+        if not report['samples']:
+            raise ValueError(f'{args.bag}: no tracker pose could be predicted (rejected: '
+                             f'{report["messages"]["rejected"]})')
+        os.makedirs(args.out, exist_ok=True)
+        progress.stage('writing predictions bag')
+        bag_dir = os.path.join(args.out, 'predictions')
+        write_recording(recording, bag_dir, compression='zstd',
+                        predictions=_prediction_arrays(recording, **arrays))
+        report['outputs'] = {'predictions_bag': bag_dir, 'plots': []}
+        progress.done()
+        if not args.no_plots:
+            progress.stage('plotting')
+            from softarm_model.plots_replay import replay_plots
+            report['outputs']['plots'] = replay_plots(recording, arrays['prediction'],
+                                                      arrays['errors'], args.out)
+            progress.done()
+        if args.through_node:
+            progress.stage('playing through shape_node')
+            report['through_node'] = compare_with_node(args, params, recording)
+        progress.stage('writing replay.json')
+        with open(os.path.join(args.out, 'replay.json'), 'w', encoding='utf-8') as stream:
+            dump_json(report, stream, indent=1)
+            stream.write('\n')
+        progress.done()
+    finally:
+        progress.close()
+    print_report(report)
+    if report.get('through_node'):
+        node = report['through_node']
+        print(f'through shape_node: {node["compared"]} tension samples, max tip difference '
+              f'{node["max_difference_m"]:.3g} m ({"agrees" if node["agrees"] else "DIFFERS"})')
+    print(f'wrote {os.path.join(args.out, "replay.json")} and {bag_dir}')
+    return 0 if not report.get('through_node') or report['through_node']['agrees'] else 2
+
+
+def compare_with_node(args, params, recording):
+    """Play the tensions through shape_node and compare with the offline solves."""
+    raise CommandError('--through-node needs softarm_model/node.py (shape_node), which has '
+                       'not landed yet')

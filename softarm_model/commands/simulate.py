@@ -1,0 +1,155 @@
+"""Simulate a recording (digital twin) and write it as a SYNTHETIC bag in the recorded layout."""
+import argparse
+import os
+
+import numpy as np
+
+from softarm_model.analysis.simulate import hold_profile, Noise, simulate, sweep_levels
+from softarm_model.bag import write_recording
+from softarm_model.commands.common import add_params_argument, params_from
+from softarm_model.model import EFFECTS
+
+START_TIME = 1767225600.0   # 2026-01-01T00:00:00Z: a fixed epoch keeps output reproducible
+
+
+def _effect(text):
+    name, sep, value = text.partition('=')
+    if not sep or name not in EFFECTS:
+        raise argparse.ArgumentTypeError(
+            f'expected NAME=VALUE with NAME one of {", ".join(EFFECTS)}, got {text!r}')
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{name}: {value!r} is not a number') from None
+
+
+def _levels(text):
+    try:
+        levels = [float(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected comma-separated tensions, got {text!r}')
+    if not levels:
+        raise argparse.ArgumentTypeError('expected at least one tension level')
+    return levels
+
+
+def add_arguments(parser):
+    """Declare the options of ``softarm simulate``."""
+    parser.add_argument('--out', metavar='DIR', default=os.path.join('out', 'simulated'),
+                        help='bag directory to write (default: out/simulated)')
+    add_params_argument(parser)
+    profile = parser.add_argument_group('tension profile (tendon_1)')
+    profile.add_argument('--profile', choices=('sweep', 'steps', 'ramp'), default='sweep',
+                         help='sweep: holds up from --low to --high and back down; steps: '
+                              'holds at --levels; ramp: continuous up and down (no holds)')
+    profile.add_argument('--low', type=float, default=0.5, help='lowest tension [N]')
+    profile.add_argument('--high', type=float, default=10.0, help='highest tension [N]')
+    profile.add_argument('--steps', type=int, default=8, help='sweep levels from low to high')
+    profile.add_argument('--cycles', type=int, default=1, help='up-and-down sweep cycles')
+    profile.add_argument('--levels', type=_levels, help='steps profile: T1 levels, "1,4,8"')
+    profile.add_argument('--hold', type=float, default=6.0, help='hold time per level [s]')
+    profile.add_argument('--ramp', type=float, default=2.0, help='ramp time between levels [s]')
+    profile.add_argument('--duration', type=float,
+                         help='total duration [s]: scales hold and ramp times to fit')
+    profile.add_argument('--second', choices=('slack', 'constant', 'mirror'), default='slack',
+                         help='tendon_2: slack (0 N), constant (--t2) or mirror (an '
+                              'antagonist: high when tendon_1 is low, T2 = min + max - T1)')
+    profile.add_argument('--t2', type=float, default=0.0, help='tendon_2 tension [N]')
+    truth = parser.add_argument_group('the simulated arm and its measurement')
+    truth.add_argument('--effect', type=_effect, action='append', default=[],
+                       metavar='NAME=VALUE',
+                       help=f'switch on an effect in the true arm ({", ".join(EFFECTS)}); '
+                            f'repeatable')
+    noise = Noise()
+    truth.add_argument('--tracker-noise', type=float, default=noise.tracker_m,
+                       help=f'tracker position noise per axis [m] (default {noise.tracker_m})')
+    truth.add_argument('--tracker-angle-noise', type=float, default=noise.tracker_rad,
+                       help=f'tracker angle noise [rad] (default {noise.tracker_rad})')
+    truth.add_argument('--tension-noise', type=float, default=noise.tension_n,
+                       help=f'load-cell noise [N] (default {noise.tension_n})')
+    truth.add_argument('--jitter', type=float, default=noise.jitter_s,
+                       help=f'stamp jitter of both streams [s] (default {noise.jitter_s})')
+    truth.add_argument('--tension-rate', type=float, default=noise.tension_rate_hz,
+                       help=f'tension rate [Hz] (default {noise.tension_rate_hz:g})')
+    truth.add_argument('--tracker-rate', type=float, default=noise.tracker_rate_hz,
+                       help=f'tracker rate [Hz] (default {noise.tracker_rate_hz:g}; the '
+                            f'streams are not synchronised)')
+    truth.add_argument('--markers', type=int, default=0,
+                       help='also record N positions along the arm (/tracker/markers)')
+    truth.add_argument('--seed', type=int, default=0, help='random seed')
+    parser.add_argument('--start-time', type=float, default=START_TIME,
+                        help='stamp of the first sample [s since the epoch]')
+    parser.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='zstd',
+                        help='MCAP chunk compression (default zstd)')
+    parser.add_argument('--description', default='', help='text stored with the bag')
+
+
+def profile_from(args):
+    """Return the true tension profile (stamps, tensions (m, 2)) the options describe."""
+    if args.profile == 'steps':
+        if not args.levels:
+            raise ValueError('--profile steps needs --levels')
+        levels = np.asarray(args.levels)
+    elif args.profile == 'sweep':
+        if args.steps < 2 or args.cycles < 1:
+            raise ValueError('--steps must be >= 2 and --cycles >= 1')
+        levels = sweep_levels(args.low, args.high, args.steps, args.cycles)
+    else:
+        levels = np.array([args.low, args.high, args.low] * args.cycles)
+    hold = 0.0 if args.profile == 'ramp' else args.hold
+    ramp = args.ramp
+    if args.duration:
+        scale = args.duration / (hold * levels.size + ramp * (levels.size - 1))
+        hold, ramp = hold * scale, ramp * scale
+    if hold < 0 or ramp <= 0:
+        raise ValueError('hold must be >= 0 s and ramp > 0 s')
+    second = {'slack': None, 'constant': np.full(levels.size, args.t2),
+              'mirror': levels.min() + levels.max() - levels}[args.second]
+    if np.any(levels < 0) or (second is not None and np.any(second < 0)):
+        raise ValueError('tensions must be >= 0 N (a tendon cannot push)')
+    return hold_profile(levels, hold_s=hold, ramp_s=ramp, second=second), levels
+
+
+def describe(args, levels, effects):
+    """One line saying what was simulated (stored in the bag)."""
+    shape = {'sweep': f'sweep {args.low:g}-{args.high:g} N in {args.steps} levels up and '
+                      f'down x{args.cycles}',
+             'steps': f'holds at {", ".join(f"{v:g}" for v in levels)} N',
+             'ramp': f'ramps {args.low:g}-{args.high:g} N x{args.cycles}'}[args.profile]
+    second = {'slack': 'tendon_2 slack', 'constant': f'tendon_2 at {args.t2:g} N',
+              'mirror': 'tendon_2 mirrored'}[args.second]
+    truth = ', '.join(f'{k}={v:g}' for k, v in effects.items()) or 'no effect'
+    text = (f'SYNTHETIC (softarm simulate): {shape}, {second}; true arm: {truth}; tracker '
+            f'noise {args.tracker_noise * 1e3:g} mm, tension noise {args.tension_noise:g} N, '
+            f'seed {args.seed}')
+    return f'{text}. {args.description}' if args.description else text
+
+
+def run(args):
+    """Simulate and write the bag; print what was written."""
+    params = params_from(args)
+    effects = dict(args.effect)
+    truth = params
+    for name, value in effects.items():
+        truth = EFFECTS[name].apply(truth, value)
+    (stamps, tensions), levels = profile_from(args)
+    if args.markers < 0:
+        raise ValueError('--markers must be >= 0')
+    noise = Noise(tension_n=args.tension_noise, tracker_m=args.tracker_noise,
+                  tracker_rad=args.tracker_angle_noise, jitter_s=args.jitter,
+                  tension_rate_hz=args.tension_rate, tracker_rate_hz=args.tracker_rate)
+    description = describe(args, levels, effects)
+    recording = simulate(truth, stamps, tensions, noise=noise, seed=args.seed,
+                         start_time=args.start_time, description=description,
+                         markers=args.markers)
+    recording.metadata['truth_effects'] = {
+        EFFECTS[name].name: {EFFECTS[name].parameter: value} for name, value in effects.items()}
+    recording.metadata['profile'] = {'kind': args.profile, 'levels_n': levels.tolist(),
+                                     'second': args.second, 't2_n': args.t2}
+    compression = None if args.compression == 'none' else args.compression
+    path = write_recording(recording, args.out, compression=compression)
+    print(f'wrote {path}: {recording.tension_stamps.size} tension samples, '
+          f'{recording.tracker_stamps.size} tracker poses over '
+          f'{stamps[-1] - stamps[0]:.1f} s')
+    print(description)
+    return 0
