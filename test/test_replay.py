@@ -192,3 +192,22 @@ def test_statistics_helpers():
     assert done['rejected'] == {'outside_tension_coverage': 1, 'solver_failed': 1}
     assert done['used'] == 8 and done['topics']['t']['used'] == 4
     assert account['used'] == 10       # the input is left alone
+
+
+def test_markers_on_their_own_stamps(tmp_path):
+    """Markers stamped apart from the tip poses are predicted at their own stamps."""
+    stamps, tensions = hold_profile([2.0, 7.0], hold_s=1.5, ramp_s=1.0)
+    rec = simulate(ArmParams(), stamps, tensions, seed=8, start_time=START, markers=3)
+    every_other = slice(0, None, 2)
+    split = Recording(rec.tension_stamps, rec.tensions, rec.tracker_stamps[1::2],
+                      rec.tip[1::2], rec.tip_phi[1::2], rec.marker_stamps[every_other],
+                      rec.markers[every_other], synthetic=True, metadata=rec.metadata)
+    _, report = _replay(write_recording(split, str(tmp_path / 'split')), tmp_path / 'o',
+                        '--no-plots')
+    assert report['shape']['samples'] == split.marker_stamps.size
+    assert report['shape']['marker_arc_positions_m'] == rec.metadata['marker_arc_positions']
+    per_marker = np.array(report['shape']['per_marker_rms_m'])
+    expected = np.sqrt(3) * NOISE.tracker_m
+    assert np.all((0.5 * expected < per_marker) & (per_marker < 2.0 * expected))
+    msgs = report['messages']
+    assert msgs['used'] + sum(msgs['rejected'].values()) == msgs['read']

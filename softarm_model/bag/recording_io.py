@@ -75,13 +75,14 @@ def angle_about_z(q):
 class _Stream:
     """One topic's messages in bag order: stamps, values and a rejection reason each."""
 
-    def __init__(self, topic, shape):
+    def __init__(self, topic, shape, groups=None):
         n = len(topic.payloads)
         self.name = topic.name
         self.stamps = np.full(n, np.nan)
         self.values = np.full((n,) + shape, np.nan)
         self.reasons = np.full(n, '', dtype=object)
-        self.groups = cdr.decode_many(topic.msgtype, topic.payloads)
+        self.groups = groups if groups is not None else \
+            cdr.decode_many(topic.msgtype, topic.payloads)
         for group in self.groups:
             if group.error is not None:
                 self.reasons[group.index] = 'undecodable'
@@ -183,7 +184,7 @@ def _markers(topic):
             counts[n] = counts.get(n, 0) + group.index.size
     # The marker count most messages carry is the arm's; others are rejected.
     n_markers = max(counts, key=lambda n: (counts[n], n)) if counts else 0
-    stream = _Stream(topic, (n_markers, 3))
+    stream = _Stream(topic, (n_markers, 3), groups)
     for group in stream.groups:
         if group.error is not None:
             continue

@@ -1,7 +1,7 @@
 """
 rosbag2 storage: MCAP files and ``metadata.yaml``, as ROS 2 Jazzy writes them.
 
-Messages stay raw CDR here (bytes per topic); ``bag.recording`` converts them to arrays.
+Messages stay raw CDR here (bytes per topic); ``bag.recording_io`` turns them into arrays.
 Reading frames every MCAP record itself so that a truncated or corrupt file is reported
 with how far it was readable, and ``salvage`` keeps the readable part and counts the rest.
 """
