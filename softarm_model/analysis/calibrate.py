@@ -17,14 +17,17 @@ from numpy.polynomial import polynomial as poly
 from scipy.interpolate import CubicHermiteSpline
 from scipy.optimize import brentq, least_squares
 
+from softarm_model.analysis import replay as replay_stats
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import directions_at, predict
+from softarm_model.analysis.replay import marker_arc_positions
 from softarm_model.model import solve, StiffnessLaw
 
 METHODS = ('two-stage', 'joint')
 LAW_FORMS = {'constant': 0, 'linear': 1}
 Z95 = 1.959963984540054
 MIN_SCATTER_M = 1e-5       # floor on a robust scatter scale, so noiseless data keep samples
+ROBUST_MIN = 5             # samples a hold needs before outliers are rejected
 SEM_FLOOR_M = 1e-6         # floor on a hold's standard error of the mean tip
 LEVEL_GAP_N = 0.1          # drives closer than this are one tension level
 LOG_EI_BOUNDS = (math.log(1e-5), math.log(10.0))   # N m^2
@@ -98,10 +101,17 @@ class Trial:
 
 
 def _robust_summary(samples, outlier_sigma):
-    """Mean, scatter and inlier mask of ``samples`` (n, d), rejecting > outlier_sigma MADs."""
-    median = np.median(samples, axis=0)
-    scale = np.maximum(1.4826 * np.median(np.abs(samples - median), axis=0), MIN_SCATTER_M)
-    inlier = np.all(np.abs(samples - median) <= outlier_sigma * scale, axis=1)
+    """
+    Mean, scatter and inlier mask of ``samples`` (n, d), rejecting > outlier_sigma MADs.
+
+    Fewer than ROBUST_MIN samples cannot tell an outlier from the rest: all are kept.
+    """
+    inlier = np.ones(samples.shape[0], bool)
+    if samples.shape[0] >= ROBUST_MIN:
+        median = np.median(samples, axis=0)
+        scale = np.maximum(1.4826 * np.median(np.abs(samples - median), axis=0),
+                           MIN_SCATTER_M)
+        inlier = np.all(np.abs(samples - median) <= outlier_sigma * scale, axis=1)
     kept = samples[inlier]
     scatter = kept.std(axis=0, ddof=1) if kept.shape[0] > 1 else np.zeros(samples.shape[1])
     return kept.mean(axis=0), scatter, inlier
@@ -130,19 +140,22 @@ def _markers_in(rec, hold, time_offset, min_samples, outlier_sigma):
 
 
 def trials_from_recordings(recordings, params, hold_options=None, outlier_sigma=5.0,
-                           min_samples=5, marker_arc=None):
+                           min_samples=1, marker_arc=None, tracker_sigma=None, names=None):
     """
     Detect the holds of every recording and summarise each as a Trial.
 
     Tracker samples belong to a hold when their stamp minus ``params.time_offset`` lies in
     it. Markers sit at ``marker_arc`` [m], else at the recording's
-    ``metadata['marker_arc_positions']``, else evenly spaced to the tip. Returns (trials,
-    skipped) where skipped lists {recording, start, end, reason}. Raises CalibrationError
-    when a recording has no tension or no tracker data.
+    ``metadata['marker_arc_positions']``, else evenly spaced to the tip. ``names`` label
+    the recordings in errors (e.g. bag paths). The tracker noise
+    is ``tracker_sigma`` [m per axis] when given, else pooled from the holds. Returns
+    (trials, skipped) where skipped lists {recording, start, end, reason}. Raises
+    CalibrationError when a recording has no tension or no tracker data, or when the noise
+    cannot be estimated (single-sample holds) and is not given.
     """
     trials, skipped = [], []
     for number, rec in enumerate(recordings):
-        name = f'recording {number}' + (f' ({rec.description})' if rec.description else '')
+        name = names[number] if names else f'recording {number}'
         if rec.tension_stamps.size < 3:
             raise CalibrationError(f'{name} has no tension samples (tendon_tensions): '
                                    'calibration needs the measured tensions')
@@ -179,15 +192,24 @@ def trials_from_recordings(recordings, params, hold_options=None, outlier_sigma=
                 'markers': markers, 'marker_noise': m_scatter, 'marker_samples': m_count})
         if not mine:
             continue
-        noise = _pooled([t['tip_scatter'] for t in mine],
-                        [t['tracker_index'].size for t in mine])
         with_markers = [t for t in mine if t['markers'] is not None]
-        shapes = {t['markers'].shape for t in with_markers}
-        if len(shapes) > 1:
+        if len({t['markers'].shape for t in with_markers}) > 1:
             raise CalibrationError(f'{name}: the number of markers changes between holds')
-        marker_noise = _pooled([t['marker_noise'] for t in with_markers],
-                               [t['marker_samples'] for t in with_markers]) \
-            if with_markers else None
+        groups = [('tracker', mine, 'tip_scatter', lambda t: t['tracker_index'].size)]
+        if with_markers:
+            groups.append(('marker', with_markers, 'marker_noise',
+                           lambda t: t['marker_samples']))
+        noise = {}
+        for kind, group, key, count in groups:
+            if tracker_sigma is not None:
+                noise[kind] = np.full(group[0][key].shape, float(tracker_sigma))
+            elif sum(max(count(t) - 1, 0) for t in group):
+                noise[kind] = _pooled([t[key] for t in group], [count(t) for t in group])
+            else:
+                raise CalibrationError(
+                    f'{name}: every hold has a single {kind} sample, so the {kind} noise '
+                    'cannot be estimated from the data; give it (--tracker-sigma)')
+        noise, marker_noise = noise['tracker'], noise.get('marker')
         arc = None
         if with_markers:
             given = marker_arc if marker_arc is not None else \
@@ -198,17 +220,6 @@ def trials_from_recordings(recordings, params, hold_options=None, outlier_sigma=
                 t.update(marker_noise=marker_noise, marker_arc=arc)
             trials.append(Trial(noise=noise, **t))
     return trials, skipped
-
-
-def marker_arc_positions(length, n_markers, given=None):
-    """Undeformed arc positions X of the markers: ``given``, or flanges at L*k/n, k=1..n."""
-    if given is not None:
-        arc = np.asarray(given, dtype=float)
-        if arc.shape != (n_markers,) or np.any(arc < 0) or np.any(arc > length):
-            raise ValueError(f'marker arc positions must be {n_markers} values in [0, L], '
-                             f'got {given!r}')
-        return arc
-    return length * np.arange(1, n_markers + 1) / n_markers
 
 
 def _observe(result, trials, rows):
@@ -660,20 +671,14 @@ def fit_joint(params, trials, start):
 
 
 def error_stats(errors):
-    """Summary {mean, rms, p95, max, samples} of tip distances [m]."""
+    """Replay's statistics {mean, rms, p95, max} of tip distances [m], plus ``samples``."""
     errors = np.asarray(errors, dtype=float)
-    errors = errors[np.isfinite(errors)]
-    if not errors.size:
-        return {'mean': math.nan, 'rms': math.nan, 'p95': math.nan, 'max': math.nan,
-                'samples': 0}
-    return {'mean': float(errors.mean()), 'rms': float(np.sqrt(np.mean(errors ** 2))),
-            'p95': float(np.percentile(errors, 95)), 'max': float(errors.max()),
-            'samples': int(errors.size)}
+    return {**replay_stats.error_stats(errors), 'samples': int(np.isfinite(errors).sum())}
 
 
-def tip_errors(params, recording, index=None, keep_nan=False):
+def sample_errors(params, recording, index=None, keep_nan=False):
     """
-    3-D distances between measured and predicted tracker positions (the replay metric).
+    Tip distances of the tracker samples (the replay metric, through ``predict``).
 
     ``index`` restricts to those tracker samples (sorted). Samples the model cannot predict
     are dropped, or NaN with ``keep_nan``.
@@ -684,7 +689,7 @@ def tip_errors(params, recording, index=None, keep_nan=False):
         mask[index] = True
         rec = recording.subset(mask)
     prediction = predict(params, rec)
-    errors = np.linalg.norm(rec.tip - prediction.sensor, axis=1)
+    errors = replay_stats.tip_errors(rec.tip, prediction.sensor)
     return errors if keep_nan else errors[prediction.valid]
 
 
@@ -712,6 +717,7 @@ class Calibration:
                                                'axial': 'T1 + T2'}[fit.drive],
                     'degree': fit.degree, 'coefficients': list(fit.coefficients),
                     'ci95': [list(c) for c in fit.ci95],
+                    'covariance': fit.covariance.tolist(),
                     'calibrated_range': list(fit.calibrated_range),
                     'trials_used': fit.trials_used, 'levels': fit.levels,
                     'chi2_per_dof': fit.chi2 / fit.dof if fit.dof > 0 else None,
@@ -768,7 +774,15 @@ def _heldout(recordings, base, trials, trial_fits, ei_degree, ae_degree, method)
             per_trial.append({'before_rms_m': None, 'after_rms_m': None, 'reason': str(err)})
             skipped.append(k)
             continue
-        after[k] = tip_errors(loo, recordings[trial.recording], trial.tracker_index)
+        errors = sample_errors(loo, recordings[trial.recording], trial.tracker_index,
+                               keep_nan=True)
+        if not np.all(np.isfinite(errors)):
+            per_trial.append({'before_rms_m': None, 'after_rms_m': None,
+                              'reason': 'the laws fitted without this trial do not solve at '
+                                        'its tensions (a stiffness <= 0 there)'})
+            skipped.append(k)
+            continue
+        after[k] = errors
         kept.append(k)
         per_trial.append({'extrapolated': not _inside(trial, [trials[i] for i in rest])})
     if not kept:
@@ -781,7 +795,7 @@ def _heldout(recordings, base, trials, trial_fits, ei_degree, ae_degree, method)
             continue
         index = np.sort(np.concatenate([trials[k].tracker_index for k in mine]))
         errors = np.full(rec.tracker_stamps.size, np.nan)
-        errors[index] = tip_errors(base, rec, index, keep_nan=True)
+        errors[index] = sample_errors(base, rec, index, keep_nan=True)
         for k in mine:
             before[k] = errors[trials[k].tracker_index]
     for k in kept:
@@ -808,8 +822,8 @@ def _heldout(recordings, base, trials, trial_fits, ei_degree, ae_degree, method)
 
 
 def calibrate(recordings, params, ei_law='linear', ae_law=5, method='two-stage',
-              hold_options=None, marker_arc=None, outlier_sigma=5.0,
-              tension_sigma=0.0, poor_rel=0.15):
+              hold_options=None, marker_arc=None, outlier_sigma=5.0, tracker_sigma=None,
+              tension_sigma=0.0, poor_rel=0.15, names=None):
     """
     Calibrate the EI and AE laws from the static holds of ``recordings``.
 
@@ -822,7 +836,8 @@ def calibrate(recordings, params, ei_law='linear', ae_law=5, method='two-stage',
     if not recordings:
         raise CalibrationError('no recordings given')
     trials, skipped = trials_from_recordings(recordings, params, hold_options, outlier_sigma,
-                                             marker_arc=marker_arc)
+                                             marker_arc=marker_arc,
+                                             tracker_sigma=tracker_sigma, names=names)
     found = len(trials) + len(skipped)
     if not trials:
         raise CalibrationError(
@@ -848,8 +863,8 @@ def calibrate(recordings, params, ei_law='linear', ae_law=5, method='two-stage',
         _check_positive(fit)
     calibrated = params.replace(ei=ei.law, ae=ae.law)
     heldout = _heldout(recordings, params, trials, trial_fits, ei_degree, ae_degree, method)
-    in_sample = [{'before': error_stats(tip_errors(params, rec)),
-                  'after': error_stats(tip_errors(calibrated, rec))} for rec in recordings]
+    in_sample = [{'before': error_stats(sample_errors(params, rec)),
+                  'after': error_stats(sample_errors(calibrated, rec))} for rec in recordings]
     warnings = list(ei.warnings) + list(ae.warnings)
     poor = [i for i, f in enumerate(trial_fits) if f.poorly_determined]
     if poor:

@@ -42,6 +42,9 @@ def add_arguments(parser):
                         help='time trimmed from each end of a hold [s] (default 0.2)')
     parser.add_argument('--outlier-sigma', type=float, default=5.0, metavar='K',
                         help='reject tracker samples beyond K robust sigmas of their hold')
+    parser.add_argument('--tracker-sigma', type=float, metavar='M',
+                        help='tracker noise per axis [m] (default: the scatter within the '
+                             'holds; needed when each hold has a single pose)')
     parser.add_argument('--tension-sigma', type=float, default=0.0, metavar='N',
                         help='extra tension uncertainty [N] added to the intervals')
     parser.add_argument('--salvage', action='store_true',
@@ -65,8 +68,10 @@ def _check_options(args):
             raise CommandError(f'--{name.replace("_", "-")} must be positive')
     if args.hold_settle < 0 or args.tension_sigma < 0:
         raise CommandError('--hold-settle and --tension-sigma must not be negative')
-    if args.hold_tolerance is not None and not args.hold_tolerance > 0:
-        raise CommandError('--hold-tolerance must be positive')
+    for name in ('hold_tolerance', 'tracker_sigma'):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise CommandError(f'--{name.replace("_", "-")} must be positive')
     law_degree(args.ei_law)
     law_degree(args.ae_law)
     if os.path.exists(args.out) and not args.force:
@@ -210,7 +215,8 @@ def run(args):
     result = calibrate(recordings, params, ei_law=args.ei_law, ae_law=args.ae_law,
                        method=args.method, hold_options=hold_options,
                        marker_arc=_marker_arc(args.marker_arc),
-                       outlier_sigma=args.outlier_sigma, tension_sigma=args.tension_sigma)
+                       outlier_sigma=args.outlier_sigma, tracker_sigma=args.tracker_sigma,
+                       tension_sigma=args.tension_sigma, names=args.bags)
     report = result.to_dict()
     report['bags'] = [{'path': path, 'messages': account}
                       for path, account in zip(args.bags, accounts)]
