@@ -3,6 +3,7 @@ import matplotlib
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 from softarm_model.analysis.calibrate import Z95  # noqa: E402
@@ -67,6 +68,7 @@ def plot_calibration(result, path):
     ax.axhline(1e3 * result.heldout['noise_floor_m'], color='k', lw=1, ls=':',
                label='noise floor')
     ax.set_xlabel('trial')
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel('tip error rms [mm]')
     ax.set_title('held-out tip error')
     for ax in axes:
