@@ -275,3 +275,17 @@ def test_time_offset_selects_the_right_tracker_samples():
         assert stamps.min() >= t.start and stamps.max() <= t.end
         expected = solve(truth, np.maximum(t.tensions, 0)).sensor
         assert np.hypot(*(t.tip[:2] - expected)) < 5 * np.hypot(*t.tip_sem)
+
+
+def test_several_recordings_pool_their_holds():
+    """Holds from two recordings (different noise) make one calibration; each keeps its noise."""
+    low = record(OTHER, LEVELS[::2], seed=9)
+    high = record(OTHER, LEVELS[1::2], seed=10, noise=Noise(tracker_m=0.001))
+    cal = calibrate([low, high], START, ae_law=2)
+    assert sorted({t.recording for t in cal.trials}) == [0, 1] and len(cal.trials) == 10
+    noise = {t.recording: t.noise[0] for t in cal.trials}
+    assert noise[0] == pytest.approx(0.0005, rel=0.15)
+    assert noise[1] == pytest.approx(0.001, rel=0.15)
+    assert_recovered(cal.ei, OTHER.ei)
+    assert_recovered(cal.ae, OTHER.ae)
+    assert len(cal.in_sample) == 2
