@@ -129,3 +129,64 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                      marker_stamps=None if marker_stamps is None else marker_stamps + shift,
                      markers=marker_positions, synthetic=True, description=description,
                      metadata=metadata)
+
+
+# Effects OUTSIDE the catalog (model.effects.EFFECTS), for testing that discovery does not
+# claim to explain what the model cannot represent. Each is physically plausible.
+
+
+def creep(truth, fraction=0.05, tau_s=2.0):
+    """
+    Make a ``tip_disturbance`` of viscoelastic creep: a standard linear solid.
+
+    After each tension change the arm keeps deforming: its displacement from the unloaded
+    shape relaxes toward (1 + ``fraction``) times the elastic one with time constant
+    ``tau_s``, so the tip moves while the tensions are held. The arm is taken as relaxed at
+    the first tracker sample.
+    """
+    rest = solve(truth.replace(tension_bias=0.0), [0.0, 0.0]).sensor
+
+    def disturbance(stamps, arm, result):
+        elastic = result.sensor - rest
+        state = elastic[0].copy()
+        out = np.empty_like(elastic)
+        previous = stamps[0]
+        for i, (t, target) in enumerate(zip(stamps, elastic)):
+            state += (1.0 - np.exp(-(t - previous) / tau_s)) * (target - state)
+            out[i] = state
+            previous = t
+        return fraction * out
+
+    return disturbance
+
+
+def tracker_rotation(angle_rad):
+    """
+    Make a ``tip_disturbance``: the tracker frame rotated about z by ``angle_rad``.
+
+    A registration error against softarm_base: every measured position turns rigidly.
+    """
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+
+    def disturbance(stamps, arm, result):
+        x, y = result.sensor[:, 0], result.sensor[:, 1]
+        return np.stack([c * x - s * y - x, s * x + c * y - y], axis=-1)
+
+    return disturbance
+
+
+def out_of_plane(recording, fraction):
+    """
+    Return ``recording`` with an out-of-plane deflection added to the tracker z.
+
+    A tendon routed slightly off the bending plane bends the arm out of it in proportion to
+    the in-plane bending: z gains ``fraction`` times the tip's y (SYNTHETIC; planar effects
+    cannot explain it).
+    """
+    tip = recording.tip.copy()
+    tip[:, 2] += fraction * tip[:, 1]
+    return Recording(recording.tension_stamps, recording.tensions, recording.tracker_stamps,
+                     tip, recording.tip_phi, recording.marker_stamps, recording.markers,
+                     recording.synthetic,
+                     f'{recording.description}; out-of-plane deflection z = {fraction:g} y',
+                     dict(recording.metadata, out_of_plane_fraction=fraction))

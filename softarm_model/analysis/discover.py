@@ -1,0 +1,731 @@
+"""
+Discovery: find where the model is wrong, trace it to a catalog effect, add it, re-score.
+
+Arrays in, a report dict and updated params out (no ROS, no files). Every prediction goes
+through ``analysis.recording.predict``. The steps (docs/discover.md):
+
+1. Baseline residual at every tracker stamp; noise floor from static holds
+   (``residuals.noise_floor``); structure tests (``residuals.diagnose``).
+2. Each effect of ``model.effects.EFFECTS`` is one bounded scalar. It is fitted on the whole
+   recording (grid, then bounded Brent on a decimated set, then a Gauss-Newton polish on all
+   samples) and, for scoring, refitted without each of K contiguous time blocks (the fold
+   fits are Gauss-Newton steps from the full fit) and predicted on the block it did not see.
+3. A candidate is claimed only if its held-out improvement is material (it removes at least
+   ``CLAIM_M`` of systematic RMS and ``CLAIM_EXCESS_FRACTION`` of the reference's excess over
+   the noise floor), consistent (most folds improve; the paired per-hold gain is
+   significant) and a BIC with an autocorrelation-corrected sample size agrees. A second
+   effect must pass the same test against the model with the first one.
+4. The selected effects get 95 % intervals from a delete-a-block jackknife over time blocks
+   (autocorrelated residuals make a Hessian interval far too narrow).
+5. The verdict ``explained`` holds only if the held-out residual of the final model is
+   within a material margin of the noise floor and no structure test still fires.
+"""
+import dataclasses
+from dataclasses import dataclass
+import math
+import time
+
+import numpy as np
+from scipy import optimize, stats
+
+from softarm_model.analysis import residuals as res
+from softarm_model.analysis.holds import find_holds
+from softarm_model.analysis.recording import predict
+from softarm_model.model import ArmParams, EFFECTS
+
+# Claim rule (see the module docstring and docs/discover.md for how these were chosen).
+CLAIM_M = 0.25e-3               # systematic RMS a claimed effect must remove [m]
+CLAIM_FLOOR_FRACTION = 0.25     # ... or this fraction of the noise floor, if larger
+CLAIM_EXCESS_FRACTION = 0.10    # ... and this share of the reference's excess MSE
+CLAIM_FOLD_FRACTION = 0.75      # share of held-out folds that must improve
+CLAIM_Z = 1.5                   # paired per-hold z: the gain is not one hold's
+AMBIGUOUS_Z = 2.0               # the best is not significantly better than the runner-up
+UNIDENTIFIABLE_M = 2e-5         # predictions move less than this over the bounds [m]
+CONFOUNDED_COS = 0.95           # two effects move the predictions (almost) alike
+EXPLAINED_M = 0.25e-3           # excess over the floor still called noise [m]
+EXPLAINED_FLOOR_FRACTION = 0.3  # ... or this fraction of the floor, if larger
+FIT_SAMPLES = 2000              # samples for the coarse fit (decimated evenly)
+GRID_POINTS = 9
+STEP_FRACTION = 0.01            # finite-difference step, share of the bounds
+JACKKNIFE_GROUPS = 20
+FAILED_PENALTY_M = 0.15         # residual charged for a sample whose solve fails [m]
+DENOISE_STEADY_S = 0.5          # running mean over steady tension stretches (fits only)
+DENOISE_RAMP_S = 0.1            # ... and over everything else [s]
+BIN_S = 0.1                     # fits use residuals averaged over bins this long [s]
+
+
+@dataclass(frozen=True)
+class Discovery:
+    """Outcome of ``discover``: the report, the updated params and arrays for plots."""
+
+    report: dict
+    params: ArmParams            # the input params with the selected effects on
+    stamps: np.ndarray           # analysed tracker stamps (n,)
+    measured: np.ndarray         # (n, 3) tracker positions
+    baseline: np.ndarray         # (n, 3) baseline predictions
+    after: np.ndarray            # (n, 3) predictions with the selected effects
+    samples: res.Samples
+
+
+def denoised_tensions(stamps, tensions, steady_s=DENOISE_STEADY_S, ramp_s=DENOISE_RAMP_S):
+    """
+    Tensions denoised for fitting (errors in variables); returns (tensions, info).
+
+    Noisy measured tensions bias a fit in two ways: clipping a slack tendon's reading at
+    zero adds E[max(e, 0)] = sigma / sqrt(2 pi) of phantom tension to every prediction (it
+    would be fitted as a small base tilt or payload), and interpolating between noisy
+    samples halves the prediction noise half-way between samples, which pulls a fitted
+    time offset toward half a sample period. Each tendon gets a centred running mean over
+    ``ramp_s`` everywhere and over ``steady_s`` where it stays within its noise band; the
+    window never reaches past a steady stretch. Centred means keep linear ramps unbiased;
+    corners are rounded symmetrically, which cancels between a ramp's two ends.
+    """
+    tensions = np.asarray(tensions, dtype=float)
+    n = stamps.size
+    out = tensions.copy()
+    info = {'ramp_window_s': ramp_s, 'steady_window_s': steady_s, 'steady_fraction': [],
+            'noise_n': []}
+    if n < 8:
+        return out, info
+    dt = float(np.median(np.diff(stamps)))
+    half = max(1, int(round(steady_s / 2 / dt)))
+    short = max(1, int(round(ramp_s / 2 / dt)))
+    idx = np.arange(n)
+    for j in range(tensions.shape[1]):
+        x = tensions[:, j]
+        noise = 1.4826 * np.median(np.abs(np.diff(x))) / np.sqrt(2)
+        csum = np.concatenate([[0.0], np.cumsum(x)])
+
+        def running(first, stop, radius_max):
+            i = idx[first:stop]
+            radius = np.minimum(np.minimum(i - first, stop - 1 - i), radius_max)
+            return (csum[i + radius + 1] - csum[i - radius]) / (2 * radius + 1)
+
+        smooth = running(0, n, short)
+        padded = np.pad(smooth, half, mode='edge')
+        view = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
+        steady = (view.max(axis=1) - view.min(axis=1)) < \
+            0.02 + 6.0 * noise / np.sqrt(2 * short + 1)
+        out[:, j] = smooth
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], steady.view(np.int8), [0]])))
+        for first, stop in zip(edges[::2], edges[1::2]):
+            out[first:stop, j] = running(first, stop, half)
+        info['steady_fraction'].append(float(np.mean(steady)))
+        info['noise_n'].append(float(noise))
+    return out, info
+
+
+class _Predictor:
+    """Predictions at the analysed tracker samples, counted and warm-started."""
+
+    def __init__(self, recording, index):
+        self.recording = recording
+        self.stamps = recording.tracker_stamps[index]
+        self.measured = recording.tip[index]
+        self.phi = recording.tip_phi[index]
+        self.size = self.stamps.size
+        self.evaluations = 0
+        self.length = None
+        self._warm = {}
+
+    def run(self, params, rows=None, key=None):
+        """Return (residual (m, 3), phi residual (m,), Prediction) at ``rows``."""
+        stamps = self.stamps if rows is None else self.stamps[rows]
+        key = 'all' if rows is None else key
+        initial = self._warm.get(key)
+        # (A one-sample batch is not warm-started: solve's single path expects a scalar.)
+        if initial is not None and (len(initial) != stamps.size or stamps.size == 1):
+            initial = None
+        prediction = predict(params, self.recording, stamps=stamps, initial=initial)
+        self.evaluations += 1
+        if key is not None and prediction.result is not None and \
+                len(prediction.result) == stamps.size:
+            self._warm[key] = prediction.result
+        measured = self.measured if rows is None else self.measured[rows]
+        phi = self.phi if rows is None else self.phi[rows]
+        dphi = np.angle(np.exp(1j * (phi - prediction.phi)))
+        return measured - prediction.sensor, dphi, prediction
+
+    def residual(self, params, rows=None, key=None):
+        """Return only the position part, shape (m, 3), of ``run``."""
+        return self.run(params, rows, key)[0]
+
+
+def _sse(residual):
+    """Sum of squared in-plane residuals; failed solves are charged a large residual."""
+    xy = residual[:, :2]
+    bad = ~np.isfinite(xy).all(axis=1)
+    return float(np.sum(xy[~bad] ** 2) + np.count_nonzero(bad) * FAILED_PENALTY_M ** 2)
+
+
+def _mse3(residual):
+    """Mean squared 3-D residual over the finite samples."""
+    sq = np.sum(residual ** 2, axis=1)
+    return float(np.mean(sq[np.isfinite(sq)])) if np.isfinite(sq).any() else math.nan
+
+
+def _with(params, effects, values):
+    for effect, value in zip(effects, values):
+        params = effect.apply(params, value)
+    return params
+
+
+def _box_lstsq(jac, resid, lower, upper):
+    """Minimise |resid - jac @ delta|^2 over delta in [lower, upper] (few unknowns)."""
+    a = jac.T @ jac
+    b = jac.T @ resid
+    k = a.shape[0]
+    scale = np.sqrt(np.maximum(np.diag(a), 1e-300))
+    a_s = a / np.outer(scale, scale) + 1e-12 * np.eye(k)
+    try:
+        chol = np.linalg.cholesky(a_s)
+    except np.linalg.LinAlgError:
+        return np.zeros(k)
+    rhs = np.linalg.solve(chol, b / scale)
+    sol = optimize.lsq_linear(chol.T, rhs, bounds=(lower * scale, upper * scale))
+    return sol.x / scale
+
+
+def _blocks(samples, count):
+    """Split the samples into ``count`` contiguous blocks at hold/ramp unit boundaries."""
+    units = samples.unit
+    n = units.size
+    starts = np.flatnonzero(np.concatenate([[True], units[1:] != units[:-1]]))
+    if starts.size < count:
+        edges = np.linspace(0, n, count + 1).round().astype(int)
+    else:
+        targets = np.linspace(0, n, count + 1)[1:-1]
+        cut = np.unique(starts[np.argmin(np.abs(starts[None, :] - targets[:, None]), 1)])
+        edges = np.concatenate([[0], cut[cut > 0], [n]])
+    label = np.zeros(n, int)
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        label[a:b] = k
+    return label
+
+
+class _Fit:
+    """One model (a list of effects) fitted on the full recording and scored by blocks."""
+
+    def __init__(self, effects, values, resid, phi, jac, heldout, fold_values, ci, se,
+                 sensitivity, at_bound):
+        self.effects = effects
+        self.values = values
+        self.resid = resid
+        self.phi = phi
+        self.jac = jac
+        self.heldout = heldout
+        self.fold_values = fold_values
+        self.ci = ci
+        self.se = se
+        self.sensitivity = sensitivity
+        self.at_bound = at_bound
+
+    @property
+    def names(self):
+        """Return the effect names."""
+        return [e.name for e in self.effects]
+
+
+class _Discoverer:
+    """
+    State shared by the steps of one discovery run.
+
+    Fits see the recording with its tensions denoised (``denoised_tensions``) and residuals
+    averaged over short bins; every score, residual and diagnostic uses the recording as it
+    is, so the reported numbers are those ``softarm replay`` would give.
+    """
+
+    def __init__(self, recording, params, tracker_noise):
+        self.recording = recording
+        self.params = params
+        self.tracker_noise = tracker_noise
+        denoised, self.denoise_info = denoised_tensions(recording.tension_stamps,
+                                                        recording.tensions)
+        self.denoised = dataclasses.replace(recording, tensions=denoised)
+        self.set_index(self._analysed_index(recording, params))
+
+    def set_index(self, index):
+        """Analyse the tracker samples ``index``."""
+        self.index = index
+        self.scorer = _Predictor(self.recording, index)
+        self.fitter = _Predictor(self.denoised, index)
+
+    @property
+    def evaluations(self):
+        """Return the number of batch predictions made."""
+        return self.scorer.evaluations + self.fitter.evaluations
+
+    @staticmethod
+    def _analysed_index(recording, params):
+        """
+        Return the tracker samples to analyse.
+
+        Those with a finite pose whose tension time stays covered for any clock effect
+        inside its bounds.
+        """
+        ts = recording.tension_stamps
+        if ts.size < 2:
+            raise ValueError('the recording has fewer than two tension samples')
+        shift = max([abs(params.time_offset)] +
+                    [max(abs(b) for b in e.bounds) for e in EFFECTS.values()
+                     if e.kind == 'clock'])
+        stamps = recording.tracker_stamps
+        ok = np.isfinite(recording.tip).all(axis=1) & \
+            (stamps - shift >= ts[0]) & (stamps + shift <= ts[-1])
+        if not ok.any():
+            # Short static recordings (one pose per trial): use what the tensions cover.
+            ok = np.isfinite(recording.tip).all(axis=1) & (stamps >= ts[0]) & \
+                (stamps <= ts[-1])
+        return np.flatnonzero(ok)
+
+    def prepare(self, samples, folds):
+        """Fix the time blocks, the jackknife groups, the fit bins and the coarse-fit rows."""
+        self.samples = samples
+        n_units = int(samples.unit.max() + 1) if samples.size else 0
+        k_folds = n_units if 3 <= n_units <= 2 * folds else folds
+        self.blocks = _blocks(samples, k_folds)
+        self.groups = _blocks(samples, min(JACKKNIFE_GROUPS, max(n_units, 3)))
+        stride = max(1, math.ceil(samples.size / FIT_SAMPLES))
+        self.fit_rows = np.arange(0, samples.size, stride)
+        # Bins never straddle a hold/ramp unit, so every bin lies in one block and one group.
+        start = samples.stamps[0] if samples.size else 0.0
+        window = np.floor((samples.stamps - start) / BIN_S).astype(int)
+        new = np.concatenate([[True], (window[1:] != window[:-1]) |
+                              (samples.segment[1:] != samples.segment[:-1])])
+        self.bins = np.cumsum(new) - 1
+        self.bin_count = np.bincount(self.bins).astype(float)
+        first = np.flatnonzero(new)
+        self.bin_block, self.bin_group = self.blocks[first], self.groups[first]
+
+    def binned(self, values):
+        """Bin means times sqrt(count): least squares on these weighs each sample once."""
+        values = np.nan_to_num(np.asarray(values, dtype=float))
+        flat = values.reshape(values.shape[0], -1)
+        sums = np.stack([np.bincount(self.bins, flat[:, c], minlength=self.bin_count.size)
+                         for c in range(flat.shape[1])], axis=-1)
+        out = sums / np.sqrt(self.bin_count)[:, None]
+        return out.reshape((self.bin_count.size,) + values.shape[1:])
+
+    # -- fitting -------------------------------------------------------------------------
+    def jacobian(self, effects, values):
+        """Differentiate the prediction by each effect value: (n, 2, k), central differences."""
+        jac = np.empty((self.fitter.size, 2, len(effects)))
+        for j, effect in enumerate(effects):
+            lo, hi = effect.bounds
+            h = STEP_FRACTION * (hi - lo)
+            up, down = min(values[j] + h, hi), max(values[j] - h, lo)
+            v_up, v_down = list(values), list(values)
+            v_up[j], v_down[j] = up, down
+            r_up = self.fitter.residual(_with(self.params, effects, v_up), None, 'jac')
+            r_dn = self.fitter.residual(_with(self.params, effects, v_down), None, 'jac')
+            jac[:, :, j] = -(r_up - r_dn)[:, :2] / (up - down)
+        return np.nan_to_num(jac)
+
+    def scalar_fit(self, base, effect):
+        """Grid then bounded Brent on the coarse-fit rows: (value, sensitivity [m])."""
+        rows = self.fit_rows
+        lo, hi = effect.bounds
+        grid = np.unique(np.clip(np.concatenate([np.linspace(lo, hi, GRID_POINTS),
+                                                 [effect.null, effect.value(base)]]), lo, hi))
+        residuals = [self.fitter.residual(effect.apply(base, g), rows, 'fit') for g in grid]
+        sse = np.array([_sse(r) for r in residuals])
+        # Sensitivity near the current value: how far the predictions move between the grid
+        # points either side of it (a clock shift inside long static holds moves nothing,
+        # even if a large shift would reach the ramps between them).
+        at = int(np.argmin(np.abs(grid - effect.value(base))))
+        near = residuals[min(at + 1, grid.size - 1)] - residuals[max(at - 1, 0)]
+        moved = np.linalg.norm(near[:, :2], axis=1)
+        sensitivity = float(np.nanmax(moved)) if np.isfinite(moved).any() else 0.0
+        best = int(np.argmin(sse))
+        if sensitivity < UNIDENTIFIABLE_M:
+            return effect.value(base), sensitivity
+        a, b = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
+        found = optimize.minimize_scalar(
+            lambda v: _sse(self.fitter.residual(effect.apply(base, v), rows, 'fit')),
+            bounds=(a, b), method='bounded', options={'xatol': 2e-3 * (hi - lo)})
+        value = found.x if found.fun <= sse[best] else grid[best]
+        return float(value), sensitivity
+
+    def fit(self, effects, start, sensitivity):
+        """
+        Fit ``effects`` from ``start`` and score them.
+
+        A Gauss-Newton polish on all (binned) samples, then the fold fits, the held-out
+        predictions and the block jackknife.
+        """
+        lower = np.array([e.bounds[0] for e in effects])
+        upper = np.array([e.bounds[1] for e in effects])
+        values = np.clip(np.array(start, dtype=float), lower, upper)
+        k = len(effects)
+        resid = self.binned(self.fitter.residual(_with(self.params, effects, values))[:, :2])
+        sse = float(np.sum(resid ** 2))
+        jac = None
+        for _ in range(3 if k > 1 else 1):
+            jac = self.binned(self.jacobian(effects, values))
+            step = _box_lstsq(jac.reshape(-1, k), resid.reshape(-1), lower - values,
+                              upper - values)
+            trial = np.clip(values + step, lower, upper)
+            r_t = self.binned(self.fitter.residual(_with(self.params, effects, trial))[:, :2])
+            sse_t = float(np.sum(r_t ** 2))
+            if sse_t >= sse:
+                break
+            gain, values, resid, sse = sse - sse_t, trial, r_t, sse_t
+            if gain < 1e-6 * sse:
+                break
+
+        def refit(keep):
+            return np.clip(values + _box_lstsq(jac[keep].reshape(-1, k),
+                                               resid[keep].reshape(-1),
+                                               lower - values, upper - values), lower, upper)
+
+        heldout = np.full((self.scorer.size, 3), np.nan)
+        fold_values = []
+        for b in range(self.blocks.max() + 1):
+            rows = np.flatnonzero(self.blocks == b)
+            fold = refit(self.bin_block != b)
+            fold_values.append(fold)
+            heldout[rows] = self.scorer.residual(_with(self.params, effects, fold), rows,
+                                                 f'fold{b}')
+        g = self.groups.max() + 1
+        if g > 2:
+            jack = np.array([refit(self.bin_group != j) for j in range(g)])
+            se = np.sqrt((g - 1) / g * np.sum((jack - jack.mean(0)) ** 2, axis=0))
+            half = stats.t.ppf(0.975, g - 1) * se
+            ci = np.stack([values - half, values + half], axis=-1)
+        else:
+            se = np.full(k, np.nan)
+            ci = np.full((k, 2), np.nan)
+        score_resid, score_phi, _ = self.scorer.run(_with(self.params, effects, values))
+        # At a bound of its plausible range (other than the neutral value): the effect is
+        # probably standing in for something else, and the interval means little.
+        at_bound = [bool(min(v - lo, hi - v) <= 1e-3 * (hi - lo) and
+                         abs(v - e.null) > 1e-3 * (hi - lo))
+                    for v, lo, hi, e in zip(values, lower, upper, effects)]
+        return _Fit(effects, values, score_resid, score_phi, jac, heldout,
+                    np.array(fold_values), ci, se, sensitivity, at_bound)
+
+
+def _compare(ref_heldout, ref_resid, fit_heldout, fit_resid, samples, blocks, floor_m,
+             n_new=1):
+    """Evidence that a model beats a reference on held-out data, and the claim rule."""
+    sq_ref = np.sum(ref_heldout ** 2, axis=1)
+    sq_fit = np.sum(fit_heldout ** 2, axis=1)
+    ok = np.isfinite(sq_ref) & np.isfinite(sq_fit)
+    diff = np.where(ok, sq_ref - sq_fit, 0.0)
+    mse_ref, mse_fit = float(np.mean(sq_ref[ok])), float(np.mean(sq_fit[ok]))
+    gain = mse_ref - mse_fit
+    k = blocks.max() + 1
+    fold_gain = np.array([np.mean(diff[(blocks == j) & ok]) if np.any((blocks == j) & ok)
+                          else 0.0 for j in range(k)])
+    improved = int(np.count_nonzero(fold_gain > 0))
+    mean, se = res._cluster_mean(diff[ok], samples.unit[ok])
+    z = float(mean / se) if np.isfinite(se) and se > 0 else (math.inf if mean > 0 else 0.0)
+    # BIC with an effective sample size: autocorrelation shrinks the information.
+    fraction = res._autocorrelation(ref_resid, samples)['effective_fraction'] \
+        if samples.size > 12 else 1.0
+    n_eff = max(2.0 * np.count_nonzero(ok) * fraction, 2.0)
+    sse_ref, sse_fit = _sse(ref_resid), _sse(fit_resid)
+    delta_bic = float(n_eff * math.log(max(sse_fit, 1e-300) / max(sse_ref, 1e-300)) +
+                      n_new * math.log(n_eff))
+    floor2 = (floor_m or 0.0) ** 2
+    excess = max(mse_ref - floor2, 0.0)
+    needed = max(max(CLAIM_M, CLAIM_FLOOR_FRACTION * (floor_m or 0.0)) ** 2,
+                 CLAIM_EXCESS_FRACTION * excess)
+    need_folds = math.ceil(CLAIM_FOLD_FRACTION * k)
+    # Only systematic error can be removed: a gain beyond the reference's excess over the
+    # noise floor is noise reduction (e.g. interpolating between noisy tension samples),
+    # not physics, and earns no credit.
+    credited = min(gain, excess) if floor_m is not None else gain
+    checks = {'material': bool(credited >= needed), 'folds': bool(improved >= need_folds),
+              'paired': bool(z >= CLAIM_Z), 'bic': bool(delta_bic < 0)}
+    return {'heldout_mse_ref': mse_ref, 'heldout_mse': mse_fit, 'gain_m2': gain,
+            'removed_rms_m': math.sqrt(max(gain, 0.0)),
+            'credited_rms_m': math.sqrt(max(credited, 0.0)),
+            'excess_rms_m': math.sqrt(excess),
+            'needed_rms_m': math.sqrt(needed),
+            'score': gain / excess if excess > 0 else (0.0 if gain <= 0 else math.inf),
+            'folds_improved': improved, 'folds': int(k), 'folds_needed': need_folds,
+            'paired_z': z, 'delta_bic': delta_bic, 'effective_samples': n_eff,
+            'checks': checks, 'claimable': all(checks.values())}
+
+
+def _rmse(mse):
+    return math.sqrt(mse) if mse is not None and math.isfinite(mse) else None
+
+
+def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=None,
+             effects=None):
+    """
+    Find the catalog effects a recording needs; return a ``Discovery``.
+
+    ``params``: the model to test (default: paper values). ``folds``: time blocks for
+    held-out scoring (recordings with few holds use leave-one-hold-out). ``max_effects``:
+    how many effects may be claimed. ``tracker_noise``: per-axis tracker sigma [m] used only
+    when the data hold no replicate samples to estimate the noise from. ``effects``: names
+    to consider (default: the whole catalog, ``EFFECTS``).
+    """
+    started = time.perf_counter()
+    params = params or ArmParams()
+    unknown = [name for name in (effects or ()) if name not in EFFECTS]
+    if unknown:
+        raise ValueError(f'unknown effects {unknown}; the catalog is {list(EFFECTS)}')
+    catalog = [EFFECTS[name] for name in (effects or EFFECTS)]
+    if isinstance(folds, bool) or not isinstance(folds, int) or folds < 2:
+        raise ValueError(f'folds must be an integer >= 2, got {folds!r}')
+    if isinstance(max_effects, bool) or not isinstance(max_effects, int) or max_effects < 0:
+        raise ValueError(f'max_effects must be an integer >= 0, got {max_effects!r}')
+    job = _Discoverer(recording, params, tracker_noise)
+
+    # 1. Baseline and the samples' context.
+    base_resid, base_phi, base_pred = job.scorer.run(params)
+    valid = np.isfinite(base_resid).all(axis=1)
+    dropped = int(np.count_nonzero(~valid))
+    if dropped:
+        job.set_index(job.index[valid])
+        base_resid, base_phi, base_pred = job.scorer.run(params)
+    if job.scorer.size < 3:
+        raise ValueError(f'the recording has {job.scorer.size} usable tracker poses inside '
+                         'the tension coverage; discovery needs at least 3')
+    position = np.full(recording.tracker_stamps.size, -1)
+    position[job.index] = np.arange(job.index.size)
+    hold_index = [position[h.tracker_index] for h in find_holds(recording)]
+    hold_index = [h[h >= 0] for h in hold_index if np.any(h >= 0)]
+    samples = res.describe_samples(job.scorer.stamps, base_pred.tensions,
+                                   base_pred.directions, base_pred.phi, base_pred.sensor,
+                                   hold_index)
+    phi_measured = _orientation_measured(recording.tip_phi[job.index])
+    base_phi = base_phi if phi_measured else None
+    noise = res.noise_floor(base_resid, samples, base_phi, assumed_m=tracker_noise)
+    floor = noise['floor_m']
+    job.prepare(samples, folds)
+
+    # 2-4. Candidates, one effect at a time, each stage against the model so far.
+    chosen = []
+    current_heldout, current_resid = base_resid, base_resid
+    stages = []
+    for stage in range(max(max_effects, 1)):
+        current = chosen[-1] if chosen else None
+        base = _with(params, current.effects, current.values) if current else params
+        entries = []
+        for effect in catalog:
+            if current and effect in current.effects:
+                continue
+            value, sensitivity = job.scalar_fit(base, effect)
+            entry = {'name': effect.name, 'effect': effect, 'sensitivity_m': sensitivity}
+            if sensitivity < UNIDENTIFIABLE_M:
+                entry.update(identifiable=False, fit=None, evidence=None)
+                entries.append(entry)
+                continue
+            model = (current.effects if current else []) + [effect]
+            start = list(current.values if current else []) + [value]
+            fit = job.fit(model, start, sensitivity)
+            evidence = _compare(current_heldout, current_resid, fit.heldout, fit.resid,
+                                samples, job.blocks, floor)
+            entry.update(identifiable=True, fit=fit, evidence=evidence)
+            entries.append(entry)
+        stages.append(entries)
+        claimable = [e for e in entries if e['evidence'] and e['evidence']['claimable']]
+        if not claimable or not max_effects:
+            break
+        best = min(claimable, key=lambda e: e['evidence']['heldout_mse'])
+        best['selected'] = True
+        best['ambiguous_with'] = _ambiguous(best, claimable, samples, floor)
+        chosen.append(best['fit'])
+        current_heldout, current_resid = best['fit'].heldout, best['fit'].resid
+        if len(chosen) >= max_effects:
+            break
+        # A further effect is credited with at most the excess that is left; if that is
+        # below the claim threshold already, no candidate can pass.
+        if floor is not None and _mse3(current_heldout) - floor ** 2 < \
+                max(CLAIM_M, CLAIM_FLOOR_FRACTION * floor) ** 2:
+            break
+    _attach_confounding(stages[0])
+
+    # 5. The final model, replayed on all samples.
+    final = chosen[-1] if chosen else None
+    updated = _with(params, final.effects, final.values) if final else params
+    after_resid = final.resid if final else base_resid
+    after_phi = (final.phi if final else base_phi) if phi_measured else None
+    after_heldout = final.heldout if final else base_resid
+
+    # 6. Verdict.
+    base_diag = res.diagnose(base_resid, samples, noise, base_phi)
+    after_diag = res.diagnose(after_resid, samples, noise, after_phi)
+    verdict = _verdict(after_heldout, noise, after_diag)
+    report = _report(recording, params, updated, samples, noise, base_resid, after_resid,
+                     after_heldout, base_diag, after_diag, stages, chosen, verdict, job)
+    report['markers'] = _markers(recording, params, updated)
+    report['seconds'] = time.perf_counter() - started
+    return Discovery(report=report, params=updated, stamps=job.scorer.stamps,
+                     measured=job.scorer.measured,
+                     baseline=job.scorer.measured - base_resid,
+                     after=job.scorer.measured - after_resid, samples=samples)
+
+
+def _orientation_measured(phi):
+    """Tell whether the tracker reports orientation (not NaN, not one constant value)."""
+    finite = phi[np.isfinite(phi)]
+    return finite.size > 2 and np.ptp(finite) > 0
+
+
+def _ambiguous(best, claimable, samples, floor_m):
+    """
+    Return the other claimable candidates that explain the data about as well as the best.
+
+    Those not significantly worse on held-out data, or worse by an immaterial amount.
+    """
+    out = []
+    sq_best = np.sum(best['fit'].heldout ** 2, axis=1)
+    material = max(CLAIM_M, CLAIM_FLOOR_FRACTION * (floor_m or 0.0))
+    for other in claimable:
+        if other is best:
+            continue
+        sq = np.sum(other['fit'].heldout ** 2, axis=1)
+        ok = np.isfinite(sq) & np.isfinite(sq_best)
+        mean, se = res._cluster_mean((sq - sq_best)[ok], samples.unit[ok])
+        z = mean / se if np.isfinite(se) and se > 0 else math.inf
+        worse = math.sqrt(max(mean, 0.0))
+        if z < AMBIGUOUS_Z or worse < material:
+            out.append({'name': other['name'], 'paired_z': float(z), 'worse_rms_m': worse})
+    return out
+
+
+def _attach_confounding(entries):
+    """Flag pairs of effects whose fitted sensitivities are (almost) collinear."""
+    fitted = [e for e in entries if e.get('fit') is not None]
+    for e in fitted:
+        e['confounded_with'] = []
+    for i, a in enumerate(fitted):
+        ja = a['fit'].jac[..., -1].reshape(-1)
+        for b in fitted[i + 1:]:
+            jb = b['fit'].jac[..., -1].reshape(-1)
+            denom = np.linalg.norm(ja) * np.linalg.norm(jb)
+            cos = float(ja @ jb / denom) if denom > 0 else 0.0
+            if abs(cos) >= CONFOUNDED_COS:
+                a['confounded_with'].append({'name': b['name'], 'cos': cos})
+                b['confounded_with'].append({'name': a['name'], 'cos': cos})
+
+
+def _verdict(heldout, noise, diagnostics):
+    """``explained`` only if the held-out residual is noise: level and structure tests."""
+    floor = noise['floor_m']
+    where = [name for name, d in diagnostics.items() if d.get('structure')]
+    if floor is None:
+        return {'explained': False, 'excess_m': None, 'where': where,
+                'reason': 'the noise floor is unknown (no replicate samples), so no residual '
+                          'can be shown to be noise'}
+    mse = _mse3(heldout)
+    excess = math.sqrt(max(mse - floor ** 2, 0.0))
+    limit = max(EXPLAINED_M, EXPLAINED_FLOOR_FRACTION * floor)
+    level = excess > limit
+    if level:
+        where = ['level'] + where
+    explained = not where
+    if explained:
+        reason = 'the held-out residual is consistent with the noise floor'
+    else:
+        reason = 'structure remains that the catalog does not explain: ' + ', '.join(where)
+    return {'explained': explained, 'excess_m': excess, 'excess_limit_m': limit,
+            'where': where, 'reason': reason}
+
+
+def _effect_entry(fit, j):
+    effect = fit.effects[j]
+    return {'name': effect.name,
+            'parameters': {effect.parameter: float(fit.values[j])},
+            'ci95': {effect.parameter: [float(v) for v in fit.ci[j]]},
+            'se': {effect.parameter: float(fit.se[j])},
+            'at_bound': fit.at_bound[j], 'meaning': effect.meaning}
+
+
+def _candidate_entry(entry, base_rmse):
+    effect = entry['effect']
+    out = {'name': effect.name, 'identifiable': entry['identifiable'],
+           'sensitivity_m': entry['sensitivity_m']}
+    if not entry['identifiable']:
+        step = (effect.bounds[1] - effect.bounds[0]) / (GRID_POINTS - 1)
+        out.update(parameters={effect.parameter: None}, heldout_rmse_m=base_rmse, score=None,
+                   claimable=False,
+                   note='unidentifiable: for these data the predictions do not move when '
+                        f'{effect.parameter} changes by {step:g} either side of its current '
+                        'value, so it is not fitted')
+        return out
+    fit, ev = entry['fit'], entry['evidence']
+    out.update({'parameters': {e.parameter: float(v) for e, v in zip(fit.effects, fit.values)},
+                'ci95': {e.parameter: [float(a), float(b)]
+                         for e, (a, b) in zip(fit.effects, fit.ci)},
+                'heldout_rmse_m': _rmse(ev['heldout_mse']), 'score': ev['score'],
+                'removed_rms_m': ev['removed_rms_m'], 'needed_rms_m': ev['needed_rms_m'],
+                'folds_improved': ev['folds_improved'], 'folds': ev['folds'],
+                'paired_z': ev['paired_z'], 'delta_bic': ev['delta_bic'],
+                'checks': ev['checks'], 'claimable': ev['claimable'],
+                'at_bound': any(fit.at_bound), 'model': fit.names})
+    if 'confounded_with' in entry:
+        out['confounded_with'] = entry['confounded_with']
+    if entry.get('selected'):
+        out['selected'] = True
+        out['ambiguous_with'] = entry['ambiguous_with']
+    return out
+
+
+def _report(recording, params, updated, samples, noise, base_resid, after_resid,
+            after_heldout, base_diag, after_diag, stages, chosen, verdict, job):
+    base_mse = _mse3(base_resid)
+    base_rmse = _rmse(base_mse)
+    err = np.linalg.norm(base_resid, axis=1)
+    final = chosen[-1] if chosen else None
+    selected = [_effect_entry(final, j) for j in range(len(final.effects))] if final else []
+    stage_reports = [[_candidate_entry(e, base_rmse if i == 0 else None) for e in entries]
+                     for i, entries in enumerate(stages)]
+    length = params.length
+    return {
+        'synthetic': bool(recording.synthetic or recording.metadata.get('synthetic', False)),
+        'description': recording.description,
+        'length_m': params.length,
+        'samples': int(samples.size),
+        'holds': int(samples.n_holds), 'folds': int(job.blocks.max() + 1),
+        'jackknife_groups': int(job.groups.max() + 1),
+        'fit_tension_denoising': job.denoise_info,
+        'baseline': {'rmse_m': base_rmse, 'max_m': float(np.max(err)),
+                     'heldout_rmse_m': base_rmse,
+                     'rmse_percent_of_length': 100 * base_rmse / length},
+        'selected_effects': selected,
+        'after': {'rmse_m': _rmse(_mse3(after_resid)),
+                  'max_m': float(np.nanmax(np.linalg.norm(after_resid, axis=1))),
+                  'heldout_rmse_m': _rmse(_mse3(after_heldout)),
+                  'rmse_percent_of_length': 100 * _rmse(_mse3(after_heldout)) / length},
+        'noise_floor_m': noise['floor_m'],
+        'noise': noise,
+        'explained': verdict['explained'],
+        'verdict': verdict,
+        'candidates': stage_reports[0] if stage_reports else [],
+        'later_stages': stage_reports[1:],
+        'diagnostics': {'baseline': base_diag, 'after': after_diag},
+        'params_changed': {e.field: [float(e.value(params)), float(e.value(updated))]
+                           for e in EFFECTS.values() if e.value(params) != e.value(updated)},
+        'evaluations': job.evaluations,
+    }
+
+
+def _markers(recording, params, updated):
+    """RMSE of the flange markers, baseline and after (evenly spaced flanges assumed)."""
+    if recording.markers is None or recording.marker_stamps is None or \
+            not recording.markers.size:
+        return None
+    count = recording.markers.shape[1]
+    arc = np.asarray(recording.metadata.get('marker_arc_lengths',
+                                            np.arange(1, count + 1) * params.length / count))
+    out = {'markers': count, 'arc_lengths_m': arc.tolist()}
+    for name, p in (('baseline', params), ('after', updated)):
+        pred = predict(p, recording, stamps=recording.marker_stamps)
+        if pred.result is None:
+            return None
+        x = np.array([np.interp(arc, pred.result.X, row) for row in pred.result.x])
+        y = np.array([np.interp(arc, pred.result.X, row) for row in pred.result.y])
+        measured = recording.markers[pred.covered]
+        d = measured.copy()
+        d[..., 0] -= x
+        d[..., 1] -= y
+        per = np.sqrt(np.nanmean(np.sum(d ** 2, axis=-1), axis=0))
+        out[f'{name}_rmse_m'] = [float(v) for v in per]
+    return out

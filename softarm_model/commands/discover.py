@@ -1,0 +1,240 @@
+"""Find the catalog effect a recorded bag needs, add it, report the error before and after."""
+import os
+import sys
+
+from softarm_model.analysis.discover import discover
+from softarm_model.bag import read_recording
+from softarm_model.commands.common import add_params_argument, dump_json, params_from
+from softarm_model.model import EFFECTS, MODEL_PARAMETER_NAMES, read_ros_parameters, \
+    save_params
+
+
+def add_arguments(parser):
+    """Declare the options of ``softarm discover``."""
+    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a .mcap file')
+    add_params_argument(parser)
+    parser.add_argument('--out', metavar='DIR', default=os.path.join('out', 'discover'),
+                        help='output directory (default: out/discover)')
+    parser.add_argument('--folds', type=int, default=5,
+                        help='contiguous time blocks for held-out scoring (default 5; '
+                             'recordings with few holds use leave-one-hold-out)')
+    parser.add_argument('--max-effects', type=int, default=2,
+                        help='most effects to add (default 2; 0 only scores the candidates)')
+    parser.add_argument('--effects', metavar='NAMES',
+                        help='comma-separated candidates (default: the whole catalog: '
+                             f'{",".join(EFFECTS)})')
+    parser.add_argument('--tracker-noise', type=float, metavar='M',
+                        help='per-axis tracker sigma [m], used only when the data hold no '
+                             'replicate samples to estimate the noise floor from')
+    parser.add_argument('--salvage', action='store_true',
+                        help='use the readable part of a truncated or corrupt bag')
+    parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+
+
+def _node_extras(path):
+    """Non-model parameters of the input params file (node keys), kept in the update."""
+    if not path:
+        return {}
+    return {k: v for k, v in read_ros_parameters(path).items()
+            if k not in MODEL_PARAMETER_NAMES}
+
+
+def run(args):
+    """Read the bag, discover, write report.json, report.md, params_updated.yaml, plots."""
+    params = params_from(args)
+    effects = [name.strip() for name in args.effects.split(',')] if args.effects else None
+    if args.tracker_noise is not None and not args.tracker_noise > 0:
+        raise ValueError(f'--tracker-noise must be > 0, got {args.tracker_noise!r}')
+    recording, account = read_recording(args.bag, salvage=args.salvage)
+    result = discover(recording, params, folds=args.folds, max_effects=args.max_effects,
+                      tracker_noise=args.tracker_noise, effects=effects)
+    report = result.report
+    report['bag'] = args.bag
+    report['params_file'] = args.params
+    report['messages'] = account
+    os.makedirs(args.out, exist_ok=True)
+    updated = os.path.join(args.out, 'params_updated.yaml')
+    save_params(result.params, updated, extra=_node_extras(args.params))
+    report['params_updated'] = updated
+    plots = []
+    if not args.no_plots:
+        from softarm_model import plots_discover
+        plots = plots_discover.plot_all(result, args.out)
+    report['plots'] = [os.path.basename(p) for p in plots]
+    with open(os.path.join(args.out, 'report.json'), 'w', encoding='utf-8') as stream:
+        dump_json(report, stream, indent=1)
+        stream.write('\n')
+    with open(os.path.join(args.out, 'report.md'), 'w', encoding='utf-8') as stream:
+        stream.write(markdown(report))
+    print_summary(report)
+    return 0
+
+
+def _mm(value, digits=2):
+    return '-' if value is None else f'{value * 1e3:.{digits}f}'
+
+
+def _mrad(value):
+    return '-' if value is None else f'{value * 1e3:.1f} mrad'
+
+
+def _pct(value, length):
+    return '-' if value is None else f'{100 * value / length:.2f}'
+
+
+def _num(value, digits=3):
+    if value is None:
+        return '-'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if abs(value) == float('inf'):
+        return 'inf'
+    return f'{value:.{digits}g}'
+
+
+def _label(report):
+    return 'SYNTHETIC data' if report['synthetic'] else 'MEASURED data'
+
+
+def print_summary(report, stream=sys.stdout):
+    """Print the before/after figures, the selected effects and the verdict."""
+    base, after = report['baseline'], report['after']
+    print(f'{_label(report)}: {report["samples"]} tracker poses, {report["holds"]} holds, '
+          f'{report["folds"]} held-out blocks', file=stream)
+    print(f'noise floor {_mm(report["noise_floor_m"])} mm ({report["noise"]["method"]})',
+          file=stream)
+    print(f'baseline  RMSE {_mm(base["rmse_m"])} mm, held-out {_mm(base["heldout_rmse_m"])} mm,'
+          f' max {_mm(base["max_m"])} mm', file=stream)
+    for effect in report['selected_effects']:
+        (name, value), = effect['parameters'].items()
+        lo, hi = effect['ci95'][name]
+        print(f'added {effect["name"]}: {name} = {value:.6g} (95% CI {lo:.6g} .. {hi:.6g})',
+              file=stream)
+    if not report['selected_effects']:
+        print('no effect claimed', file=stream)
+    print(f'after     RMSE {_mm(after["rmse_m"])} mm, held-out {_mm(after["heldout_rmse_m"])} mm',
+          file=stream)
+    print(f'explained: {str(report["explained"]).lower()} ({report["verdict"]["reason"]})',
+          file=stream)
+
+
+def markdown(report):
+    """Return report.md: before/after, the evidence for the choice, the diagnostics."""
+    length = report.get('length_m') or 0.15
+    base, after = report['baseline'], report['after']
+    lines = [f'# softarm discover: {_label(report)}', '']
+    if report['synthetic']:
+        lines += ['**SYNTHETIC data** (made by a simulator, not measured).', '']
+    if report.get('description'):
+        lines += [f'Recording: {report["description"]}', '']
+    lines += [f'{report["samples"]} tracker poses, {report["holds"]} static holds, '
+              f'{report["folds"]} contiguous held-out blocks, noise floor '
+              f'{_mm(report["noise_floor_m"])} mm ({report["noise"]["method"]}).', '',
+              '## Before and after', '',
+              '| model | RMSE [mm] | RMSE [% L] | held-out RMSE [mm] | held-out [% L] | '
+              'max [mm] |', '|---|---|---|---|---|---|',
+              f'| baseline (given params) | {_mm(base["rmse_m"])} | '
+              f'{_pct(base["rmse_m"], length)} | {_mm(base["heldout_rmse_m"])} | '
+              f'{_pct(base["heldout_rmse_m"], length)} | {_mm(base["max_m"])} |',
+              f'| after (selected effects) | {_mm(after["rmse_m"])} | '
+              f'{_pct(after["rmse_m"], length)} | {_mm(after["heldout_rmse_m"])} | '
+              f'{_pct(after["heldout_rmse_m"], length)} | {_mm(after["max_m"])} |',
+              f'| noise floor | {_mm(report["noise_floor_m"])} | '
+              f'{_pct(report["noise_floor_m"], length)} | | | |', '']
+    lines += ['## Selected effects', '']
+    if report['selected_effects']:
+        lines += ['| effect | parameter | value | 95 % interval |', '|---|---|---|---|']
+        for e in report['selected_effects']:
+            (name, value), = e['parameters'].items()
+            lo, hi = e['ci95'][name]
+            bound = ' (at its bound)' if e.get('at_bound') else ''
+            lines.append(f'| {e["name"]} | {name} | {value:.6g}{bound} | '
+                         f'{lo:.6g} .. {hi:.6g} |')
+        lines.append('')
+    else:
+        lines += ['None: no candidate met the claim rule.', '']
+    verdict = report['verdict']
+    lines += ['## Verdict', '', f'**explained: {str(report["explained"]).lower()}**: '
+              f'{verdict["reason"]}.', '']
+    if verdict.get('excess_m') is not None:
+        lines += [f'Held-out excess over the noise floor after the update: '
+                  f'{_mm(verdict["excess_m"], 3)} mm (limit {_mm(verdict["excess_limit_m"], 3)}'
+                  ' mm).', '']
+    lines += _evidence(report)
+    lines += _diagnostics(report)
+    if report.get('plots'):
+        lines += ['## Plots', ''] + [f'![{p}]({p})' for p in report['plots']] + ['']
+    return '\n'.join(lines) + '\n'
+
+
+def _evidence(report):
+    lines = ['## Evidence for the choice', '',
+             'Each candidate is fitted on all data and refitted without each held-out block; '
+             '"removed" is the systematic RMS its held-out predictions remove, "needed" what '
+             'the claim rule asks for. A claim needs all four checks: material, folds, paired '
+             '(per-hold z of the held-out gain), BIC (effective sample size).', '']
+    stages = [report['candidates']] + report.get('later_stages', [])
+    for i, stage in enumerate(stages):
+        if i:
+            lines += [f'Stage {i + 1}: candidates added to the stage-{i} model.', '']
+        lines += ['| candidate | value | 95 % interval | held-out [mm] | removed [mm] | '
+                  'needed [mm] | folds | paired z | dBIC | claim |',
+                  '|---|---|---|---|---|---|---|---|---|---|']
+        notes = []
+        for c in stage:
+            if not c['identifiable']:
+                lines.append(f'| {c["name"]} | - | - | - | - | - | - | - | - | '
+                             'unidentifiable |')
+                notes.append(f'- {c["name"]}: {c["note"]}.')
+                continue
+            name = list(c['parameters'])[-1]
+            value = c['parameters'][name]
+            lo, hi = c['ci95'][name]
+            checks = ', '.join(k for k, ok in c['checks'].items() if not ok)
+            claim = 'yes' if c['claimable'] else f'no ({checks})'
+            if c.get('selected'):
+                claim = '**selected**'
+            lines.append(f'| {c["name"]} | {value:.4g} | {lo:.4g} .. {hi:.4g} | '
+                         f'{_mm(c["heldout_rmse_m"], 3)} | {_mm(c["removed_rms_m"], 3)} | '
+                         f'{_mm(c["needed_rms_m"], 3)} | {c["folds_improved"]}/{c["folds"]} | '
+                         f'{_num(c["paired_z"])} | {_num(c["delta_bic"], 4)} | {claim} |')
+            for other in c.get('ambiguous_with') or []:
+                notes.append(f'- ambiguous: {other["name"]} explains the data about as well '
+                             f'as {c["name"]} (paired z {_num(other["paired_z"])}, worse by '
+                             f'{_mm(other["worse_rms_m"], 3)} mm RMS).')
+            for other in c.get('confounded_with') or []:
+                if other['name'] > c['name']:
+                    notes.append(f'- confounded: {c["name"]} and {other["name"]} move the '
+                                 f'predictions almost alike here (cos {other["cos"]:.3f}).')
+            if c.get('at_bound'):
+                notes.append(f'- {c["name"]}: the fit sits at a bound of its plausible range; '
+                             'its interval is not meaningful.')
+        lines += [''] + notes + ([''] if notes else [])
+    return lines
+
+
+def _diagnostics(report):
+    lines = ['## Diagnostics of the residual', '',
+             'Amplitude: RMS of the structure the test finds, noise removed. A structure is '
+             'flagged when it is material and significant.', '',
+             '| test | baseline [mm] | z | after [mm] | z | flagged after | signature |',
+             '|---|---|---|---|---|---|---|']
+    base, after = report['diagnostics']['baseline'], report['diagnostics']['after']
+    untestable = []
+    for name, b in base.items():
+        a = after.get(name, {})
+        if 'amplitude_rad' in b:
+            lines.append(f'| {name} | {_mrad(b.get("amplitude_rad"))} | {_num(b.get("z"))} | '
+                         f'{_mrad(a.get("amplitude_rad"))} | {_num(a.get("z"))} | '
+                         f'{"yes" if a.get("structure") else "no"} | {b["signature"]} |')
+            continue
+        if not b.get('testable', True):
+            untestable.append(f'- {name}: not testable here ({b.get("note", "no data")}); '
+                              f'it would show: {b["signature"]}.')
+        lines.append(f'| {name} | {_mm(b.get("amplitude_m"), 3)} | {_num(b.get("z"))} | '
+                     f'{_mm(a.get("amplitude_m"), 3)} | {_num(a.get("z"))} | '
+                     f'{"yes" if a.get("structure") else "no"} | {b["signature"]} |')
+    lines.append('')
+    if untestable:
+        lines += ['What these data cannot show:', ''] + untestable + ['']
+    return lines
