@@ -6,7 +6,6 @@ predict through ``predict`` so that every tool applies the model and its effects
 way.
 """
 from dataclasses import dataclass, field
-import hashlib
 
 import numpy as np
 
@@ -63,33 +62,9 @@ def tensions_at(recording, stamps):
     return out, inside
 
 
-_DIRECTION_SERIES = {}     # content digest -> direction series (the last few recordings)
-
-
-def _direction_series(tensions, threshold):
-    """
-    Return ``infer_directions`` of a tension series, memoised on its content.
-
-    Discovery and calibration predict one recording hundreds of times; the series depends
-    only on the tensions and the threshold, and the sample-by-sample inference dominates a
-    batch solve's cost.
-    """
-    tensions = np.ascontiguousarray(tensions, dtype=float)
-    key = (hashlib.blake2b(tensions.tobytes(), digest_size=16).digest(), tensions.shape,
-           float(threshold))
-    series = _DIRECTION_SERIES.get(key)
-    if series is None:
-        series = infer_directions(tensions, threshold)
-        series.setflags(write=False)
-        if len(_DIRECTION_SERIES) >= 8:
-            _DIRECTION_SERIES.pop(next(iter(_DIRECTION_SERIES)))
-        _DIRECTION_SERIES[key] = series
-    return series
-
-
 def directions_at(recording, stamps, threshold):
     """Tendon directions in force at ``stamps``: those of the last tension sample before."""
-    series = _direction_series(recording.tensions, threshold)
+    series = infer_directions(recording.tensions, threshold)
     index = np.clip(np.searchsorted(recording.tension_stamps, stamps, side='right') - 1,
                     0, max(series.shape[0] - 1, 0))
     return series[index]
