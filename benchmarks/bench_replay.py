@@ -39,7 +39,7 @@ def main(argv=None):
     solve(params, np.array([[1.0, 0.0], [2.0, 0.0]]))   # compile once, outside the timings
     read_s, (recording, account) = _best(lambda: read_recording(bag))
     n = recording.tracker_stamps.size
-    # First call, as the CLI makes it (later calls may reuse cached direction series).
+    # The first call, as the CLI makes it.
     analyse_s, (report, arrays) = _best(lambda: replay.analyse(params, recording, account),
                                         repeat=1)
     predict_s, prediction = _best(lambda: predict(params, recording))
@@ -51,7 +51,7 @@ def main(argv=None):
             predictions=replay._prediction_arrays(recording, **arrays)), repeat=1)
     rows = [('read bag (decode by offsets)', read_s, account['read'], 'messages'),
             ('solve (batch shooting)', solve_s, n, 'poses'),
-            ('predict again (directions + solve)', predict_s, n, 'poses'),
+            ('predict (directions + solve)', predict_s, n, 'poses'),
             ('replay analysis, first call', analyse_s, n, 'poses'),
             ('write predictions bag (zstd)', write_s, n, 'poses')]
     duration = recording.tracker_stamps[-1] - recording.tracker_stamps[0]
