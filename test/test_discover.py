@@ -107,10 +107,10 @@ def test_clean_recordings_claim_nothing(case):
     assert report['selected_effects'] == []
     assert report['explained'] is True
     floor = report['noise_floor_m']
-    # The noise floor is estimated from the data: tracker noise on three axes plus the
-    # prediction noise that tension noise causes.
+    # The noise floor is estimated from the data: tracker noise on three axes plus what is
+    # left of the prediction noise from tension noise once the tensions are denoised.
     sigma = CLEAN[case][2].tracker_m
-    assert math.sqrt(3) * sigma < floor < math.sqrt(3) * sigma * 1.5
+    assert 0.93 * math.sqrt(3) * sigma < floor < 1.2 * math.sqrt(3) * sigma
     assert report['after']['heldout_rmse_m'] == report['baseline']['heldout_rmse_m']
     for candidate in report['candidates']:
         assert not candidate['claimable'], candidate

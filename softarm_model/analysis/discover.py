@@ -48,9 +48,11 @@ FIT_SAMPLES = 2000              # samples for the coarse fit (decimated evenly)
 GRID_POINTS = 9
 STEP_FRACTION = 0.01            # finite-difference step, share of the bounds
 JACKKNIFE_GROUPS = 20
+BEAM = 3                        # models a stage extends: the best and its near-equals
 FAILED_PENALTY_M = 0.15         # residual charged for a sample whose solve fails [m]
-DENOISE_STEADY_S = 0.5          # running mean over steady tension stretches (fits only)
-DENOISE_RAMP_S = 0.1            # ... and over everything else [s]
+DENOISE_STEADY_S = 10.0         # running mean over steady tension stretches [s]
+DENOISE_DETECT_S = 0.5          # a stretch is steady when it stays in its noise band this long
+DENOISE_RAMP_S = 0.05           # ... and over everything else [s]
 BIN_S = 0.1                     # fits use residuals averaged over bins this long [s]
 
 
@@ -67,7 +69,8 @@ class Discovery:
     samples: res.Samples
 
 
-def denoised_tensions(stamps, tensions, steady_s=DENOISE_STEADY_S, ramp_s=DENOISE_RAMP_S):
+def denoised_tensions(stamps, tensions, steady_s=DENOISE_STEADY_S, ramp_s=DENOISE_RAMP_S,
+                      detect_s=DENOISE_DETECT_S):
     """
     Tensions denoised for fitting (errors in variables); returns (tensions, info).
 
@@ -76,19 +79,21 @@ def denoised_tensions(stamps, tensions, steady_s=DENOISE_STEADY_S, ramp_s=DENOIS
     would be fitted as a small base tilt or payload), and interpolating between noisy
     samples halves the prediction noise half-way between samples, which pulls a fitted
     time offset toward half a sample period. Each tendon gets a centred running mean over
-    ``ramp_s`` everywhere and over ``steady_s`` where it stays within its noise band; the
-    window never reaches past a steady stretch. Centred means keep linear ramps unbiased;
-    corners are rounded symmetrically, which cancels between a ramp's two ends.
+    ``ramp_s`` everywhere and over up to ``steady_s`` where it stays within its noise band
+    over ``detect_s``; the window never reaches past a steady stretch. Centred means keep
+    linear ramps and drifts unbiased; corners are rounded symmetrically, which cancels
+    between a ramp's two ends.
     """
     tensions = np.asarray(tensions, dtype=float)
     n = stamps.size
     out = tensions.copy()
-    info = {'ramp_window_s': ramp_s, 'steady_window_s': steady_s, 'steady_fraction': [],
-            'noise_n': []}
+    info = {'ramp_window_s': ramp_s, 'steady_window_s': steady_s, 'steady_detect_s': detect_s,
+            'steady_fraction': [], 'noise_n': []}
     if n < 8:
         return out, info
     dt = float(np.median(np.diff(stamps)))
-    half = max(1, int(round(steady_s / 2 / dt)))
+    half = max(1, int(round(detect_s / 2 / dt)))
+    wide = max(1, int(round(steady_s / 2 / dt)))
     short = max(1, int(round(ramp_s / 2 / dt)))
     idx = np.arange(n)
     for j in range(tensions.shape[1]):
@@ -109,7 +114,7 @@ def denoised_tensions(stamps, tensions, steady_s=DENOISE_STEADY_S, ramp_s=DENOIS
         out[:, j] = smooth
         edges = np.flatnonzero(np.diff(np.concatenate([[0], steady.view(np.int8), [0]])))
         for first, stop in zip(edges[::2], edges[1::2]):
-            out[first:stop, j] = running(first, stop, half)
+            out[first:stop, j] = running(first, stop, wide)
         info['steady_fraction'].append(float(np.mean(steady)))
         info['noise_n'].append(float(noise))
     return out, info
@@ -230,9 +235,10 @@ class _Discoverer:
     """
     State shared by the steps of one discovery run.
 
-    Fits see the recording with its tensions denoised (``denoised_tensions``) and residuals
-    averaged over short bins; every score, residual and diagnostic uses the recording as it
-    is, so the reported numbers are those ``softarm replay`` would give.
+    Every prediction of the analysis sees the recording with its tensions denoised
+    (``denoised_tensions``, errors in variables); fits also average residuals over short
+    bins. ``raw`` predicts from the tensions as recorded, for the figures ``softarm replay``
+    would give.
     """
 
     def __init__(self, recording, params, tracker_noise):
@@ -247,13 +253,13 @@ class _Discoverer:
     def set_index(self, index):
         """Analyse the tracker samples ``index``."""
         self.index = index
-        self.scorer = _Predictor(self.recording, index)
-        self.fitter = _Predictor(self.denoised, index)
+        self.model = _Predictor(self.denoised, index)
+        self.raw = _Predictor(self.recording, index)
 
     @property
     def evaluations(self):
         """Return the number of batch predictions made."""
-        return self.scorer.evaluations + self.fitter.evaluations
+        return self.model.evaluations + self.raw.evaluations
 
     @staticmethod
     def _analysed_index(recording, params):
@@ -309,15 +315,15 @@ class _Discoverer:
     # -- fitting -------------------------------------------------------------------------
     def jacobian(self, effects, values):
         """Differentiate the prediction by each effect value: (n, 2, k), central differences."""
-        jac = np.empty((self.fitter.size, 2, len(effects)))
+        jac = np.empty((self.model.size, 2, len(effects)))
         for j, effect in enumerate(effects):
             lo, hi = effect.bounds
             h = STEP_FRACTION * (hi - lo)
             up, down = min(values[j] + h, hi), max(values[j] - h, lo)
             v_up, v_down = list(values), list(values)
             v_up[j], v_down[j] = up, down
-            r_up = self.fitter.residual(_with(self.params, effects, v_up), None, 'jac')
-            r_dn = self.fitter.residual(_with(self.params, effects, v_down), None, 'jac')
+            r_up = self.model.residual(_with(self.params, effects, v_up), None, 'jac')
+            r_dn = self.model.residual(_with(self.params, effects, v_down), None, 'jac')
             jac[:, :, j] = -(r_up - r_dn)[:, :2] / (up - down)
         return np.nan_to_num(jac)
 
@@ -327,7 +333,7 @@ class _Discoverer:
         lo, hi = effect.bounds
         grid = np.unique(np.clip(np.concatenate([np.linspace(lo, hi, GRID_POINTS),
                                                  [effect.null, effect.value(base)]]), lo, hi))
-        residuals = [self.fitter.residual(effect.apply(base, g), rows, 'fit') for g in grid]
+        residuals = [self.model.residual(effect.apply(base, g), rows, 'fit') for g in grid]
         sse = np.array([_sse(r) for r in residuals])
         # Sensitivity near the current value: how far the predictions move between the grid
         # points either side of it (a clock shift inside long static holds moves nothing,
@@ -341,7 +347,7 @@ class _Discoverer:
             return effect.value(base), sensitivity
         a, b = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
         found = optimize.minimize_scalar(
-            lambda v: _sse(self.fitter.residual(effect.apply(base, v), rows, 'fit')),
+            lambda v: _sse(self.model.residual(effect.apply(base, v), rows, 'fit')),
             bounds=(a, b), method='bounded', options={'xatol': 2e-3 * (hi - lo)})
         value = found.x if found.fun <= sse[best] else grid[best]
         return float(value), sensitivity
@@ -357,7 +363,8 @@ class _Discoverer:
         upper = np.array([e.bounds[1] for e in effects])
         values = np.clip(np.array(start, dtype=float), lower, upper)
         k = len(effects)
-        resid = self.binned(self.fitter.residual(_with(self.params, effects, values))[:, :2])
+        full, phi, _ = self.model.run(_with(self.params, effects, values))
+        resid = self.binned(full[:, :2])
         sse = float(np.sum(resid ** 2))
         jac = None
         for _ in range(3 if k > 1 else 1):
@@ -365,11 +372,13 @@ class _Discoverer:
             step = _box_lstsq(jac.reshape(-1, k), resid.reshape(-1), lower - values,
                               upper - values)
             trial = np.clip(values + step, lower, upper)
-            r_t = self.binned(self.fitter.residual(_with(self.params, effects, trial))[:, :2])
+            full_t, phi_t, _ = self.model.run(_with(self.params, effects, trial))
+            r_t = self.binned(full_t[:, :2])
             sse_t = float(np.sum(r_t ** 2))
             if sse_t >= sse:
                 break
             gain, values, resid, sse = sse - sse_t, trial, r_t, sse_t
+            full, phi = full_t, phi_t
             if gain < 1e-6 * sse:
                 break
 
@@ -378,14 +387,14 @@ class _Discoverer:
                                                resid[keep].reshape(-1),
                                                lower - values, upper - values), lower, upper)
 
-        heldout = np.full((self.scorer.size, 3), np.nan)
+        heldout = np.full((self.model.size, 3), np.nan)
         fold_values = []
         for b in range(self.blocks.max() + 1):
             rows = np.flatnonzero(self.blocks == b)
             fold = refit(self.bin_block != b)
             fold_values.append(fold)
-            heldout[rows] = self.scorer.residual(_with(self.params, effects, fold), rows,
-                                                 f'fold{b}')
+            heldout[rows] = self.model.residual(_with(self.params, effects, fold), rows,
+                                                f'fold{b}')
         g = self.groups.max() + 1
         if g > 2:
             jack = np.array([refit(self.bin_group != j) for j in range(g)])
@@ -395,13 +404,12 @@ class _Discoverer:
         else:
             se = np.full(k, np.nan)
             ci = np.full((k, 2), np.nan)
-        score_resid, score_phi, _ = self.scorer.run(_with(self.params, effects, values))
         # At a bound of its plausible range (other than the neutral value): the effect is
         # probably standing in for something else, and the interval means little.
         at_bound = [bool(min(v - lo, hi - v) <= 1e-3 * (hi - lo) and
                          abs(v - e.null) > 1e-3 * (hi - lo))
                     for v, lo, hi, e in zip(values, lower, upper, effects)]
-        return _Fit(effects, values, score_resid, score_phi, jac, heldout,
+        return _Fit(effects, values, full, phi, jac, heldout,
                     np.array(fold_values), ci, se, sensitivity, at_bound)
 
 
@@ -477,20 +485,20 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     job = _Discoverer(recording, params, tracker_noise)
 
     # 1. Baseline and the samples' context.
-    base_resid, base_phi, base_pred = job.scorer.run(params)
+    base_resid, base_phi, base_pred = job.model.run(params)
     valid = np.isfinite(base_resid).all(axis=1)
     dropped = int(np.count_nonzero(~valid))
     if dropped:
         job.set_index(job.index[valid])
-        base_resid, base_phi, base_pred = job.scorer.run(params)
-    if job.scorer.size < 3:
-        raise ValueError(f'the recording has {job.scorer.size} usable tracker poses inside '
+        base_resid, base_phi, base_pred = job.model.run(params)
+    if job.model.size < 3:
+        raise ValueError(f'the recording has {job.model.size} usable tracker poses inside '
                          'the tension coverage; discovery needs at least 3')
     position = np.full(recording.tracker_stamps.size, -1)
     position[job.index] = np.arange(job.index.size)
     hold_index = [position[h.tracker_index] for h in find_holds(recording)]
     hold_index = [h[h >= 0] for h in hold_index if np.any(h >= 0)]
-    samples = res.describe_samples(job.scorer.stamps, base_pred.tensions,
+    samples = res.describe_samples(job.model.stamps, base_pred.tensions,
                                    base_pred.directions, base_pred.phi, base_pred.sensor,
                                    hold_index)
     phi_measured = _orientation_measured(recording.tip_phi[job.index])
@@ -499,46 +507,56 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     floor = noise['floor_m']
     job.prepare(samples, folds)
 
-    # 2-4. Candidates, one effect at a time, each stage against the model so far.
-    chosen = []
-    current_heldout, current_resid = base_resid, base_resid
-    stages = []
+    # 2-4. Candidates, one effect at a time, each stage against the model it extends. When
+    # the best of a stage is ambiguous, the next stage also extends its near-equals.
+    stages, parents, final_entry = [], [None], None
     for stage in range(max(max_effects, 1)):
-        current = chosen[-1] if chosen else None
-        base = _with(params, current.effects, current.values) if current else params
-        entries = []
-        for effect in catalog:
-            if current and effect in current.effects:
-                continue
-            value, sensitivity = job.scalar_fit(base, effect)
-            entry = {'name': effect.name, 'effect': effect, 'sensitivity_m': sensitivity}
-            if sensitivity < UNIDENTIFIABLE_M:
-                entry.update(identifiable=False, fit=None, evidence=None)
+        entries, seen = [], set()
+        for parent in parents:
+            current = parent['fit'] if parent else None
+            base = _with(params, current.effects, current.values) if current else params
+            ref_heldout = current.heldout if current else base_resid
+            ref_resid = current.resid if current else base_resid
+            for effect in catalog:
+                model = (current.effects if current else []) + [effect]
+                key = frozenset(e.name for e in model)
+                if (current and effect in current.effects) or key in seen:
+                    continue
+                seen.add(key)
+                value, sensitivity = job.scalar_fit(base, effect)
+                entry = {'name': effect.name, 'effect': effect, 'parent': parent,
+                         'sensitivity_m': sensitivity}
+                if sensitivity < UNIDENTIFIABLE_M:
+                    entry.update(identifiable=False, fit=None, evidence=None)
+                    entries.append(entry)
+                    continue
+                start = list(current.values if current else []) + [value]
+                fit = job.fit(model, start, sensitivity)
+                entry.update(identifiable=True, fit=fit,
+                             evidence=_compare(ref_heldout, ref_resid, fit.heldout, fit.resid,
+                                               samples, job.blocks, floor))
                 entries.append(entry)
-                continue
-            model = (current.effects if current else []) + [effect]
-            start = list(current.values if current else []) + [value]
-            fit = job.fit(model, start, sensitivity)
-            evidence = _compare(current_heldout, current_resid, fit.heldout, fit.resid,
-                                samples, job.blocks, floor)
-            entry.update(identifiable=True, fit=fit, evidence=evidence)
-            entries.append(entry)
         stages.append(entries)
         claimable = [e for e in entries if e['evidence'] and e['evidence']['claimable']]
         if not claimable or not max_effects:
             break
         best = min(claimable, key=lambda e: e['evidence']['heldout_mse'])
-        best['selected'] = True
         best['ambiguous_with'] = _ambiguous(best, claimable, samples, floor)
-        chosen.append(best['fit'])
-        current_heldout, current_resid = best['fit'].heldout, best['fit'].resid
-        if len(chosen) >= max_effects:
+        final_entry = best
+        if len(best['fit'].effects) >= max_effects:
             break
         # A further effect is credited with at most the excess that is left; if that is
         # below the claim threshold already, no candidate can pass.
-        if floor is not None and _mse3(current_heldout) - floor ** 2 < \
+        if floor is not None and _mse3(best['fit'].heldout) - floor ** 2 < \
                 max(CLAIM_M, CLAIM_FLOOR_FRACTION * floor) ** 2:
             break
+        alike = [a['entry'] for a in best['ambiguous_with']]
+        parents = [best] + alike[:BEAM - 1]
+    entry = final_entry
+    while entry is not None:
+        entry['selected'] = True
+        entry = entry['parent']
+    chosen = [final_entry['fit']] if final_entry else []
     _attach_confounding(stages[0])
 
     # 5. The final model, replayed on all samples.
@@ -555,11 +573,12 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     report = _report(recording, params, updated, samples, noise, base_resid, after_resid,
                      after_heldout, base_diag, after_diag, stages, chosen, verdict, job)
     report['markers'] = _markers(recording, params, updated)
+    report['replay'] = _replay(job, params, updated, dropped)
     report['seconds'] = time.perf_counter() - started
-    return Discovery(report=report, params=updated, stamps=job.scorer.stamps,
-                     measured=job.scorer.measured,
-                     baseline=job.scorer.measured - base_resid,
-                     after=job.scorer.measured - after_resid, samples=samples)
+    return Discovery(report=report, params=updated, stamps=job.model.stamps,
+                     measured=job.model.measured,
+                     baseline=job.model.measured - base_resid,
+                     after=job.model.measured - after_resid, samples=samples)
 
 
 def _orientation_measured(phi):
@@ -586,7 +605,8 @@ def _ambiguous(best, claimable, samples, floor_m):
         z = mean / se if np.isfinite(se) and se > 0 else math.inf
         worse = math.sqrt(max(mean, 0.0))
         if z < AMBIGUOUS_Z or worse < material:
-            out.append({'name': other['name'], 'paired_z': float(z), 'worse_rms_m': worse})
+            out.append({'name': other['name'], 'model': other['fit'].names,
+                        'paired_z': float(z), 'worse_rms_m': worse, 'entry': other})
     return out
 
 
@@ -664,7 +684,9 @@ def _candidate_entry(entry, base_rmse):
         out['confounded_with'] = entry['confounded_with']
     if entry.get('selected'):
         out['selected'] = True
-        out['ambiguous_with'] = entry['ambiguous_with']
+    if 'ambiguous_with' in entry:
+        out['ambiguous_with'] = [{k: v for k, v in a.items() if k != 'entry'}
+                                 for a in entry['ambiguous_with']]
     return out
 
 
@@ -705,6 +727,16 @@ def _report(recording, params, updated, samples, noise, base_resid, after_resid,
                            for e in EFFECTS.values() if e.value(params) != e.value(updated)},
         'evaluations': job.evaluations,
     }
+
+
+def _replay(job, params, updated, dropped):
+    """RMSE with the tensions as recorded (what ``softarm replay`` reports), before/after."""
+    out = {'note': 'predictions from the raw measured tensions, as softarm replay makes them; '
+                   'the analysis above uses denoised tensions (errors in variables)',
+           'dropped_samples': dropped}
+    for name, p in (('baseline_rmse_m', params), ('after_rmse_m', updated)):
+        out[name] = _rmse(_mse3(job.raw.residual(p)))
+    return out
 
 
 def _markers(recording, params, updated):

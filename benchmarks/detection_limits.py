@@ -1,0 +1,217 @@
+"""
+Detection limits, false positives, interval coverage and out-of-catalog verdicts of discover.
+
+Everything runs on SYNTHETIC recordings from analysis.simulate; discover is never told what
+is in them. Sections:
+
+1. detection: each catalog effect at a ladder of magnitudes, several seeds, on the standard
+   recording (single-tendon sweep 0.3-10.5 N, 7 levels up and down, 3 s holds, 1 s ramps,
+   52 s, tracker 0.5 mm at 50 Hz, tensions 0.03 N at 100 Hz). The detection limit is the
+   smallest magnitude found in every seed at it and at every larger one.
+2. clean: recordings of the paper's arm with no effect, over profiles and noise levels.
+3. coverage: how often the 95 % interval holds the true value (20 seeds per effect).
+4. outside: effects outside the catalog; discover must not call them explained.
+
+Prints markdown tables (docs/discover.md quotes them). Single process. Run:
+
+    .venv/bin/python benchmarks/detection_limits.py [--seeds 5] [--json FILE] [--quick]
+"""
+import argparse
+import json
+import time
+
+import numpy as np
+
+from softarm_model.analysis.discover import discover
+from softarm_model.analysis.simulate import (creep, hold_profile, Noise, out_of_plane, simulate,
+                                             sweep_levels, tracker_rotation)
+from softarm_model.model import ArmParams, EFFECTS
+
+PAPER = ArmParams()
+LADDER = {
+    'tendon_friction': [0.01, 0.015, 0.02, 0.03, 0.05, 0.08],
+    'tip_payload': [0.001, 0.0015, 0.002, 0.003, 0.005, 0.008],
+    'sensor_offset': [0.0002, 0.0003, 0.0005, 0.0008, 0.0013, 0.002],
+    'base_tilt': [0.005, 0.0075, 0.01, 0.015, 0.025, 0.04],
+    'time_offset': [0.02, 0.03, 0.05, 0.075, 0.12, 0.2],
+    'tension_offset': [0.1, 0.15, 0.25, 0.4, 0.6, 1.0],
+    'stiffness_scale': [1.005, 1.0075, 1.01, 1.015, 1.025, 1.04],
+}
+COVERAGE_AT = {'tendon_friction': 0.08, 'tip_payload': 0.01, 'sensor_offset': 0.002,
+               'base_tilt': 0.04, 'time_offset': 0.12, 'tension_offset': 0.6,
+               'stiffness_scale': 1.05}
+NOISES = {
+    'low (0.3 mm, 100 Hz; 0.02 N)': Noise(tension_n=0.02, tracker_m=0.0003,
+                                          tracker_rate_hz=100.0),
+    'default (0.5 mm, 50 Hz; 0.03 N)': Noise(),
+    'high (1 mm, 20 Hz; 0.05 N, 2 ms jitter)': Noise(tension_n=0.05, tracker_m=0.001,
+                                                     tracker_rate_hz=20.0, jitter_s=0.002),
+}
+
+
+def profile(kind):
+    """Return (stamps, tensions) of a named tension profile."""
+    if kind == 'standard':
+        return hold_profile(sweep_levels(0.3, 10.5, 7), hold_s=3.0, ramp_s=1.0)
+    if kind == 'fast':
+        return hold_profile(sweep_levels(0.3, 10.5, 7), hold_s=2.0, ramp_s=0.4)
+    if kind == 'antagonistic':
+        one = np.array([0.3, 3.0, 6.0, 9.0, 6.0, 3.0, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3])
+        two = np.array([0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 3.0, 6.0, 9.0, 6.0, 3.0, 0.3])
+        return hold_profile(one, hold_s=3.0, ramp_s=1.0, second=two)
+    if kind == 'sine':
+        t = np.arange(0.0, 60.0, 0.005)
+        return t, np.stack([5.5 + 5.0 * np.sin(2 * np.pi * t / 12.0), np.zeros_like(t)], 1)
+    raise ValueError(kind)
+
+
+def run(truth, kind, noise, seed, disturbance=None, post=None, **options):
+    """Simulate one SYNTHETIC recording and discover on it; return the report."""
+    rec = simulate(truth, *profile(kind), noise=noise, seed=seed, tip_disturbance=disturbance)
+    if post is not None:
+        rec = post(rec)
+    return discover(rec, PAPER, **options).report
+
+
+def detection(seeds):
+    """Section 1: found fraction per effect and magnitude; the detection limit."""
+    rows, limits = [], {}
+    for name, ladder in LADDER.items():
+        found_all = []
+        for value in ladder:
+            found = exact = covered = 0
+            ratio = []
+            for seed in range(seeds):
+                report = run(EFFECTS[name].apply(PAPER, value), 'standard', Noise(), 100 + seed)
+                names = [e['name'] for e in report['selected_effects']]
+                if names[:1] == [name]:
+                    found += 1
+                    exact += names == [name]
+                    lo, hi = report['selected_effects'][0]['ci95'][EFFECTS[name].parameter]
+                    covered += lo <= value <= hi
+                ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
+            found_all.append(found == seeds)
+            rows.append((name, value, found, exact, covered, seeds, float(np.mean(ratio))))
+        limit = None
+        for i, value in enumerate(ladder):
+            if all(found_all[i:]):
+                limit = value
+                break
+        limits[name] = limit
+    return rows, limits
+
+
+def clean(seeds):
+    """Section 2: claims and verdicts on clean recordings over profiles and noise."""
+    rows = []
+    for kind in ('standard', 'antagonistic', 'fast', 'sine'):
+        for label, noise in NOISES.items():
+            claimed, explained = [], 0
+            for seed in range(seeds):
+                report = run(PAPER, kind, noise, 300 + seed)
+                claimed += [e['name'] for e in report['selected_effects']]
+                explained += report['explained']
+            rows.append((kind, label, seeds, claimed, explained))
+    return rows
+
+
+def coverage(seeds):
+    """Section 3: interval coverage at a moderate magnitude (only that candidate fitted)."""
+    rows = []
+    for name, value in COVERAGE_AT.items():
+        estimates, inside, widths = [], 0, []
+        for seed in range(seeds):
+            report = run(EFFECTS[name].apply(PAPER, value), 'standard', Noise(), 500 + seed,
+                         effects=[name], max_effects=1)
+            candidate = report['candidates'][0]
+            parameter = EFFECTS[name].parameter
+            lo, hi = candidate['ci95'][parameter]
+            estimates.append(candidate['parameters'][parameter])
+            inside += lo <= value <= hi
+            widths.append((hi - lo) / 2)
+        rows.append((name, value, inside, seeds, float(np.std(estimates, ddof=1)),
+                     float(np.mean(widths)) / 1.96, float(np.mean(estimates)) - value))
+    return rows
+
+
+def outside(seeds):
+    """Section 4: effects outside the catalog must not be called explained."""
+    cases = {
+        'creep 3 %, tau 2 s': {'disturbance': creep(PAPER, 0.03, 2.0)},
+        'creep 6 %, tau 2 s': {'disturbance': creep(PAPER, 0.06, 2.0)},
+        'out-of-plane z = 0.02 y': {'post': lambda r: out_of_plane(r, 0.02)},
+        'out-of-plane z = 0.05 y': {'post': lambda r: out_of_plane(r, 0.05)},
+        'tracker frame turned 0.5 deg': {'disturbance': tracker_rotation(np.radians(0.5))},
+        'tracker frame turned 1 deg': {'disturbance': tracker_rotation(np.radians(1.0))},
+    }
+    rows = []
+    for label, extra in cases.items():
+        explained, claims, where = 0, [], set()
+        for seed in range(seeds):
+            report = run(PAPER, 'standard', Noise(), 700 + seed, **extra)
+            explained += report['explained']
+            claims.append('+'.join(e['name'] for e in report['selected_effects']) or 'none')
+            where.update(report['verdict']['where'])
+        rows.append((label, seeds, explained, claims, sorted(where)))
+    return rows
+
+
+def main():
+    """Run the sections and print markdown tables."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=5, help='seeds per detection cell')
+    parser.add_argument('--quick', action='store_true', help='2 seeds everywhere (smoke run)')
+    parser.add_argument('--json', metavar='FILE', help='also write the raw rows as JSON')
+    args = parser.parse_args()
+    seeds = 2 if args.quick else args.seeds
+    started = time.perf_counter()
+    out = {}
+
+    rows, limits = detection(seeds)
+    out['detection'], out['limits'] = rows, limits
+    print('## Detection (standard SYNTHETIC recording, default noise)\n')
+    print('| effect | magnitude | found first | found alone | truth in 95 % CI | '
+          'held-out after / floor |')
+    print('|---|---|---|---|---|---|')
+    for name, value, found, exact, covered, n, ratio in rows:
+        print(f'| {name} | {value:g} | {found}/{n} | {exact}/{n} | {covered}/{found} | '
+              f'{ratio:.3f} |')
+    print('\n| effect | detection limit (found in every seed from here up) |')
+    print('|---|---|')
+    for name, limit in limits.items():
+        print(f'| {name} | {"above the ladder" if limit is None else f"{limit:g}"} '
+              f'{EFFECTS[name].parameter} |')
+
+    rows = clean(max(2, seeds // 2 + 1))
+    out['clean'] = rows
+    print('\n## Clean recordings (no effect)\n')
+    print('| profile | noise | recordings | effects claimed | explained |')
+    print('|---|---|---|---|---|')
+    for kind, label, n, claimed, explained in rows:
+        print(f'| {kind} | {label} | {n} | {", ".join(claimed) or "none"} | {explained}/{n} |')
+
+    rows = coverage(2 * seeds if args.quick else 20)
+    out['coverage'] = rows
+    print('\n## 95 % interval coverage (standard recording)\n')
+    print('| effect | true value | truth inside | SD of estimates | mean CI half-width / 1.96 '
+          '| mean bias |')
+    print('|---|---|---|---|---|---|')
+    for name, value, inside, n, sd, half, bias in rows:
+        print(f'| {name} | {value:g} | {inside}/{n} | {sd:.3g} | {half:.3g} | {bias:+.2g} |')
+
+    rows = outside(max(2, seeds // 2 + 1))
+    out['outside'] = rows
+    print('\n## Effects outside the catalog (standard recording)\n')
+    print('| disturbance | recordings | explained | claimed | flagged |')
+    print('|---|---|---|---|---|')
+    for label, n, explained, claims, where in rows:
+        print(f'| {label} | {n} | {explained}/{n} | {", ".join(claims)} | '
+              f'{", ".join(where)} |')
+    print(f'\n({time.perf_counter() - started:.0f} s)')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as stream:
+            json.dump(out, stream, indent=1, default=str)
+
+
+if __name__ == '__main__':
+    main()
