@@ -21,3 +21,26 @@ softarm_shape:
     ae:
       coefficients: [0.0026, -0.17, 3.5, -20.0, 81.0, 42.0]
       calibrated_range: [0.0, 11.0]
+    # --- shape_node only (docs/node.md); the model keys above are shared with every tool ---
+    frame_id: softarm_base
+    tendon_names: [tendon_1, tendon_2]        # JointState names: tendon 1 (+y side), tendon 2
+    # tendon_topics: [tendon_1/tension, tendon_2/tension]  # one std_msgs/Float64 per tendon
+    path_points: 0                            # poses in shape (0: one per solver node)
+    markers:
+      enabled: true
+      max_rate: 30.0                          # Hz (0: with every output)
+      line_width: 0.004                       # m
+    diagnostics_period: 1.0                   # s
+    input_timeout: 1.0                        # s without valid input -> diagnostics WARN
+    negative_tolerance: 0.0                   # N: tensions in [-tol, 0) read as 0
+    stamp_reset_count: 50                     # backwards stamps in a row -> new time line
+    qos:                                      # read at startup
+      input:
+        reliability: best_effort
+        history: keep_last
+        depth: 1
+      output:
+        reliability: reliable
+        history: keep_last
+        depth: 1
+        durability: volatile

@@ -1,0 +1,211 @@
+"""
+Benchmark the shape node across two processes: tensions in, tip_pose out, end to end.
+
+Starts ``shape_node`` (the installed entry point) with config/softarm.yaml as a second
+process, publishes JointState tensions from this process at each rate, and times each
+``tip_pose`` from the publish (its input's stamp, echoed) to its receipt here. Prints, per
+rate: latency p50 / p99 / max, outputs per input, latency at the start and the end of the
+run (a backlog would show as growth), the node's CPU use and its own solve time. Run:
+
+    .venv/bin/python benchmarks/bench_node_latency.py                  # 60 s per rate
+    .venv/bin/python benchmarks/bench_node_latency.py --duration 10 --rates 1000
+"""
+import argparse
+import math
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TOPICS = ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics')
+
+
+def node_command(prefix, extra, exe=None):
+    """Return the command line of the node under test, its topics under ``prefix``."""
+    exe = exe or shutil.which('shape_node', path=os.path.dirname(sys.executable)) or \
+        shutil.which('shape_node')
+    cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.node']
+    cmd += ['--ros-args', '--params-file', os.path.join(ROOT, 'config', 'softarm.yaml')]
+    for topic in TOPICS:
+        cmd += ['-r', f'{topic}:={prefix}/{topic.lstrip("/")}']
+    for item in extra:
+        cmd += ['-p', item]
+    return cmd
+
+
+def cpu_seconds(pid):
+    """Return user + system CPU seconds of process ``pid`` (Linux /proc)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class Bench(Node):
+    """Publisher of tensions and listener of tip_pose and diagnostics."""
+
+    def __init__(self, prefix, publisher_qos):
+        """Create the publisher and the subscriptions under ``prefix``."""
+        # Lean on purpose: no parameter services or rosout, so this process's own executor
+        # overhead (it shares the two cores with the node) stays small.
+        super().__init__('bench_node_latency', start_parameter_services=False,
+                         enable_rosout=False)
+        reliability = ReliabilityPolicy.get_from_short_key(publisher_qos)
+        self.pub = self.create_publisher(
+            JointState, f'{prefix}/tendon_tensions',
+            QoSProfile(depth=10, reliability=reliability, history=HistoryPolicy.KEEP_LAST))
+        listen = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(PoseStamped, f'{prefix}/tip_pose', self.on_tip, listen,
+                                 raw=True)
+        self.create_subscription(DiagnosticArray, f'{prefix}/diagnostics', self.on_diag, 10)
+        self.latencies = []          # (receipt ns, latency ns)
+        self.diagnostics = []
+        self.clock = self.get_clock()
+
+    def on_tip(self, data):
+        """Record the latency from the echoed input stamp (CDR header.stamp) to now."""
+        now = self.clock.now().nanoseconds
+        sec, nanosec = struct.unpack_from('<iI', data, 4)
+        self.latencies.append((now, now - (sec * 1_000_000_000 + nanosec)))
+
+    def on_diag(self, msg):
+        """Keep the node's solver diagnostics."""
+        for status in msg.status:
+            if status.name.endswith(': solver'):
+                self.diagnostics.append({kv.key: kv.value for kv in status.values})
+
+    def publish_tensions(self, t):
+        """Publish a slowly varying tension pair stamped now."""
+        msg = JointState(name=['tendon_1', 'tendon_2'],
+                         effort=[4.0 + 3.0 * math.sin(math.pi * t),
+                                 1.0 + 0.5 * math.cos(math.pi * t)])
+        msg.header.stamp = self.clock.now().to_msg()
+        self.pub.publish(msg)
+
+
+def run_rate(bench, executor, rate, duration, node_pid):
+    """Publish at ``rate`` Hz for ``duration`` s; return the figures."""
+    bench.latencies.clear()
+    bench.diagnostics.clear()
+    period = 1.0 / rate
+    sent = slot = 0
+    cpu0, wall0, own0 = cpu_seconds(node_pid), time.monotonic(), time.process_time()
+    start = time.perf_counter()
+    while True:
+        due = start + slot * period
+        now = time.perf_counter()
+        if now - start >= duration:
+            break
+        if now < due:
+            executor.spin_once(timeout_sec=due - now)
+            continue
+        # A steady controller: a slot this process missed is dropped, not sent in a burst.
+        slot += 1 + int((now - due) / period)
+        bench.publish_tensions(now - start)
+        sent += 1
+    end = time.perf_counter() + 0.2
+    while time.perf_counter() < end:
+        executor.spin_once(timeout_sec=0.01)
+    wall = time.monotonic() - wall0
+    cpu = (cpu_seconds(node_pid) - cpu0) / wall
+    own = (time.process_time() - own0) / wall
+    lat = np.array([v for _, v in bench.latencies], dtype=float) * 1e-6     # ms
+    if not lat.size:
+        return {'rate': rate, 'sent': sent, 'received': 0, 'slots': slot}
+    k = max(1, lat.size // 10)
+    solve_ms = [float(d['solve time mean [ms]']) for d in bench.diagnostics
+                if d.get('solve time mean [ms]', 'nan') != 'nan']
+    return {'rate': rate, 'sent': sent, 'received': int(lat.size), 'slots': slot,
+            'p50': float(np.percentile(lat, 50)), 'p99': float(np.percentile(lat, 99)),
+            'max': float(lat.max()), 'first10_p50': float(np.median(lat[:k])),
+            'last10_p50': float(np.median(lat[-k:])), 'last10_max': float(lat[-k:].max()),
+            'node_cpu': cpu, 'bench_cpu': own,
+            'solve_ms': float(np.mean(solve_ms)) if solve_ms else math.nan}
+
+
+def main():
+    """Start the node, run each rate, print a table; return the exit code."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--duration', type=float, default=60.0, help='seconds per rate')
+    parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0],
+                        help='input rates [Hz]')
+    parser.add_argument('--domain-id', type=int, default=60 + os.getpid() % 20,
+                        help='ROS_DOMAIN_ID for both processes')
+    parser.add_argument('--publisher-qos', choices=('reliable', 'best_effort'),
+                        default='reliable', help='reliability of the tension publisher')
+    parser.add_argument('--exe', help='node executable (default: the installed shape_node)')
+    parser.add_argument('-p', dest='params', action='append', default=[],
+                        metavar='NAME:=VALUE', help='extra node parameter (repeatable)')
+    args = parser.parse_args()
+
+    prefix = f'/bench_{os.getpid()}'
+    load_before = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen(node_command(prefix, args.params, args.exe), env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rclpy.init(domain_id=args.domain_id)
+    bench = Bench(prefix, args.publisher_qos)
+    executor = SingleThreadedExecutor()
+    executor.add_node(bench)
+    results = []
+    try:
+        deadline = time.monotonic() + 30.0
+        while not bench.latencies and time.monotonic() < deadline:   # node up and answering
+            bench.publish_tensions(0.0)
+            executor.spin_once(timeout_sec=0.1)
+            if proc.poll() is not None:
+                print(proc.stderr.read(), file=sys.stderr)
+                return 1
+        if not bench.latencies:
+            print('the node did not answer within 30 s', file=sys.stderr)
+            return 1
+        run_rate(bench, executor, 100.0, 1.0, proc.pid)                   # settle
+        for rate in args.rates:
+            results.append(run_rate(bench, executor, rate, args.duration, proc.pid))
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            code = proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = proc.wait()
+        executor.shutdown()
+        bench.destroy_node()
+        rclpy.try_shutdown()
+    load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+    print(f'shape_node latency, publish -> tip_pose receipt, two processes, '
+          f'{args.duration:g} s per rate, {os.cpu_count()} cores (load average before: '
+          f'{load_before}, after: {load}), publisher {args.publisher_qos}, node from '
+          f'config/softarm.yaml {" ".join(args.params)}'.rstrip())
+    print(f'{"rate Hz":>8} {"inputs":>7} {"out/in":>7} {"p50 ms":>7} {"p99 ms":>7} '
+          f'{"max ms":>7} {"p50 first/last 10% ms":>22} {"node CPU":>9} {"solve ms":>9}')
+    for r in results:
+        if not r['received']:
+            print(f'{r["rate"]:8.0f} {r["sent"]:7d}  no output received')
+            continue
+        print(f'{r["rate"]:8.0f} {r["sent"]:7d} {r["received"] / r["sent"]:7.3f} '
+              f'{r["p50"]:7.3f} {r["p99"]:7.3f} {r["max"]:7.2f} '
+              f'{r["first10_p50"]:>10.3f} / {r["last10_p50"]:<9.3f} '
+              f'{100 * r["node_cpu"]:8.0f}% {r["solve_ms"]:9.3f}')
+        if r['slots'] > r['sent']:
+            print(f'{"":8} (this process missed {r["slots"] - r["sent"]} of {r["slots"]} '
+                  f'publish slots; they were dropped, not sent late)')
+    print(f'node exit code on SIGINT: {code}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

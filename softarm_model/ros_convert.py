@@ -1,0 +1,362 @@
+"""
+ROS messages <-> plain arrays: the one place that knows both (pure functions, no node).
+
+Inbound: a ``sensor_msgs/JointState`` (or one ``std_msgs/Float64`` per tendon) becomes a
+tension array (T1, T2) [N], or a ``RejectedInput`` naming the reason. Outbound: a solved
+curve (arrays, or a ``SolveResult``) becomes ``nav_msgs/Path``, ``geometry_msgs/PoseStamped``
+and ``visualization_msgs/MarkerArray``. Orientations are the cross-section frame, a
+rotation by phi about z (MODEL.md). Stamps are ``builtin_interfaces/Time`` or integer
+nanoseconds. The node and the bag tools share these functions, so a replayed shape is
+built exactly like a live one.
+
+Each outbound builder also has a ``*_cdr`` twin that returns the serialized message
+(little-endian plain CDR with its encapsulation header, as rmw_fastrtps writes it):
+``Publisher.publish`` accepts those bytes as they are, and a bag writer can store them.
+They are some ten times faster than building the Python message objects, which is what
+lets the node keep up at 1 kHz; tests check that they deserialize to the same messages.
+"""
+import math
+import struct
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from nav_msgs.msg import Path
+import numpy as np
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+# Reasons an input message is rejected, in the order they are checked.
+REJECT_REASONS = ('length_mismatch', 'duplicate_name', 'unknown_name', 'missing_name',
+                  'non_finite', 'negative', 'stamp_backwards')
+
+BACKBONE_COLOR = (0.15, 0.55, 0.95, 1.0)
+TENDON_COLORS = ((0.95, 0.3, 0.2, 1.0), (0.2, 0.8, 0.3, 1.0))   # tendon_1 (+y), tendon_2
+
+
+class RejectedInput(ValueError):
+    """An input message that must not reach the solver; ``reason`` is in REJECT_REASONS."""
+
+    def __init__(self, reason, detail):
+        """Record the reason code and a human-readable detail."""
+        super().__init__(f'{reason}: {detail}')
+        self.reason = reason
+        self.detail = detail
+
+
+# --- stamps -------------------------------------------------------------------------------
+
+def stamp_to_ns(stamp):
+    """Return integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def stamp_from_ns(nanoseconds):
+    """Return a ``builtin_interfaces/Time`` for integer nanoseconds."""
+    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _time(stamp):
+    return stamp if isinstance(stamp, Time) else stamp_from_ns(stamp)
+
+
+def header(stamp, frame_id):
+    """Return a ``std_msgs/Header`` (stamp: Time or integer nanoseconds)."""
+    return Header(stamp=_time(stamp), frame_id=frame_id)
+
+
+# --- inbound ------------------------------------------------------------------------------
+
+def check_tensions(values, negative_tolerance=0.0):
+    """
+    Return ``values`` as a float array after the finite / non-negative checks.
+
+    Values in ``[-negative_tolerance, 0)`` (load-cell noise around zero) become 0; anything
+    more negative is rejected, as is NaN or inf. Raises RejectedInput.
+    """
+    tensions = [float(v) for v in values]          # a few numbers: plain floats are fastest
+    if not all(math.isfinite(v) for v in tensions):
+        raise RejectedInput('non_finite', f'tensions {tensions} are not all finite')
+    if any(v < -negative_tolerance for v in tensions):
+        raise RejectedInput('negative', f'tensions {tensions} N include a negative value '
+                                        f'(a tendon cannot push)')
+    return np.array([max(v, 0.0) for v in tensions])
+
+
+def tensions_from_joint_state(msg, tendon_names, negative_tolerance=0.0):
+    """
+    Return the tensions (T1, T2, ...) [N] of ``msg`` ordered as ``tendon_names``.
+
+    ``msg`` is a ``sensor_msgs/JointState`` whose ``effort`` holds tensions; names are
+    matched, the order in the message does not matter. Raises RejectedInput for a length
+    mismatch, duplicate, unknown or missing names, non-finite or negative tensions.
+    """
+    names = list(msg.name)
+    effort = msg.effort
+    if len(names) != len(effort):
+        raise RejectedInput('length_mismatch',
+                            f'{len(names)} names but {len(effort)} efforts')
+    index = {}
+    for i, name in enumerate(names):
+        if name in index:
+            raise RejectedInput('duplicate_name', f'name {name!r} appears twice')
+        index[name] = i
+    unknown = [name for name in names if name not in tendon_names]
+    if unknown:
+        raise RejectedInput('unknown_name', f'unknown names {unknown}, expected '
+                                            f'{list(tendon_names)}')
+    missing = [name for name in tendon_names if name not in index]
+    if missing:
+        raise RejectedInput('missing_name', f'missing tendons {missing}')
+    return check_tensions([effort[index[name]] for name in tendon_names], negative_tolerance)
+
+
+# --- outbound -----------------------------------------------------------------------------
+
+def quaternion_about_z(phi):
+    """Return the ``geometry_msgs/Quaternion`` of a rotation by ``phi`` [rad] about z."""
+    half = 0.5 * float(phi)
+    return Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+
+
+def pose(x, y, phi):
+    """Return the ``geometry_msgs/Pose`` at (x, y, 0) rotated by ``phi`` about z."""
+    return Pose(position=Point(x=float(x), y=float(y), z=0.0),
+                orientation=quaternion_about_z(phi))
+
+
+def resample(X, x, y, phi, points=0):
+    """
+    Return (x, y, phi) at ``points`` nodes evenly spaced in arc length (0: unchanged).
+
+    ``X`` is the undeformed arc length of the solver nodes; values between nodes are
+    interpolated linearly.
+    """
+    X, x, y, phi = (np.asarray(a, dtype=float) for a in (X, x, y, phi))
+    if not points or points == X.size:
+        return x, y, phi
+    if points < 2:
+        raise ValueError(f'points must be 0 or >= 2, got {points}')
+    grid = np.linspace(X[0], X[-1], int(points))
+    return np.interp(grid, X, x), np.interp(grid, X, y), np.interp(grid, X, phi)
+
+
+def path_message(x, y, phi, stamp, frame_id):
+    """Return a ``nav_msgs/Path`` through (x, y) base to tip, oriented by phi about z."""
+    head = header(stamp, frame_id)
+    half = 0.5 * np.asarray(phi, dtype=float)
+    rows = zip(np.asarray(x, dtype=float).tolist(), np.asarray(y, dtype=float).tolist(),
+               np.sin(half).tolist(), np.cos(half).tolist())
+    poses = []
+    for px, py, qz, qw in rows:
+        stamped = PoseStamped()
+        stamped.header = head
+        position = stamped.pose.position
+        position.x = px
+        position.y = py
+        orientation = stamped.pose.orientation
+        orientation.z = qz
+        orientation.w = qw
+        poses.append(stamped)
+    return Path(header=head, poses=poses)
+
+
+def pose_stamped_message(x, y, phi, stamp, frame_id):
+    """Return a ``geometry_msgs/PoseStamped`` at (x, y) oriented by phi about z."""
+    return PoseStamped(header=header(stamp, frame_id), pose=pose(x, y, phi))
+
+
+def tendon_paths(x, y, phi, tendon_offset):
+    """
+    Return the tendon polylines ((x1, y1), (x2, y2)) at +/- Rc along the section normal.
+
+    Tendon 1 runs on the +y side (normal (-sin phi, cos phi)), tendon 2 on the other.
+    """
+    x, y, phi = (np.asarray(a, dtype=float) for a in (x, y, phi))
+    nx, ny = -np.sin(phi), np.cos(phi)
+    return ((x + tendon_offset * nx, y + tendon_offset * ny),
+            (x - tendon_offset * nx, y - tendon_offset * ny))
+
+
+def _line_strip(head, ns, marker_id, x, y, width, color):
+    r, g, b, a = (float(c) for c in np.float32(color))   # as float32 on the wire
+    marker = Marker(header=head, ns=ns, id=marker_id, type=Marker.LINE_STRIP,
+                    action=Marker.ADD, color=ColorRGBA(r=r, g=g, b=b, a=a))
+    marker.pose.orientation.w = 1.0
+    marker.scale.x = float(width)
+    xs, ys = np.asarray(x, dtype=float).tolist(), np.asarray(y, dtype=float).tolist()
+    marker.points = [Point(x=px, y=py, z=0.0) for px, py in zip(xs, ys)]
+    return marker
+
+
+def markers_message(x, y, phi, tendon_offset, stamp, frame_id, line_width=0.004):
+    """
+    Return a ``visualization_msgs/MarkerArray``: the backbone and both tendon paths.
+
+    Markers: ns ``backbone`` id 0 (a line strip of width 2 * ``line_width``), ns
+    ``tendons`` ids 1 and 2 (tendon_1 and tendon_2, at +/- ``tendon_offset`` along the
+    cross-section normal). Ids are stable, so each message replaces the previous shape.
+    """
+    head = header(stamp, frame_id)
+    (x1, y1), (x2, y2) = tendon_paths(x, y, phi, tendon_offset)
+    return MarkerArray(markers=[
+        _line_strip(head, 'backbone', 0, x, y, 2.0 * line_width, BACKBONE_COLOR),
+        _line_strip(head, 'tendons', 1, x1, y1, line_width, TENDON_COLORS[0]),
+        _line_strip(head, 'tendons', 2, x2, y2, line_width, TENDON_COLORS[1]),
+    ])
+
+
+# --- serialized (CDR) twins ---------------------------------------------------------------
+
+class _Cdr:
+    """Little-endian plain CDR (XCDR1): primitives aligned to their size after the header."""
+
+    ENCAPSULATION = b'\x00\x01\x00\x00'      # CDR_LE
+
+    def __init__(self):
+        self.buf = bytearray(self.ENCAPSULATION)
+
+    def align(self, size):
+        pad = -(len(self.buf) - 4) % size
+        if pad:
+            self.buf += bytes(pad)
+
+    def pack(self, fmt, align, *values):
+        self.align(align)
+        self.buf += struct.pack('<' + fmt, *values)
+
+    def string(self, text):
+        data = text.encode('utf-8') + b'\x00'
+        self.pack('I', 4, len(data))
+        self.buf += data
+
+    def header(self, stamp, frame_id):
+        self.pack('iI', 4, stamp.sec, stamp.nanosec)
+        self.string(frame_id)
+
+    def doubles(self, values):
+        self.align(8)
+        self.buf += np.ascontiguousarray(values, dtype='<f8').tobytes()
+
+
+def _pose_rows(x, y, phi):
+    """Return (n, 7) rows (x, y, z, qx, qy, qz, qw) of planar poses rotated about z."""
+    half = 0.5 * np.asarray(phi, dtype=float)
+    rows = np.zeros((half.size, 7))
+    rows[:, 0] = np.asarray(x, dtype=float).ravel()
+    rows[:, 1] = np.asarray(y, dtype=float).ravel()
+    rows[:, 5] = np.sin(half).ravel()
+    rows[:, 6] = np.cos(half).ravel()
+    return rows
+
+
+def pose_stamped_cdr(x, y, phi, stamp, frame_id):
+    """Return the serialized ``geometry_msgs/PoseStamped`` of ``pose_stamped_message``."""
+    out = _Cdr()
+    out.header(_time(stamp), frame_id)
+    out.doubles(_pose_rows(x, y, phi))
+    return bytes(out.buf)
+
+
+def path_cdr(x, y, phi, stamp, frame_id):
+    """Return the serialized ``nav_msgs/Path`` of ``path_message``."""
+    stamp = _time(stamp)
+    rows = _pose_rows(x, y, phi)
+    out = _Cdr()
+    out.header(stamp, frame_id)
+    out.pack('I', 4, rows.shape[0])
+    if not rows.shape[0]:
+        return bytes(out.buf)
+    name = frame_id.encode('utf-8') + b'\x00'
+    head = np.frombuffer(struct.pack('<iII', stamp.sec, stamp.nanosec, len(name)) + name,
+                         dtype=np.uint8)
+    # The first pose starts 4-aligned; it ends 8-aligned (doubles), so every later pose has
+    # the same layout: header, padding to 8, seven doubles. Fill those as one block.
+    out.buf += head.tobytes()
+    out.doubles(rows[0])
+    pad = -head.size % 8
+    block = np.zeros((rows.shape[0] - 1, head.size + pad + 56), dtype=np.uint8)
+    block[:, :head.size] = head
+    block[:, head.size + pad:] = rows[1:].astype('<f8').view(np.uint8).reshape(-1, 56)
+    return bytes(out.buf) + block.tobytes()
+
+
+def _marker_cdr(out, stamp, frame_id, ns, marker_id, x, y, width, color):
+    out.header(stamp, frame_id)
+    out.string(ns)
+    out.pack('iii', 4, marker_id, Marker.LINE_STRIP, Marker.ADD)
+    out.doubles([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, float(width), 0.0, 0.0])  # pose, scale
+    out.pack('4f', 4, *color)
+    out.pack('iI?', 4, 0, 0, False)                 # lifetime (forever), frame_locked
+    points = np.zeros((np.size(x), 3))
+    points[:, 0] = np.asarray(x, dtype=float).ravel()
+    points[:, 1] = np.asarray(y, dtype=float).ravel()
+    out.pack('I', 4, points.shape[0])
+    if points.size:
+        out.doubles(points)
+    out.pack('I', 4, 0)                             # colors
+    out.string('')                                  # texture_resource
+    out.header(Time(), '')                          # texture: header, format, data
+    out.string('')
+    out.pack('I', 4, 0)
+    out.pack('I', 4, 0)                             # uv_coordinates
+    out.string('')                                  # text
+    out.string('')                                  # mesh_resource
+    out.string('')                                  # mesh_file: filename, data
+    out.pack('I', 4, 0)
+    out.pack('?', 1, False)                         # mesh_use_embedded_materials
+
+
+def markers_cdr(x, y, phi, tendon_offset, stamp, frame_id, line_width=0.004):
+    """Return the serialized ``visualization_msgs/MarkerArray`` of ``markers_message``."""
+    stamp = _time(stamp)
+    (x1, y1), (x2, y2) = tendon_paths(x, y, phi, tendon_offset)
+    out = _Cdr()
+    out.pack('I', 4, 3)
+    _marker_cdr(out, stamp, frame_id, 'backbone', 0, x, y, 2.0 * line_width, BACKBONE_COLOR)
+    _marker_cdr(out, stamp, frame_id, 'tendons', 1, x1, y1, line_width, TENDON_COLORS[0])
+    _marker_cdr(out, stamp, frame_id, 'tendons', 2, x2, y2, line_width, TENDON_COLORS[1])
+    return bytes(out.buf)
+
+
+# --- from a SolveResult (single solve) ----------------------------------------------------
+
+def path_from_result(result, stamp, frame_id, points=0, serialized=False):
+    """
+    Return the ``nav_msgs/Path`` of a single-sample SolveResult.
+
+    ``points`` resamples the curve (0: one pose per solver node); ``serialized`` returns
+    the CDR bytes instead of the message.
+    """
+    build = path_cdr if serialized else path_message
+    return build(*resample(result.X, result.x, result.y, result.phi, points), stamp, frame_id)
+
+
+def tip_pose_from_result(result, stamp, frame_id, serialized=False):
+    """Return the tip ``geometry_msgs/PoseStamped`` of a single-sample SolveResult."""
+    x, y, phi = float(result.x[-1]), float(result.y[-1]), float(result.phi[-1])
+    build = pose_stamped_cdr if serialized else pose_stamped_message
+    return build(x, y, phi, stamp, frame_id)
+
+
+def markers_from_result(result, tendon_offset, stamp, frame_id, points=0, line_width=0.004,
+                        serialized=False):
+    """Return the ``visualization_msgs/MarkerArray`` of a single-sample SolveResult."""
+    build = markers_cdr if serialized else markers_message
+    return build(*resample(result.X, result.x, result.y, result.phi, points),
+                 tendon_offset, stamp, frame_id, line_width)
+
+
+# --- back to arrays (tests, bag tools) ----------------------------------------------------
+
+def yaw_from_quaternion(q):
+    """Return the rotation angle about z of a planar ``geometry_msgs/Quaternion``."""
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def path_to_arrays(path):
+    """Return (x, y, phi) arrays of a ``nav_msgs/Path``."""
+    rows = [(p.pose.position.x, p.pose.position.y, yaw_from_quaternion(p.pose.orientation))
+            for p in path.poses]
+    return tuple(np.array(col, dtype=float) for col in zip(*rows)) if rows else \
+        (np.empty(0), np.empty(0), np.empty(0))

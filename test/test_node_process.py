@@ -1,0 +1,110 @@
+"""
+The installed ``shape_node`` entry point as its own process, as a user starts it.
+
+It reads config/softarm.yaml, answers JointState tensions from this process with the
+core's shape (to 1e-9 m, stamps echoed), publishes diagnostics, exits 0 on SIGINT without
+a traceback, and exits 1 with a one-line reason on a bad configuration.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from node_helpers import (assert_path, assert_tip, CONFIG, DOMAIN_ID, expected, joint_state,
+                          qos, ros_env, unique_namespace)
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from softarm_model import ros_convert
+from softarm_model.model import load_params
+
+EXE = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+
+
+def _command(prefix, *extra):
+    cmd = [EXE, '--ros-args', '--params-file', CONFIG]
+    for topic in ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics'):
+        cmd += ['-r', f'{topic}:={prefix}/{topic.lstrip("/")}']
+    return cmd + list(extra)
+
+
+@pytest.fixture
+def probe():
+    """Yield (node, executor) in this test's domain."""
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    node = Node('probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
+    assert os.path.exists(EXE), 'pip install -e . creates the shape_node entry point'
+    node, executor = probe
+    prefix = unique_namespace()
+    tips, shapes, diags = [], [], []
+    node.create_subscription(PoseStamped, f'{prefix}/tip_pose', tips.append, qos(True, 100))
+    node.create_subscription(Path, f'{prefix}/shape', shapes.append, qos(True, 100))
+    node.create_subscription(DiagnosticArray, f'{prefix}/diagnostics', diags.append, 10)
+    pub = node.create_publisher(JointState, f'{prefix}/tendon_tensions', qos(True, 10))
+    proc = subprocess.Popen(_command(prefix), env=ros_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        params = load_params(CONFIG)
+        deadline = time.monotonic() + 60.0
+        stamp = node.get_clock().now().nanoseconds
+        while not tips:                 # the node starts, matches, answers
+            assert proc.poll() is None and time.monotonic() < deadline
+            stamp += 1000
+            pub.publish(joint_state((0.0, 5.0), stamp, ('tendon_2', 'tendon_1')))
+            executor.spin_once(timeout_sec=0.05)
+        for tensions in [(5.0, 0.0), (7.43, 0.0), (8.0, 2.0), (1.0, 3.0)]:
+            stamp += 1_000_000
+            pub.publish(joint_state(tensions, stamp))
+            want = ros_convert.stamp_from_ns(stamp)
+            while not (any(m.header.stamp == want for m in tips) and
+                       any(m.header.stamp == want for m in shapes)):
+                assert time.monotonic() < deadline, 'no answer'
+                executor.spin_once(timeout_sec=0.05)
+            result = expected(params, tensions)
+            assert_tip(next(m for m in tips if m.header.stamp == want), result)
+            assert_path(next(m for m in shapes if m.header.stamp == want), result)
+        while not diags:
+            assert time.monotonic() < deadline, 'no diagnostics'
+            executor.spin_once(timeout_sec=0.05)
+        names = {s.name for s in diags[-1].status}
+        assert names == {'/softarm_shape: solver', '/softarm_shape: input',
+                         '/softarm_shape: model'}
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'Traceback' not in out, err
+
+
+@pytest.mark.parametrize('extra, reason', [
+    (['-p', 'mu:=5.0'], 'mu'),                                   # outside its range
+    (['-p', 'nodes:=7.0'], 'nodes'),                             # a double for an int
+    (['-p', 'ei.calibrated_range:=[3.0, 1.0]'], 'calibrated_range'),
+    (['-p', 'qos.input.reliability:=sometimes'], 'reliability'),
+])
+def test_bad_configuration_exits_1_with_a_reason_and_no_traceback(extra, reason):
+    proc = subprocess.run(_command(unique_namespace(), *extra), env=ros_env(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert 'invalid configuration' in proc.stderr and reason in proc.stderr, proc.stderr
+    assert 'Traceback' not in proc.stderr
