@@ -211,3 +211,26 @@ def test_markers_on_their_own_stamps(tmp_path):
     assert np.all((0.5 * expected < per_marker) & (per_marker < 2.0 * expected))
     msgs = report['messages']
     assert msgs['used'] + sum(msgs['rejected'].values()) == msgs['read']
+
+
+def test_through_node_agrees_with_offline(tmp_path):
+    """A running shape_node, fed the bag's tensions, answers as the offline solve (1e-9 m)."""
+    stamps, tensions = hold_profile([2.0, 8.0, 4.0], hold_s=0.4, ramp_s=0.4)
+    truth = ArmParams(mu=0.1)     # friction: the node must infer directions as replay does
+    bag = write_recording(simulate(truth, stamps, tensions, seed=6, start_time=START),
+                          str(tmp_path / 'live'))
+    params = tmp_path / 'mu.yaml'
+    save_params(truth, str(params))
+    code, report = _replay(bag, tmp_path / 'o', '--no-plots', '--through-node', '--params',
+                           str(params))
+    node = report['through_node']
+    recording, _ = read_recording(bag)
+    assert code == 0 and node['agrees'] is True
+    assert node['published'] == node['answered'] == recording.tension_stamps.size
+    assert node['max_difference_m'] <= 1e-9
+    assert 80 <= node['domain_id'] <= 99
+    # What the node published is recorded, stamped as the inputs it answers.
+    with Reader(node['node_bag']) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {'/softarm/tendon_tensions': node['published'],
+                      '/softarm/tip_pose': node['answered'], '/softarm/shape': node['answered']}

@@ -1,5 +1,9 @@
 """Replay a recorded bag through the model and report how well it predicts the tip."""
 import os
+import shutil
+import signal
+import struct
+import subprocess
 import sys
 import time
 
@@ -8,11 +12,13 @@ import numpy as np
 from softarm_model.analysis import replay as stats
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import predict
-from softarm_model.bag import read_recording, write_recording
-from softarm_model.bag.recording_io import MARKERS, SYNTHETIC_LABEL, TRACKER
+from softarm_model.bag import cdr, read_recording, recording_topics, Topic, write_bag, \
+    write_recording
+from softarm_model.bag.recording_io import MARKERS, NEGATIVE_LIMIT_N, SHAPE, \
+    SYNTHETIC_LABEL, TIP_POSE, TRACKER, TYPES
 from softarm_model.cli import CommandError
 from softarm_model.commands.common import add_params_argument, dump_json, params_from
-from softarm_model.model import EFFECTS
+from softarm_model.model import EFFECTS, save_params
 
 
 def add_arguments(parser):
@@ -27,6 +33,9 @@ def add_arguments(parser):
     parser.add_argument('--through-node', action='store_true',
                         help='also play the tensions through a running shape_node and '
                              'compare its outputs with the offline predictions')
+    parser.add_argument('--domain-id', type=int, metavar='ID',
+                        help='ROS_DOMAIN_ID for --through-node, 80-99 (default: from the '
+                             'process id)')
 
 
 class _Progress:
@@ -209,7 +218,190 @@ def run(args):
     return 0 if not report.get('through_node') or report['through_node']['agrees'] else 2
 
 
+NODE_TOLERANCE_M = 1e-9      # the node and the offline solve must agree to this
+NODE_DOMAIN_IDS = range(80, 100)
+NODE_START_S = 60.0          # the node warms its solver up before it subscribes
+NODE_ANSWER_S = 5.0          # wait at most this long for the node's answer to one input
+
+
+def _node_params(params, path):
+    """Write the node's params file: the model, and inputs and outputs that lose nothing."""
+    save_params(params.replace(time_offset=0.0), path, extra={
+        'negative_tolerance': -NEGATIVE_LIMIT_N,       # the bag reader's limit
+        'markers.enabled': False,
+        'qos.input.reliability': 'reliable', 'qos.input.depth': 1000,
+        'qos.output.reliability': 'reliable', 'qos.output.depth': 1000})
+
+
+def _stamp_ns(raw):
+    """Header stamp [ns] of a serialized stamped message (sec, nanosec after the header)."""
+    sec, nanosec = struct.unpack_from('<iI', raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class _NodeRun:
+    """A shape_node subprocess in an isolated ROS domain, and our end of its topics."""
+
+    def __init__(self, params_file, domain_id, log_path):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        self.rclpy = rclpy
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        executable = shutil.which('shape_node', path=os.path.dirname(sys.executable)) or \
+            shutil.which('shape_node')
+        if executable is None:
+            raise CommandError('--through-node: the shape_node executable is not installed')
+        self.log = open(log_path, 'w', encoding='utf-8')
+        self.process = subprocess.Popen(
+            [executable, '--ros-args', '--params-file', params_file], env=env,
+            stdout=self.log, stderr=subprocess.STDOUT)
+        saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        try:
+            self.context = rclpy.context.Context()
+            rclpy.init(context=self.context, domain_id=domain_id,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        finally:
+            if saved is None:
+                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+            else:
+                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node = rclpy.create_node('softarm_replay', context=self.context)
+        self.publisher = self.node.create_publisher(JointState, 'tendon_tensions', qos)
+        self.answers = {'tip_pose': {}, 'shape': {}}
+        self.subscriptions = [
+            self.node.create_subscription(kind, topic, self._store(topic), qos, raw=True)
+            for kind, topic in ((PoseStamped, 'tip_pose'), (Path, 'shape'))]
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _store(self, topic):
+        def store(raw):
+            self.answers[topic][_stamp_ns(raw)] = bytes(raw)
+        return store
+
+    def _spin_until(self, done, timeout):
+        deadline = time.monotonic() + timeout
+        while not done():
+            if self.process.poll() is not None:
+                raise CommandError(f'--through-node: shape_node exited with code '
+                                   f'{self.process.returncode} (log: {self.log.name})')
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def connect(self):
+        """Wait until the node's topics are matched both ways."""
+        if not self._spin_until(lambda: self.publisher.get_subscription_count() > 0 and
+                                all(s.get_publisher_count() > 0 for s in self.subscriptions),
+                                NODE_START_S):
+            raise CommandError(f'--through-node: shape_node did not connect within '
+                               f'{NODE_START_S:g} s (log: {self.log.name})')
+
+    def ask(self, payload, stamp_ns):
+        """Publish one tension message; wait for the node's tip and shape for its stamp."""
+        self.publisher.publish(payload)
+        return self._spin_until(lambda: all(stamp_ns in a for a in self.answers.values()),
+                                NODE_ANSWER_S)
+
+    def close(self):
+        """Stop our end, then the node we started (SIGINT, then kill if it hangs)."""
+        try:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            self.rclpy.try_shutdown(context=self.context)
+        finally:
+            if self.process.poll() is None:
+                self.process.send_signal(signal.SIGINT)
+                try:
+                    self.process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait()
+            self.log.close()
+
+
 def compare_with_node(args, params, recording):
-    """Play the tensions through shape_node and compare with the offline solves."""
-    raise CommandError('--through-node needs softarm_model/node.py (shape_node), which has '
-                       'not landed yet')
+    """
+    Play the tensions through a running shape_node; compare with the offline solves.
+
+    The node infers tendon directions from the stream itself, so the tension messages go
+    in stamp order, one at a time; its tip and shape for each message are compared with
+    the offline solve for that message's tensions and the directions inferred up to it.
+    Its outputs are recorded in DIR/through_node/.
+    """
+    domain_id = args.domain_id if args.domain_id is not None else \
+        NODE_DOMAIN_IDS[os.getpid() % len(NODE_DOMAIN_IDS)]
+    if domain_id not in NODE_DOMAIN_IDS:
+        raise CommandError(f'--domain-id must be in 80-99, got {domain_id}')
+    tensions = recording_topics(recording)[0]
+    stamps = np.asarray(tensions.log_times)
+    params_file = os.path.join(args.out, 'through_node_params.yaml')
+    _node_params(params, params_file)
+    run = _NodeRun(params_file, domain_id, os.path.join(args.out, 'through_node.log'))
+    try:
+        run.connect()
+        answered = [run.ask(payload, stamp) for payload, stamp in
+                    _progress(zip(tensions.payloads, stamps), stamps.size)]
+    finally:
+        run.close()
+    offline = predict(params.replace(time_offset=0.0), recording,
+                      stamps=recording.tension_stamps)
+    tips, shapes = run.answers['tip_pose'], run.answers['shape']
+    got = np.flatnonzero(answered)
+    topics = [tensions,
+              Topic(TIP_POSE, TYPES[TIP_POSE], stamps[got].tolist(),
+                    [tips[s] for s in stamps[got]]),
+              Topic(SHAPE, TYPES[SHAPE], stamps[got].tolist(),
+                    [shapes[s] for s in stamps[got]])]
+    bag = write_bag(os.path.join(args.out, 'through_node'), topics, compression='zstd')
+    difference = _largest_difference(offline, topics[1], topics[2], got)
+    return {'domain_id': domain_id, 'published': int(stamps.size),
+            'answered': int(got.size), 'compared': int(got.size),
+            'max_difference_m': difference, 'tolerance_m': NODE_TOLERANCE_M,
+            'agrees': bool(got.size == stamps.size and difference <= NODE_TOLERANCE_M),
+            'node_bag': bag}
+
+
+def _progress(items, total):
+    from tqdm import tqdm
+    return tqdm(items, total=total, desc='through shape_node', unit='msg', file=sys.stderr,
+                disable=not sys.stderr.isatty(), leave=False)
+
+
+def _columns(topic, prefix):
+    """Return the x and y columns of the decoded messages, in message order."""
+    groups = cdr.decode_many(topic.msgtype, topic.payloads)
+    bad = [g.error for g in groups if g.error is not None]
+    if bad or not groups:
+        raise CommandError(f'--through-node: {topic.name} messages from the node do not '
+                           f'decode: {bad[:1]}')
+    shape = (len(topic.payloads),) + groups[0].columns[prefix + 'x'].shape[1:]
+    xs, ys = np.full(shape, np.nan), np.full(shape, np.nan)
+    for group in groups:
+        xs[group.index] = group.columns[prefix + 'x']
+        ys[group.index] = group.columns[prefix + 'y']
+    return xs, ys
+
+
+def _largest_difference(offline, tips, shapes, index):
+    """Largest coordinate difference [m] between the node's outputs and offline solves."""
+    if not index.size:
+        return float('inf')
+    result = offline.result
+    tip_x, tip_y = _columns(tips, 'pose.position.')
+    path_x, path_y = _columns(shapes, 'poses.pose.position.')
+    if path_x.shape[1] != result.x.shape[1]:
+        return float('inf')
+    return float(max(np.max(np.abs(tip_x - result.x[index, -1])),
+                     np.max(np.abs(tip_y - result.y[index, -1])),
+                     np.max(np.abs(path_x - result.x[index])),
+                     np.max(np.abs(path_y - result.y[index]))))
