@@ -8,6 +8,8 @@ prediction could not use.
 """
 import numpy as np
 
+from softarm_model.analysis.recording import predict
+
 
 def error_stats(errors):
     """Mean, RMS, 95th percentile and max of the finite ``errors`` (None when empty)."""
@@ -70,6 +72,27 @@ def points_along(X, x, y, arc):
     return out
 
 
+def predict_markers(params, recording, prediction=None):
+    """
+    Predict the markers of ``recording`` at their stamps, on the solved centroidal curve.
+
+    Arc positions from the recording's ``marker_arc_positions`` metadata, else flanges at
+    L*k/n. ``prediction`` (of the tracker stamps) is reused when the markers share them.
+    Returns (arc (n_markers,), points (k, n_markers, 3), NaN where not predicted, and the
+    ``Prediction`` at the marker stamps).
+    """
+    arc = marker_arc_positions(params.length, recording.markers.shape[1],
+                               recording.metadata.get('marker_arc_positions'))
+    same = prediction is not None and \
+        np.array_equal(recording.marker_stamps, recording.tracker_stamps)
+    at = prediction if same else predict(params, recording, stamps=recording.marker_stamps)
+    points = np.full(recording.markers.shape, np.nan)
+    if at.result is not None:
+        points[at.covered] = points_along(at.result.X, at.result.x, at.result.y, arc)
+    points[~at.valid] = np.nan
+    return arc, points, at
+
+
 def shape_stats(measured, predicted, length):
     """Shape error at the markers: overall statistics and RMS per marker [m]."""
     errors = tip_errors(measured, predicted)
@@ -79,7 +102,7 @@ def shape_stats(measured, predicted, length):
             'per_marker_rms_m': per_marker, 'samples': int(np.isfinite(errors).any(1).sum())}
 
 
-def hold_table(holds, tracker_stamps, measured, predicted, directions, start=0.0):
+def hold_table(holds, measured, predicted, directions, start=0.0):
     """
     Rows like the paper's Table I, one per static hold with tracker samples.
 

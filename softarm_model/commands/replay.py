@@ -56,20 +56,6 @@ class _Progress:
         self.bar.close()
 
 
-def _markers(params, recording, prediction):
-    """Predicted marker positions at the marker stamps, and their validity."""
-    n_markers = recording.markers.shape[1]
-    arc = stats.marker_arc_positions(params.length, n_markers,
-                                     recording.metadata.get('marker_arc_positions'))
-    same = np.array_equal(recording.marker_stamps, recording.tracker_stamps)
-    at = prediction if same else predict(params, recording, stamps=recording.marker_stamps)
-    points = np.full(recording.markers.shape, np.nan)
-    if at.result is not None:
-        points[at.covered] = stats.points_along(at.result.X, at.result.x, at.result.y, arc)
-    points[~at.valid] = np.nan
-    return arc, points, at
-
-
 def _effects(params):
     return {name: effect.value(params) for name, effect in EFFECTS.items()
             if effect.value(params) != effect.null}
@@ -98,14 +84,13 @@ def analyse(params, recording, account):
         'orientation_error_deg': stats.scale_stats(stats.error_stats(
             stats.angle_errors(recording.tip_phi, prediction.phi)[valid]), 180.0 / np.pi),
         'shape': None,
-        'holds': stats.hold_table(find_holds(recording), recording.tracker_stamps,
-                                  recording.tip, prediction.sensor, prediction.directions,
-                                  start=_start(recording)),
+        'holds': stats.hold_table(find_holds(recording), recording.tip, prediction.sensor,
+                                  prediction.directions, start=_start(recording)),
         'solve_time_s': solve_s,
     }
     arrays = {'prediction': prediction, 'errors': errors}
     if recording.markers is not None and recording.markers.shape[0]:
-        arc, points, at = _markers(params, recording, prediction)
+        arc, points, at = stats.predict_markers(params, recording, prediction)
         account = stats.complete_account(account, MARKERS, at.covered, at.valid)
         report['shape'] = dict(stats.shape_stats(recording.markers, points, params.length),
                                marker_arc_positions_m=arc.tolist())
