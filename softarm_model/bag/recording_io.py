@@ -5,7 +5,6 @@ Reading checks every message and accounts for it: used, or rejected by reason. S
 are aligned by header stamps (never log time), sorted, and de-duplicated.
 """
 import json
-import math
 
 import numpy as np
 
@@ -400,11 +399,7 @@ def _custom_data(recording):
 
 
 def _jsonable(value):
-    if hasattr(value, 'tolist'):
-        return value.tolist()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return str(value)
+    return value.tolist() if hasattr(value, 'tolist') else str(value)
 
 
 def write_recording(recording, path, *, predictions=None, compression=None):
