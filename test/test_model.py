@@ -349,3 +349,17 @@ def test_bad_stiffness_laws():
         StiffnessLaw((1.0, math.nan))
     with pytest.raises(ValueError, match='calibrated_range'):
         StiffnessLaw((1.0,), (5.0, 1.0))
+
+
+def test_points_between_nodes_are_fourth_order():
+    """Hermite interpolation between nodes matches a fine solve to O(h^4)."""
+    arc = np.linspace(0.0, PAPER.length, 37)
+    exact = solve(PAPER.replace(nodes=1201), [9.0, 1.0]).points_at(arc)
+    errors = [np.abs(solve(PAPER.replace(nodes=n), [9.0, 1.0]).points_at(arc) - exact).max()
+              for n in (9, 17, 33)]
+    assert errors[-1] < 1e-8
+    assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10   # ~16 for h^4
+    coarse = solve(PAPER, [[9.0, 1.0], [3.0, 0.0]])
+    at_nodes = coarse.points_at(coarse.X)
+    np.testing.assert_allclose(at_nodes[..., 0], coarse.x, atol=1e-15)
+    assert at_nodes.shape == (2, PAPER.nodes, 2)

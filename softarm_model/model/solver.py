@@ -80,6 +80,27 @@ class SolveResult:
         kinds = sorted({Status(int(s)).name.lower() for s in status if s != Status.OK})
         return f'{bad} of {status.size} solves failed: {", ".join(kinds)}'
 
+    def points_at(self, arc):
+        """
+        Return centroid positions (batch..., len(arc), 2) at undeformed arc lengths ``arc``.
+
+        Cubic Hermite between nodes with the exact tangents r' = lambda (cos phi, sin phi)
+        of eq. (14)-(15), so interpolation adds an O(h^4) error, like the integrator.
+        """
+        arc = np.asarray(arc, dtype=float)
+        X = self.X
+        i = np.clip(np.searchsorted(X, arc, side='right') - 1, 0, X.size - 2)
+        h = X[i + 1] - X[i]
+        u = (arc - X[i]) / h
+        h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, (u ** 3 - 2 * u ** 2 + u) * h
+        h01, h11 = -2 * u ** 3 + 3 * u ** 2, (u ** 3 - u ** 2) * h
+        out = []
+        for value, slope in ((self.x, self.lam * np.cos(self.phi)),
+                             (self.y, self.lam * np.sin(self.phi))):
+            out.append(h00 * value[..., i] + h10 * slope[..., i] +
+                       h01 * value[..., i + 1] + h11 * slope[..., i + 1])
+        return np.stack(out, axis=-1)
+
     def __len__(self):
         """Batch size (1 for a single solve)."""
         return int(np.size(self.status))
