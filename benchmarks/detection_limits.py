@@ -15,6 +15,7 @@ is in them. Sections:
 Prints markdown tables (docs/discover.md quotes them). Single process. Run:
 
     .venv/bin/python benchmarks/detection_limits.py [--seeds 5] [--json FILE] [--quick]
+        [--sections detection,clean,coverage,outside]
 """
 import argparse
 import json
@@ -156,17 +157,8 @@ def outside(seeds):
     return rows
 
 
-def main():
-    """Run the sections and print markdown tables."""
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--seeds', type=int, default=5, help='seeds per detection cell')
-    parser.add_argument('--quick', action='store_true', help='2 seeds everywhere (smoke run)')
-    parser.add_argument('--json', metavar='FILE', help='also write the raw rows as JSON')
-    args = parser.parse_args()
-    seeds = 2 if args.quick else args.seeds
-    started = time.perf_counter()
-    out = {}
-
+def print_detection(out, seeds):
+    """Run and print section 1."""
     rows, limits = detection(seeds)
     out['detection'], out['limits'] = rows, limits
     print('## Detection (standard SYNTHETIC recording, default noise)\n')
@@ -182,6 +174,9 @@ def main():
         print(f'| {name} | {"above the ladder" if limit is None else f"{limit:g}"} '
               f'{EFFECTS[name].parameter} |')
 
+
+def print_clean(out, seeds):
+    """Run and print section 2."""
     rows = clean(max(2, seeds // 2 + 1))
     out['clean'] = rows
     print('\n## Clean recordings (no effect)\n')
@@ -190,7 +185,10 @@ def main():
     for kind, label, n, claimed, explained in rows:
         print(f'| {kind} | {label} | {n} | {", ".join(claimed) or "none"} | {explained}/{n} |')
 
-    rows = coverage(2 * seeds if args.quick else 20)
+
+def print_coverage(out, seeds):
+    """Run and print section 3."""
+    rows = coverage(seeds)
     out['coverage'] = rows
     print('\n## 95 % interval coverage (standard recording)\n')
     print('| effect | true value | truth inside | SD of estimates | mean CI half-width / 1.96 '
@@ -199,6 +197,9 @@ def main():
     for name, value, inside, n, sd, half, bias in rows:
         print(f'| {name} | {value:g} | {inside}/{n} | {sd:.3g} | {half:.3g} | {bias:+.2g} |')
 
+
+def print_outside(out, seeds):
+    """Run and print section 4."""
     rows = outside(max(2, seeds // 2 + 1))
     out['outside'] = rows
     print('\n## Effects outside the catalog (standard recording)\n')
@@ -207,6 +208,30 @@ def main():
     for label, n, explained, claims, where in rows:
         print(f'| {label} | {n} | {explained}/{n} | {", ".join(claims)} | '
               f'{", ".join(where)} |')
+
+
+def main():
+    """Run the sections and print markdown tables."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=5, help='seeds per detection cell')
+    parser.add_argument('--quick', action='store_true', help='2 seeds everywhere (smoke run)')
+    parser.add_argument('--json', metavar='FILE', help='also write the raw rows as JSON')
+    parser.add_argument('--sections', default='detection,clean,coverage,outside',
+                        help='comma-separated sections to run')
+    args = parser.parse_args()
+    sections = set(args.sections.split(','))
+    seeds = 2 if args.quick else args.seeds
+    started = time.perf_counter()
+    out = {}
+
+    if 'detection' in sections:
+        print_detection(out, seeds)
+    if 'clean' in sections:
+        print_clean(out, seeds)
+    if 'coverage' in sections:
+        print_coverage(out, 2 * seeds if args.quick else 20)
+    if 'outside' in sections:
+        print_outside(out, seeds)
     print(f'\n({time.perf_counter() - started:.0f} s)')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:

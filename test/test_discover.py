@@ -292,6 +292,13 @@ def test_cli_end_to_end(tmp_path, capsys):
     assert 'SYNTHETIC' in markdown and 'tendon_friction' in markdown
     for name in report['plots']:
         assert (out / name).stat().st_size > 10000
+    # Fed back in, the updated params leave nothing to claim.
+    again = tmp_path / 'again'
+    assert cli.main(['discover', bag, '--params', str(out / 'params_updated.yaml'), '--out',
+                     str(again), '--no-plots']) == 0
+    report = json.loads((again / 'report.json').read_text())
+    assert report['selected_effects'] == [] and report['explained'] is True
+    assert report['plots'] == []
 
 
 def test_cli_bad_input_is_an_error_message(tmp_path, capsys):

@@ -28,7 +28,7 @@ import time
 import numpy as np
 from scipy import optimize, stats
 
-from softarm_model.analysis import residuals as res
+from softarm_model.analysis import replay, residuals as res
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import predict
 from softarm_model.model import ArmParams, EFFECTS
@@ -397,10 +397,7 @@ class _Discoverer:
                                                 f'fold{b}')
         g = self.groups.max() + 1
         if g > 2:
-            jack = np.array([refit(self.bin_group != j) for j in range(g)])
-            se = np.sqrt((g - 1) / g * np.sum((jack - jack.mean(0)) ** 2, axis=0))
-            half = stats.t.ppf(0.975, g - 1) * se
-            ci = np.stack([values - half, values + half], axis=-1)
+            ci, se = self.jackknife(effects, values, full, jac, resid, lower, upper)
         else:
             se = np.full(k, np.nan)
             ci = np.full((k, 2), np.nan)
@@ -411,6 +408,48 @@ class _Discoverer:
                     for v, lo, hi, e in zip(values, lower, upper, effects)]
         return _Fit(effects, values, full, phi, jac, heldout,
                     np.array(fold_values), ci, se, sensitivity, at_bound)
+
+    def jackknife(self, effects, values, full, jac, resid, lower, upper):
+        """
+        Return the 95 % interval and standard error from a delete-a-group jackknife.
+
+        Groups are contiguous runs of holds and ramps, so autocorrelated residuals stay
+        together. Each group's refit is linearised with the one-sided derivative on the side
+        it moves to: where the model has a kink (a slack tendon clipped at zero), one side
+        is flatter and the interval is asymmetric, as the estimate's spread is.
+        """
+        k = len(effects)
+        sides = []
+        for sign in (1.0, -1.0):
+            side = jac.copy()
+            for j, effect in enumerate(effects):
+                lo, hi = effect.bounds
+                moved = np.clip(values[j] + sign * STEP_FRACTION * (hi - lo), lo, hi)
+                if moved == values[j]:
+                    continue
+                shifted = values.copy()
+                shifted[j] = moved
+                r = self.model.residual(_with(self.params, effects, shifted), None, 'jac')
+                side[..., j] = -(self.binned(r[:, :2]) - self.binned(full[:, :2])) / \
+                    (moved - values[j])
+            sides.append(side)
+        g = self.groups.max() + 1
+        deltas = []
+        for group in range(g):
+            keep = self.bin_group != group
+            r = resid[keep].reshape(-1)
+            delta = _box_lstsq(jac[keep].reshape(-1, k), r, lower - values, upper - values)
+            chosen = np.where(delta >= 0, 0, 1)
+            side = np.stack([sides[c][keep][..., j] for j, c in enumerate(chosen)], axis=-1)
+            deltas.append(_box_lstsq(side.reshape(-1, k), r, lower - values, upper - values))
+        deltas = np.array(deltas)
+        centred = deltas - deltas.mean(axis=0)
+        scale = (g - 1) / g
+        se = np.sqrt(scale * np.sum(centred ** 2, axis=0))
+        below = np.sqrt(2 * scale * np.sum(np.where(centred < 0, centred, 0) ** 2, axis=0))
+        above = np.sqrt(2 * scale * np.sum(np.where(centred > 0, centred, 0) ** 2, axis=0))
+        t = stats.t.ppf(0.975, g - 1)
+        return np.stack([values - t * below, values + t * above], axis=-1), se
 
 
 def _compare(ref_heldout, ref_resid, fit_heldout, fit_resid, samples, blocks, floor_m,
@@ -572,7 +611,7 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     verdict = _verdict(after_heldout, noise, after_diag)
     report = _report(recording, params, updated, samples, noise, base_resid, after_resid,
                      after_heldout, base_diag, after_diag, stages, chosen, verdict, job)
-    report['markers'] = _markers(recording, params, updated)
+    report['markers'] = _markers(job.denoised, params, updated)
     report['replay'] = _replay(job, params, updated, dropped)
     report['seconds'] = time.perf_counter() - started
     return Discovery(report=report, params=updated, stamps=job.model.stamps,
@@ -679,7 +718,9 @@ def _candidate_entry(entry, base_rmse):
                 'folds_improved': ev['folds_improved'], 'folds': ev['folds'],
                 'paired_z': ev['paired_z'], 'delta_bic': ev['delta_bic'],
                 'checks': ev['checks'], 'claimable': ev['claimable'],
-                'at_bound': any(fit.at_bound), 'model': fit.names})
+                'at_bound': any(fit.at_bound), 'model': fit.names,
+                'fold_values': {e.parameter: [float(v) for v in fit.fold_values[:, j]]
+                                for j, e in enumerate(fit.effects)}})
     if 'confounded_with' in entry:
         out['confounded_with'] = entry['confounded_with']
     if entry.get('selected'):
@@ -740,24 +781,19 @@ def _replay(job, params, updated, dropped):
 
 
 def _markers(recording, params, updated):
-    """RMSE of the flange markers, baseline and after (evenly spaced flanges assumed)."""
+    """Shape error at the flange markers (analysis.replay), baseline and after."""
     if recording.markers is None or recording.marker_stamps is None or \
-            not recording.markers.size:
+            not recording.markers.shape[0]:
         return None
-    count = recording.markers.shape[1]
-    arc = np.asarray(recording.metadata.get('marker_arc_lengths',
-                                            np.arange(1, count + 1) * params.length / count))
-    out = {'markers': count, 'arc_lengths_m': arc.tolist()}
+    arc = replay.marker_arc_positions(params.length, recording.markers.shape[1],
+                                      recording.metadata.get('marker_arc_positions'))
+    out = {'markers': int(arc.size), 'arc_positions_m': arc.tolist()}
     for name, p in (('baseline', params), ('after', updated)):
-        pred = predict(p, recording, stamps=recording.marker_stamps)
-        if pred.result is None:
-            return None
-        x = np.array([np.interp(arc, pred.result.X, row) for row in pred.result.x])
-        y = np.array([np.interp(arc, pred.result.X, row) for row in pred.result.y])
-        measured = recording.markers[pred.covered]
-        d = measured.copy()
-        d[..., 0] -= x
-        d[..., 1] -= y
-        per = np.sqrt(np.nanmean(np.sum(d ** 2, axis=-1), axis=0))
-        out[f'{name}_rmse_m'] = [float(v) for v in per]
+        at = predict(p, recording, stamps=recording.marker_stamps)
+        points = np.full(recording.markers.shape, np.nan)
+        if at.result is not None:
+            points[at.covered] = replay.points_along(at.result.X, at.result.x, at.result.y,
+                                                     arc)
+        points[~at.valid] = np.nan
+        out[name] = replay.shape_stats(recording.markers, points, params.length)
     return out

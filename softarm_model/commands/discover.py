@@ -96,8 +96,9 @@ def _label(report):
     return 'SYNTHETIC data' if report['synthetic'] else 'MEASURED data'
 
 
-def print_summary(report, stream=sys.stdout):
+def print_summary(report, stream=None):
     """Print the before/after figures, the selected effects and the verdict."""
+    stream = stream or sys.stdout
     base, after = report['baseline'], report['after']
     print(f'{_label(report)}: {report["samples"]} tracker poses, {report["holds"]} holds, '
           f'{report["folds"]} held-out blocks', file=stream)
@@ -140,7 +141,20 @@ def markdown(report):
               f'{_pct(after["rmse_m"], length)} | {_mm(after["heldout_rmse_m"])} | '
               f'{_pct(after["heldout_rmse_m"], length)} | {_mm(after["max_m"])} |',
               f'| noise floor | {_mm(report["noise_floor_m"])} | '
-              f'{_pct(report["noise_floor_m"], length)} | | | |', '']
+              f'{_pct(report["noise_floor_m"], length)} | | | |', '',
+              'The analysis predicts from denoised tensions (errors in variables, see '
+              'docs/discover.md). With the tensions as recorded, as `softarm replay` predicts: '
+              f'baseline RMSE {_mm(report["replay"]["baseline_rmse_m"])} mm, after '
+              f'{_mm(report["replay"]["after_rmse_m"])} mm.', '']
+    markers = report.get('markers')
+    if markers:
+        heads = ' | '.join(f'X = {x * 1e3:.0f} mm' for x in markers['arc_positions_m'])
+        lines += ['Flange markers (shape along the arm), RMS per marker [mm]:', '',
+                  f'| model | {heads} |', '|---|' + '---|' * markers['markers']]
+        for name in ('baseline', 'after'):
+            lines.append(f'| {name} | ' + ' | '.join(
+                _mm(v) for v in markers[name]['per_marker_rms_m']) + ' |')
+        lines.append('')
     lines += ['## Selected effects', '']
     if report['selected_effects']:
         lines += ['| effect | parameter | value | 95 % interval |', '|---|---|---|---|']
