@@ -18,6 +18,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -81,10 +82,13 @@ class Bench(Node):
         self.latencies.append((now, now - (sec * 1_000_000_000 + nanosec)))
 
     def on_diag(self, msg):
-        """Keep the node's solver diagnostics."""
+        """Keep the node's solver and input diagnostics, merged per message."""
+        values = {}
         for status in msg.status:
-            if status.name.endswith(': solver'):
-                self.diagnostics.append({kv.key: kv.value for kv in status.values})
+            if status.name.endswith((': solver', ': input')):
+                values.update({kv.key: kv.value for kv in status.values})
+        if values:
+            self.diagnostics.append(values)
 
     def publish_tensions(self, t):
         """Publish a slowly varying tension pair stamped now."""
@@ -98,23 +102,35 @@ class Bench(Node):
 def run_rate(bench, executor, rate, duration, node_pid):
     """Publish at ``rate`` Hz for ``duration`` s; return the figures."""
     bench.latencies.clear()
+    start_counts = bench.diagnostics[-1] if bench.diagnostics else {}
     bench.diagnostics.clear()
     period = 1.0 / rate
-    sent = slot = 0
+    counts = {}
+
+    def publish_steadily():
+        # A steady controller in its own thread (sleeping releases the GIL, so the
+        # listener below wakes only for messages): a missed slot is dropped, not sent late.
+        sent = slot = 0
+        start = time.perf_counter()
+        while True:
+            due = start + slot * period
+            now = time.perf_counter()
+            if now - start >= duration:
+                break
+            if now < due:
+                time.sleep(due - now)
+                continue
+            slot += 1 + int((now - due) / period)
+            bench.publish_tensions(now - start)
+            sent += 1
+        counts.update(sent=sent, slots=slot)
+
     cpu0, wall0, own0 = cpu_seconds(node_pid), time.monotonic(), time.process_time()
-    start = time.perf_counter()
-    while True:
-        due = start + slot * period
-        now = time.perf_counter()
-        if now - start >= duration:
-            break
-        if now < due:
-            executor.spin_once(timeout_sec=due - now)
-            continue
-        # A steady controller: a slot this process missed is dropped, not sent in a burst.
-        slot += 1 + int((now - due) / period)
-        bench.publish_tensions(now - start)
-        sent += 1
+    publisher = threading.Thread(target=publish_steadily)
+    publisher.start()
+    while publisher.is_alive():
+        executor.spin_once(timeout_sec=0.05)
+    sent, slot = counts['sent'], counts['slots']
     end = time.perf_counter() + 0.2
     while time.perf_counter() < end:
         executor.spin_once(timeout_sec=0.01)
@@ -127,12 +143,15 @@ def run_rate(bench, executor, rate, duration, node_pid):
     k = max(1, lat.size // 10)
     solve_ms = [float(d['solve time mean [ms]']) for d in bench.diagnostics
                 if d.get('solve time mean [ms]', 'nan') != 'nan']
+    end_counts = bench.diagnostics[-1] if bench.diagnostics else {}
+    node = {key: int(end_counts.get(key, 0)) - int(start_counts.get(key, 0))
+            for key in ('received', 'published', 'skipped (newer input waiting)')}
     return {'rate': rate, 'sent': sent, 'received': int(lat.size), 'slots': slot,
             'p50': float(np.percentile(lat, 50)), 'p99': float(np.percentile(lat, 99)),
             'max': float(lat.max()), 'first10_p50': float(np.median(lat[:k])),
             'last10_p50': float(np.median(lat[-k:])), 'last10_max': float(lat[-k:].max()),
             'node_cpu': cpu, 'bench_cpu': own,
-            'solve_ms': float(np.mean(solve_ms)) if solve_ms else math.nan}
+            'solve_ms': float(np.mean(solve_ms)) if solve_ms else math.nan, 'node': node}
 
 
 def main():
@@ -191,7 +210,8 @@ def main():
           f'{load_before}, after: {load}), publisher {args.publisher_qos}, node from '
           f'config/softarm.yaml {" ".join(args.params)}'.rstrip())
     print(f'{"rate Hz":>8} {"inputs":>7} {"out/in":>7} {"p50 ms":>7} {"p99 ms":>7} '
-          f'{"max ms":>7} {"p50 first/last 10% ms":>22} {"node CPU":>9} {"solve ms":>9}')
+          f'{"max ms":>7} {"p50 first/last 10% ms":>22} {"node CPU":>9} {"bench CPU":>9} '
+          f'{"solve ms":>9}')
     for r in results:
         if not r['received']:
             print(f'{r["rate"]:8.0f} {r["sent"]:7d}  no output received')
@@ -199,7 +219,12 @@ def main():
         print(f'{r["rate"]:8.0f} {r["sent"]:7d} {r["received"] / r["sent"]:7.3f} '
               f'{r["p50"]:7.3f} {r["p99"]:7.3f} {r["max"]:7.2f} '
               f'{r["first10_p50"]:>10.3f} / {r["last10_p50"]:<9.3f} '
-              f'{100 * r["node_cpu"]:8.0f}% {r["solve_ms"]:9.3f}')
+              f'{100 * r["node_cpu"]:8.0f}% {100 * r["bench_cpu"]:8.0f}% '
+              f'{r["solve_ms"]:9.3f}')
+        node = r['node']
+        print(f'{"":8} node diagnostics over the run (to the last 1 s report): received '
+              f'{node["received"]}, published {node["published"]}, skipped for a newer input '
+              f'{node["skipped (newer input waiting)"]}')
         if r['slots'] > r['sent']:
             print(f'{"":8} (this process missed {r["slots"] - r["sent"]} of {r["slots"]} '
                   f'publish slots; they were dropped, not sent late)')

@@ -20,7 +20,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
@@ -238,15 +238,18 @@ class ShapeNode(Node):
                                 ('reliability', 'history', 'depth', 'durability')))
         in_qos = qos_profile(*(self._values[f'qos.input.{key}'] for key in
                                ('reliability', 'history', 'depth')))
-        self._tip_pub = self.create_publisher(PoseStamped, 'tip_pose', out_qos)
-        self._shape_pub = self.create_publisher(Path, 'shape', out_qos)
-        self._markers_pub = self.create_publisher(MarkerArray, 'shape_markers', out_qos)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # A best-effort volatile subscription matches every publisher: its QoS-event handlers
-        # could never fire and would only cost each executor wake-up.
-        events = SubscriptionEventCallbacks(use_default_callbacks=False) \
-            if in_qos.reliability == ReliabilityPolicy.BEST_EFFORT and \
-            in_qos.durability == DurabilityPolicy.VOLATILE else None
+        # No QoS-event handlers: each would be one more waitable on every executor wake-up
+        # (about 10 us each, at up to 1 kHz). Incompatible peers are found by the 1 Hz
+        # check in diagnostics instead (_qos_status), which also shows them there.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._tip_pub = self.create_publisher(PoseStamped, 'tip_pose', out_qos,
+                                              event_callbacks=quiet)
+        self._shape_pub = self.create_publisher(Path, 'shape', out_qos, event_callbacks=quiet)
+        self._markers_pub = self.create_publisher(MarkerArray, 'shape_markers', out_qos,
+                                                  event_callbacks=quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
+                                               event_callbacks=quiet)
+        events = SubscriptionEventCallbacks(use_default_callbacks=False)
         topics = self._values.get('tendon_topics') or []
         if topics:
             if len(topics) != 2:
@@ -492,7 +495,7 @@ class ShapeNode(Node):
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
         msg.status = [self._solver_status(), self._input_status(now.nanoseconds, elapsed),
-                      self._model_status()]
+                      self._model_status(), self._qos_status()]
         self._diag_pub.publish(msg)
         self._window_start = time.monotonic()
         self._window_counts = dict(self._counts, rejected=sum(self._rejected.values()))
@@ -561,6 +564,38 @@ class ShapeNode(Node):
         return self._status('input', DiagnosticStatus.OK,
                             f'receiving at {values["rate [Hz]"]:.1f} Hz', values)
 
+    def _incompatible_peers(self):
+        """Yield (topic, peer, reason) for discovered endpoints that cannot talk to ours."""
+        ends = [(pub, self.get_subscriptions_info_by_topic, True) for pub in
+                (self._tip_pub, self._shape_pub, self._markers_pub)]
+        ends += [(sub, self.get_publishers_info_by_topic, False) for sub in self._inputs]
+        for ours, peers_of, publishing in ends:
+            kind = ours.msg_type
+            our_type = f'{kind.__module__.split(".")[0]}/msg/{kind.__name__}'
+            for info in peers_of(ours.topic_name):
+                peer = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                if info.topic_type != our_type:
+                    yield ours.topic_name, peer, f'type {info.topic_type}, not {our_type}'
+                    continue
+                pub, sub = (ours.qos_profile, info.qos_profile) if publishing else \
+                    (info.qos_profile, ours.qos_profile)
+                reason = _incompatibility(pub, sub)
+                if reason:
+                    yield ours.topic_name, peer, reason
+
+    def _qos_status(self):
+        problems = list(self._incompatible_peers())
+        values = {f'{topic} <-> {peer}': reason for topic, peer, reason in problems}
+        if not problems:
+            return self._status('qos', DiagnosticStatus.OK,
+                                'all matched endpoints compatible', values)
+        for topic, peer, reason in problems:
+            self._throttled('warning', f'qos {topic} {peer}',
+                            f'{peer} cannot talk to {topic}: {reason}')
+        return self._status('qos', DiagnosticStatus.WARN,
+                            f'{len(problems)} endpoint(s) with incompatible QoS or type: '
+                            f'no data flows to or from them', values)
+
     def _model_status(self):
         params = self._params
         values = {'ei calibrated range [N]': list(params.ei.calibrated_range),
@@ -573,6 +608,23 @@ class ShapeNode(Node):
                                 'stiffness law evaluated outside its calibrated tension '
                                 'range', values)
         return self._status('model', DiagnosticStatus.OK, 'within calibrated range', values)
+
+
+def _incompatibility(pub, sub):
+    """
+    Return why publisher QoS ``pub`` cannot serve subscription QoS ``sub`` ('' if it can).
+
+    Only reliability and durability are compared: the node never sets deadlines or
+    liveliness, and graph-discovered profiles spell "unset" differently from local ones.
+    """
+    reasons = []
+    if pub.reliability == ReliabilityPolicy.BEST_EFFORT and \
+            sub.reliability == ReliabilityPolicy.RELIABLE:
+        reasons.append('best-effort publisher, reliable subscription')
+    if pub.durability == DurabilityPolicy.VOLATILE and \
+            sub.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+        reasons.append('volatile publisher, transient-local subscription')
+    return '; '.join(reasons)
 
 
 def _coerced(parameter, wanted):

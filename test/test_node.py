@@ -8,11 +8,16 @@ a cold ``solve`` of the same input to 1e-9 m.
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from node_helpers import (assert_path, assert_tip, CONFIG, expected, Harness, joint_state,
-                          qos, TOL_M, values)
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from node_helpers import (assert_path, assert_tip, CONFIG, DOMAIN_ID, expected, Harness,
+                          joint_state, qos, TOL_M, values)
 import numpy as np
 import pytest
+import rclpy
+import rclpy.node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from softarm_model import ros_convert
 from softarm_model.model import load_params
 from softarm_model.model.directions import infer_directions
@@ -217,6 +222,29 @@ def test_out_of_range_stiffness_law_is_a_diagnostics_warning(harness):
     assert diag['model'].level == DiagnosticStatus.WARN
     assert 'calibrated' in diag['model'].message
     assert values(diag['model'])['outside calibrated range (solves)'] == '1'
+
+
+def test_incompatible_viewers_show_in_diagnostics(harness):
+    h = harness(overrides={'diagnostics_period': 0.2})
+    diag = h.wait_diagnostics(lambda d: 'qos' in d)
+    assert diag['qos'].level == DiagnosticStatus.OK          # the probe's endpoints match
+    other = rclpy.Context()                                   # another participant
+    rclpy.init(context=other, domain_id=DOMAIN_ID)
+    try:
+        viewer = rclpy.node.Node('viewer', namespace=h.namespace, context=other)
+        viewer.create_subscription(
+            Path, 'shape', lambda m: None,
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        viewer.create_publisher(PoseStamped, 'tendon_tensions', 1)
+        diag = h.wait_diagnostics(lambda d: len(d['qos'].values) == 2)
+        assert diag['qos'].level == DiagnosticStatus.WARN
+        reasons = values(diag['qos'])
+        assert 'transient-local' in reasons[f'{h.namespace}/shape <-> {h.namespace}/viewer']
+        assert 'PoseStamped' in reasons[f'{h.namespace}/tendon_tensions <-> '
+                                        f'{h.namespace}/viewer']
+        viewer.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=other)
 
 
 def test_negative_tolerance_clips_noise_around_zero(harness):
