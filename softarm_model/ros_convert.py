@@ -321,6 +321,22 @@ def markers_cdr(x, y, phi, tendon_offset, stamp, frame_id, line_width=0.004):
 
 # --- from a SolveResult (single solve) ----------------------------------------------------
 
+def curve_points(result, points=0):
+    """
+    Return (x, y, phi) of a single-sample SolveResult at ``points`` nodes (0: solver nodes).
+
+    Resampled positions come from ``SolveResult.points_at`` (cubic Hermite with the exact
+    tangents, as accurate as the integrator); phi is interpolated linearly.
+    """
+    if not points or points == result.X.size:
+        return result.x, result.y, result.phi
+    if points < 2:
+        raise ValueError(f'points must be 0 or >= 2, got {points}')
+    grid = np.linspace(result.X[0], result.X[-1], int(points))
+    xy = result.points_at(grid)
+    return xy[:, 0], xy[:, 1], np.interp(grid, result.X, result.phi)
+
+
 def path_from_result(result, stamp, frame_id, points=0, serialized=False):
     """
     Return the ``nav_msgs/Path`` of a single-sample SolveResult.
@@ -329,7 +345,7 @@ def path_from_result(result, stamp, frame_id, points=0, serialized=False):
     the CDR bytes instead of the message.
     """
     build = path_cdr if serialized else path_message
-    return build(*resample(result.X, result.x, result.y, result.phi, points), stamp, frame_id)
+    return build(*curve_points(result, points), stamp, frame_id)
 
 
 def tip_pose_from_result(result, stamp, frame_id, serialized=False):
@@ -343,8 +359,7 @@ def markers_from_result(result, tendon_offset, stamp, frame_id, points=0, line_w
                         serialized=False):
     """Return the ``visualization_msgs/MarkerArray`` of a single-sample SolveResult."""
     build = markers_cdr if serialized else markers_message
-    return build(*resample(result.X, result.x, result.y, result.phi, points),
-                 tendon_offset, stamp, frame_id, line_width)
+    return build(*curve_points(result, points), tendon_offset, stamp, frame_id, line_width)
 
 
 # --- back to arrays (tests, bag tools) ----------------------------------------------------

@@ -80,7 +80,7 @@ def assert_tip(msg, result, frame='softarm_base'):
 def assert_path(msg, result, points=0, frame='softarm_base'):
     """Check a Path against a SolveResult's curve (resampled to ``points``) to TOL_M."""
     assert msg.header.frame_id == frame
-    want = ros_convert.resample(result.X, result.x, result.y, result.phi, points)
+    want = ros_convert.curve_points(result, points)
     got = ros_convert.path_to_arrays(msg)
     assert got[0].size == (points or result.X.size)
     for g, w in zip(got, want):

@@ -67,7 +67,7 @@ def test_markers_show_backbone_and_tendons_at_plus_minus_rc(harness):
     h.spin_until(lambda: h.markers)
     markers = h.markers[-1].markers
     want = expected(params, (6.0, 1.0))
-    x, y, phi = ros_convert.resample(want.X, want.x, want.y, want.phi, 9)
+    x, y, phi = ros_convert.curve_points(want, 9)
     assert [(m.ns, m.id) for m in markers] == [('backbone', 0), ('tendons', 1), ('tendons', 2)]
     for marker, sign in zip(markers, (0.0, 1.0, -1.0)):
         assert marker.header.frame_id == 'softarm_base'

@@ -76,6 +76,20 @@ def test_resample_keeps_the_ends_and_interpolates(result):
         ros_convert.resample(result.X, result.x, result.y, result.phi, 1)
 
 
+def test_curve_points_resample_as_accurately_as_the_solver():
+    params = ArmParams()
+    coarse = solve(params, [8.0, 1.0])
+    fine = solve(params.replace(nodes=1601), [8.0, 1.0])
+    x, y, phi = ros_convert.curve_points(coarse, 7)
+    grid = np.linspace(0.0, params.length, 7)
+    want = fine.points_at(grid)
+    assert np.abs(x - want[:, 0]).max() < 1e-6 and np.abs(y - want[:, 1]).max() < 1e-6
+    np.testing.assert_allclose(phi, np.interp(grid, fine.X, fine.phi), atol=2e-3)
+    assert ros_convert.curve_points(coarse, 0)[0] is coarse.x
+    with pytest.raises(ValueError):
+        ros_convert.curve_points(coarse, 1)
+
+
 def test_tendon_paths_sit_at_plus_minus_rc_along_the_normal(result):
     (x1, y1), (x2, y2) = ros_convert.tendon_paths(result.x, result.y, result.phi, 0.03)
     assert y1[0] == pytest.approx(0.03) and y2[0] == pytest.approx(-0.03)
