@@ -32,6 +32,7 @@ from softarm_model import ros_convert
 from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  solve, Status, to_ros_parameters)
 from softarm_model.model.directions import DirectionTracker
+from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
 from softarm_model.ros_convert import REJECT_REASONS, RejectedInput
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
@@ -40,35 +41,6 @@ import yaml
 NODE_NAME = 'softarm_shape'
 LOG_THROTTLE_S = 5.0        # at most one log line per rejection reason (or failure) per period
 MAX_DRAIN = 10000           # inputs taken per callback at most, so outputs keep flowing
-
-# Model parameters: description and range. The ranges mirror ArmParams' own checks
-# (model/params.py); from_ros_parameters stays the authority on what is valid.
-MODEL_PARAMETERS = {
-    'length': ('arm length L [m]', (0.0, 10.0)),
-    'tendon_offset': ('tendon moment arm Rc [m] (distance of each tendon from the axis)',
-                      (0.0, 1.0)),
-    'mass': ('arm mass [kg]; rho0 = mass / length, eq. (16)', (0.0, 100.0)),
-    'nodes': ('integration nodes along the arm (nodes - 1 RK4 steps)', (3, 100001)),
-    'tolerance': ('tip moment residual for convergence [N m]', (0.0, 1.0)),
-    'max_iterations': ('shooting iterations at most per solve', (1, 1000)),
-    'mu': ('tendon friction coefficient, eq. (1) (effect tendon_friction)', (0.0, 2.0)),
-    'payload_mass': ('point mass at the tip [kg] (effect tip_payload)', (0.0, 100.0)),
-    'base_tilt': ('gravity rotated about z toward +y [rad] (effect base_tilt)',
-                  (-math.pi, math.pi)),
-    'ei_scale': ('bending stiffness factor (effect stiffness_scale)', (0.0, 100.0)),
-    'sensor_offset': ('tracker sensor beyond the tip along the tangent [m]', (-1.0, 1.0)),
-    'time_offset': ('tracker stamp minus the tension stamp it shows [s]', (-10.0, 10.0)),
-    'tension_bias': ('measured minus actual tension [N] (effect tension_offset)',
-                     (-100.0, 100.0)),
-    'direction_threshold': ('tension reversal [N] that flips a tendon direction (friction '
-                            'sign); noise below it never flips', (0.0, 100.0)),
-    'gravity': ('gravity vector (gx, gy) in softarm_base [m/s^2]', None),
-    'ei.coefficients': ('EI(|T1 - T2|) [N m^2] polynomial, highest power first, eq. (35)',
-                        None),
-    'ei.calibrated_range': ('tension range [N] the EI law was fitted on (lo, hi)', None),
-    'ae.coefficients': ('AE(T1 + T2) [N] polynomial, highest power first, eq. (36)', None),
-    'ae.calibrated_range': ('tension range [N] the AE law was fitted on (lo, hi)', None),
-}
 
 QOS_CHOICES = {
     'reliability': ('reliable', 'best_effort'),

@@ -55,6 +55,47 @@ PAPER_EI = StiffnessLaw((0.0013, 0.025), (0.0, 11.0))
 PAPER_AE = StiffnessLaw((0.0026, -0.17, 3.5, -20.0, 81.0, 42.0), (0.0, 11.0))
 
 
+# Flat ROS parameter name -> (meaning, valid range or None). The one table of what each
+# model parameter means and accepts: ArmParams checks against it, the node declares its
+# parameters from it.
+PARAMETERS = {
+    'length': ('arm length L [m]', (0.0, 10.0)),
+    'tendon_offset': ('tendon moment arm Rc [m] (distance of each tendon from the axis)',
+                      (0.0, 1.0)),
+    'mass': ('arm mass [kg]; rho0 = mass / length, eq. (16)', (0.0, 100.0)),
+    'nodes': ('integration nodes along the arm (nodes - 1 RK4 steps)', (3, 100001)),
+    'tolerance': ('tip moment residual for convergence [N m]', (0.0, 1.0)),
+    'max_iterations': ('shooting iterations at most per solve', (1, 1000)),
+    'mu': ('tendon friction coefficient, eq. (1) (effect tendon_friction)', (0.0, 2.0)),
+    'payload_mass': ('point mass at the tip [kg] (effect tip_payload)', (0.0, 100.0)),
+    'base_tilt': ('gravity rotated about z toward +y [rad] (effect base_tilt)',
+                  (-math.pi, math.pi)),
+    'ei_scale': ('bending stiffness factor (effect stiffness_scale)', (0.0, 100.0)),
+    'sensor_offset': ('tracker sensor beyond the tip along the tangent [m] '
+                      '(effect sensor_offset)', (-1.0, 1.0)),
+    'time_offset': ('tracker stamp minus the tension stamp it shows [s] '
+                    '(effect time_offset)', (-10.0, 10.0)),
+    'tension_bias': ('measured minus actual tension [N] (effect tension_offset)',
+                     (-100.0, 100.0)),
+    'direction_threshold': ('tension reversal [N] that flips a tendon direction (friction '
+                            'sign); noise below it never flips', (0.0, 100.0)),
+    'gravity': ('gravity vector (gx, gy) in softarm_base [m/s^2]', None),
+    'ei.coefficients': ('EI(|T1 - T2|) [N m^2] polynomial, highest power first, eq. (35)',
+                        None),
+    'ei.calibrated_range': ('tension range [N] the EI law was fitted on (lo, hi)', None),
+    'ae.coefficients': ('AE(T1 + T2) [N] polynomial, highest power first, eq. (36)', None),
+    'ae.calibrated_range': ('tension range [N] the AE law was fitted on (lo, hi)', None),
+}
+OPEN_BELOW = ('length', 'tendon_offset', 'tolerance', 'ei_scale')   # lower end excluded
+INTEGER_PARAMETERS = ('nodes', 'max_iterations')
+
+
+# Flat ROS parameter names <-> ArmParams. Laws become two parameters each.
+_SCALARS = ('length', 'tendon_offset', 'mass', 'nodes', 'tolerance', 'max_iterations', 'mu',
+            'payload_mass', 'base_tilt', 'ei_scale', 'sensor_offset', 'time_offset',
+            'tension_bias', 'direction_threshold')
+
+
 def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise ValueError(f'{name} must be a finite number, got {value!r}')
@@ -91,9 +132,16 @@ class ArmParams:
     direction_threshold: float = 0.3  # tension reversal [N] that flips a tendon's direction
 
     def __post_init__(self):
-        _check('length', self.length, 0.0, 10.0, low_open=True)
-        _check('tendon_offset', self.tendon_offset, 0.0, 1.0, low_open=True)
-        _check('mass', self.mass, 0.0, 100.0)
+        for name in _SCALARS:
+            value = getattr(self, name)
+            low, high = PARAMETERS[name][1]
+            if name in INTEGER_PARAMETERS:
+                if isinstance(value, bool) or not isinstance(value, int) or \
+                        not low <= value <= high:
+                    raise ValueError(f'{name} must be an integer in [{low}, {high}], '
+                                     f'got {value!r}')
+            else:
+                _check(name, value, low, high, low_open=name in OPEN_BELOW)
         g = tuple(float(v) for v in np.atleast_1d(self.gravity))
         if len(g) != 2 or not all(math.isfinite(v) for v in g):
             raise ValueError(f'gravity must be two finite numbers (gx, gy), got {self.gravity!r}')
@@ -105,22 +153,6 @@ class ArmParams:
             raise ValueError('ei must be positive')
         if self.ae(0.0) <= 0 and len(self.ae.coefficients) == 1:
             raise ValueError('ae must be positive')
-        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or \
-                not 3 <= self.nodes <= 100001:
-            raise ValueError(f'nodes must be an integer in [3, 100001], got {self.nodes!r}')
-        _check('tolerance', self.tolerance, 0.0, 1.0, low_open=True)
-        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) \
-                or not 1 <= self.max_iterations <= 1000:
-            raise ValueError(f'max_iterations must be an integer in [1, 1000], '
-                             f'got {self.max_iterations!r}')
-        _check('mu', self.mu, 0.0, 2.0)
-        _check('payload_mass', self.payload_mass, 0.0, 100.0)
-        _check('base_tilt', self.base_tilt, -math.pi, math.pi)
-        _check('ei_scale', self.ei_scale, 0.0, 100.0, low_open=True)
-        _check('sensor_offset', self.sensor_offset, -1.0, 1.0)
-        _check('time_offset', self.time_offset, -10.0, 10.0)
-        _check('tension_bias', self.tension_bias, -100.0, 100.0)
-        _check('direction_threshold', self.direction_threshold, 0.0, 100.0)
 
     def replace(self, **changes):
         """Return a validated copy with ``changes`` applied."""
@@ -132,13 +164,6 @@ class ArmParams:
         c, s = math.cos(self.base_tilt), math.sin(self.base_tilt)
         gx, gy = self.gravity
         return (c * gx - s * gy, s * gx + c * gy)
-
-
-# Flat ROS parameter names <-> ArmParams. Laws become two parameters each.
-_SCALARS = ('length', 'tendon_offset', 'mass', 'nodes', 'tolerance', 'max_iterations', 'mu',
-            'payload_mass', 'base_tilt', 'ei_scale', 'sensor_offset', 'time_offset',
-            'tension_bias', 'direction_threshold')
-_INTS = ('nodes', 'max_iterations')
 
 
 def to_ros_parameters(params):
@@ -167,7 +192,7 @@ def from_ros_parameters(values, base=None):
     for name in _SCALARS:
         if name in values:
             value = values[name]
-            if name in _INTS:
+            if name in INTEGER_PARAMETERS:
                 if isinstance(value, bool) or not isinstance(value, int):
                     raise ValueError(f'{name} must be an integer, got {value!r}')
             elif isinstance(value, int) and not isinstance(value, bool):
