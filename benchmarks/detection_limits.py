@@ -81,7 +81,7 @@ def detection(seeds):
         found_all = []
         for value in ladder:
             found = exact = covered = 0
-            ratio = []
+            ratio, excess = [], []
             for seed in range(seeds):
                 report = run(EFFECTS[name].apply(PAPER, value), 'standard', Noise(), 100 + seed)
                 names = [e['name'] for e in report['selected_effects']]
@@ -90,9 +90,13 @@ def detection(seeds):
                     exact += names == [name]
                     lo, hi = report['selected_effects'][0]['ci95'][EFFECTS[name].parameter]
                     covered += lo <= value <= hi
-                ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
+                floor = report['noise_floor_m']
+                ratio.append(report['after']['heldout_rmse_m'] / floor)
+                excess.append(np.sqrt(max(report['baseline']['heldout_rmse_m'] ** 2 -
+                                          floor ** 2, 0.0)))
             found_all.append(found == seeds)
-            rows.append((name, value, found, exact, covered, seeds, float(np.mean(ratio))))
+            rows.append((name, value, found, exact, covered, seeds, float(np.mean(ratio)),
+                         float(np.mean(excess))))
         limit = None
         for i, value in enumerate(ladder):
             if all(found_all[i:]):
@@ -162,12 +166,12 @@ def print_detection(out, seeds):
     rows, limits = detection(seeds)
     out['detection'], out['limits'] = rows, limits
     print('## Detection (standard SYNTHETIC recording, default noise)\n')
-    print('| effect | magnitude | found first | found alone | truth in 95 % CI | '
-          'held-out after / floor |')
-    print('|---|---|---|---|---|---|')
-    for name, value, found, exact, covered, n, ratio in rows:
-        print(f'| {name} | {value:g} | {found}/{n} | {exact}/{n} | {covered}/{found} | '
-              f'{ratio:.3f} |')
+    print('| effect | magnitude | baseline excess over floor [mm] | found first | '
+          'found alone | truth in 95 % CI | held-out after / floor |')
+    print('|---|---|---|---|---|---|---|')
+    for name, value, found, exact, covered, n, ratio, excess in rows:
+        print(f'| {name} | {value:g} | {excess * 1e3:.2f} | {found}/{n} | {exact}/{n} | '
+              f'{covered}/{found} | {ratio:.3f} |')
     print('\n| effect | detection limit (found in every seed from here up) |')
     print('|---|---|')
     for name, limit in limits.items():

@@ -2,7 +2,8 @@
 Discovery: find where the model is wrong, trace it to a catalog effect, add it, re-score.
 
 Arrays in, a report dict and updated params out (no ROS, no files). Every prediction goes
-through ``analysis.recording.predict``. The steps (docs/discover.md):
+through ``analysis.recording.predict``, on the recording with its tensions denoised
+(``denoised_tensions``: errors in variables). The steps (docs/discover.md):
 
 1. Baseline residual at every tracker stamp; noise floor from static holds
    (``residuals.noise_floor``); structure tests (``residuals.diagnose``).
@@ -12,11 +13,12 @@ through ``analysis.recording.predict``. The steps (docs/discover.md):
    fits are Gauss-Newton steps from the full fit) and predicted on the block it did not see.
 3. A candidate is claimed only if its held-out improvement is material (it removes at least
    ``CLAIM_M`` of systematic RMS and ``CLAIM_EXCESS_FRACTION`` of the reference's excess over
-   the noise floor), consistent (most folds improve; the paired per-hold gain is
-   significant) and a BIC with an autocorrelation-corrected sample size agrees. A second
-   effect must pass the same test against the model with the first one.
-4. The selected effects get 95 % intervals from a delete-a-block jackknife over time blocks
-   (autocorrelated residuals make a Hessian interval far too narrow).
+   the noise floor, credited at most up to that excess), consistent (most folds improve; the
+   paired per-hold gain is positive beyond noise) and a BIC with an autocorrelation-corrected
+   sample size agrees. A second effect must pass the same test against the model it
+   extends; ambiguous near-equals of a stage's best are extended too (a small beam).
+4. The selected effects get 95 % intervals from a delete-a-group jackknife over contiguous
+   holds and ramps (autocorrelated residuals make a Hessian interval far too narrow).
 5. The verdict ``explained`` holds only if the held-out residual of the final model is
    within a material margin of the noise floor and no structure test still fires.
 """
@@ -72,7 +74,7 @@ class Discovery:
 def denoised_tensions(stamps, tensions, steady_s=DENOISE_STEADY_S, ramp_s=DENOISE_RAMP_S,
                       detect_s=DENOISE_DETECT_S):
     """
-    Tensions denoised for fitting (errors in variables); returns (tensions, info).
+    Tensions denoised for the analysis (errors in variables); returns (tensions, info).
 
     Noisy measured tensions bias a fit in two ways: clipping a slack tendon's reading at
     zero adds E[max(e, 0)] = sigma / sqrt(2 pi) of phantom tension to every prediction (it
@@ -212,7 +214,7 @@ class _Fit:
     """One model (a list of effects) fitted on the full recording and scored by blocks."""
 
     def __init__(self, effects, values, resid, phi, jac, heldout, fold_values, ci, se,
-                 sensitivity, at_bound):
+                 sensitivity, at_bound, binned_resid=None):
         self.effects = effects
         self.values = values
         self.resid = resid
@@ -224,6 +226,7 @@ class _Fit:
         self.se = se
         self.sensitivity = sensitivity
         self.at_bound = at_bound
+        self.binned_resid = binned_resid
 
     @property
     def names(self):
@@ -367,7 +370,7 @@ class _Discoverer:
         resid = self.binned(full[:, :2])
         sse = float(np.sum(resid ** 2))
         jac = None
-        for _ in range(3 if k > 1 else 1):
+        for _ in range(2 if k > 1 else 1):
             jac = self.binned(self.jacobian(effects, values))
             step = _box_lstsq(jac.reshape(-1, k), resid.reshape(-1), lower - values,
                               upper - values)
@@ -395,32 +398,38 @@ class _Discoverer:
             fold_values.append(fold)
             heldout[rows] = self.model.residual(_with(self.params, effects, fold), rows,
                                                 f'fold{b}')
-        g = self.groups.max() + 1
-        if g > 2:
-            ci, se = self.jackknife(effects, values, full, jac, resid, lower, upper)
-        else:
-            se = np.full(k, np.nan)
-            ci = np.full((k, 2), np.nan)
+        ci, se = self.jackknife(effects, values, full, jac, resid, one_sided=False)
         # At a bound of its plausible range (other than the neutral value): the effect is
         # probably standing in for something else, and the interval means little.
         at_bound = [bool(min(v - lo, hi - v) <= 1e-3 * (hi - lo) and
                          abs(v - e.null) > 1e-3 * (hi - lo))
                     for v, lo, hi, e in zip(values, lower, upper, effects)]
-        return _Fit(effects, values, full, phi, jac, heldout,
-                    np.array(fold_values), ci, se, sensitivity, at_bound)
+        return _Fit(effects, values, full, phi, jac, heldout, np.array(fold_values), ci, se,
+                    sensitivity, at_bound, binned_resid=resid)
 
-    def jackknife(self, effects, values, full, jac, resid, lower, upper):
+    def final_intervals(self, fit):
+        """Recompute the selected model's intervals with one-sided derivatives."""
+        fit.ci, fit.se = self.jackknife(fit.effects, fit.values, fit.resid, fit.jac,
+                                        fit.binned_resid, one_sided=True)
+
+    def jackknife(self, effects, values, full, jac, resid, one_sided):
         """
         Return the 95 % interval and standard error from a delete-a-group jackknife.
 
         Groups are contiguous runs of holds and ramps, so autocorrelated residuals stay
-        together. Each group's refit is linearised with the one-sided derivative on the side
-        it moves to: where the model has a kink (a slack tendon clipped at zero), one side
-        is flatter and the interval is asymmetric, as the estimate's spread is.
+        together. Each group's refit is linearised; ``one_sided`` uses the one-sided
+        derivative on the side the refit moves to: where the model has a kink (a slack
+        tendon clipped at zero), one side is flatter and the interval is asymmetric, as the
+        estimate's spread is (two more predictions per effect).
         """
         k = len(effects)
-        sides = []
-        for sign in (1.0, -1.0):
+        g = self.groups.max() + 1
+        if g < 3:
+            return np.full((k, 2), np.nan), np.full(k, np.nan)
+        lower = np.array([e.bounds[0] for e in effects]) - values
+        upper = np.array([e.bounds[1] for e in effects]) - values
+        sides = [jac, jac]
+        for sign in ((1.0, -1.0) if one_sided else ()):
             side = jac.copy()
             for j, effect in enumerate(effects):
                 lo, hi = effect.bounds
@@ -432,16 +441,17 @@ class _Discoverer:
                 r = self.model.residual(_with(self.params, effects, shifted), None, 'jac')
                 side[..., j] = -(self.binned(r[:, :2]) - self.binned(full[:, :2])) / \
                     (moved - values[j])
-            sides.append(side)
-        g = self.groups.max() + 1
+            sides[0 if sign > 0 else 1] = side
         deltas = []
         for group in range(g):
             keep = self.bin_group != group
             r = resid[keep].reshape(-1)
-            delta = _box_lstsq(jac[keep].reshape(-1, k), r, lower - values, upper - values)
-            chosen = np.where(delta >= 0, 0, 1)
-            side = np.stack([sides[c][keep][..., j] for j, c in enumerate(chosen)], axis=-1)
-            deltas.append(_box_lstsq(side.reshape(-1, k), r, lower - values, upper - values))
+            delta = _box_lstsq(jac[keep].reshape(-1, k), r, lower, upper)
+            if one_sided:
+                chosen = np.where(delta >= 0, 0, 1)
+                side = np.stack([sides[c][keep][..., j] for j, c in enumerate(chosen)], -1)
+                delta = _box_lstsq(side.reshape(-1, k), r, lower, upper)
+            deltas.append(delta)
         deltas = np.array(deltas)
         centred = deltas - deltas.mean(axis=0)
         scale = (g - 1) / g
@@ -596,6 +606,8 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
         entry['selected'] = True
         entry = entry['parent']
     chosen = [final_entry['fit']] if final_entry else []
+    if final_entry:
+        job.final_intervals(final_entry['fit'])
     _attach_confounding(stages[0])
 
     # 5. The final model, replayed on all samples.
