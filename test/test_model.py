@@ -211,6 +211,15 @@ def test_warm_start_equals_cold_start():
     assert warm.iterations < cold.iterations
 
 
+def test_warm_start_from_a_one_sample_batch():
+    """A one-sample batch warm-starts a one-sample batch or a single solve."""
+    first = solve(PAPER, [[7.0, 0.5]])
+    again = solve(PAPER, [[7.1, 0.5]], initial=first)
+    single = solve(PAPER, [7.1, 0.5], initial=first)
+    np.testing.assert_allclose(again.tip[0], single.tip, atol=1e-10)
+    assert again.tip.shape == (1, 3) and single.tip.shape == (3,)
+
+
 def test_batch_equals_one_by_one():
     """The parallel batch solve gives each sample's single-solve answer."""
     rng = np.random.default_rng(3)

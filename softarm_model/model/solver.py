@@ -190,8 +190,10 @@ def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
         k = row.copy()
         k[_kernel.C_S1], k[_kernel.C_S2] = dirs[0]
         m_guess, slope_guess = math.nan, 0.0
-        if initial is not None and np.size(initial.status) == 1 and initial.ok:
-            m_guess, slope_guess = float(initial.m0), float(initial.slope)
+        if initial is not None and np.size(initial.status) == 1 and \
+                np.ravel(initial.status)[0] == Status.OK:
+            m_guess = float(np.ravel(initial.m0)[0])
+            slope_guess = float(np.ravel(initial.slope)[0])
         _kernel.shoot(arm[0, 0], arm[0, 1], k, ei_c, ae_c, params.nodes, params.tolerance,
                       params.max_iterations, m_guess, slope_guess, curves[0], info[0])
         return
