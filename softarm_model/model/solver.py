@@ -54,7 +54,7 @@ class SolveResult:
     @property
     def ok(self):
         """Return True (per sample) where the solve converged."""
-        return self.status == Status.OK
+        return self.status == _kernel.OK     # a plain int: comparing with the enum is slow
 
     @property
     def tip(self):
@@ -74,7 +74,7 @@ class SolveResult:
     def message(self):
         """One line on the outcome."""
         status = np.atleast_1d(self.status)
-        bad = np.count_nonzero(status != Status.OK)
+        bad = np.count_nonzero(status != _kernel.OK)
         if not bad:
             return 'converged'
         kinds = sorted({Status(int(s)).name.lower() for s in status if s != Status.OK})
@@ -191,7 +191,7 @@ def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
         k[_kernel.C_S1], k[_kernel.C_S2] = dirs[0]
         m_guess, slope_guess = math.nan, 0.0
         if initial is not None and np.size(initial.status) == 1 and \
-                np.ravel(initial.status)[0] == Status.OK:
+                int(np.ravel(initial.status)[0]) == _kernel.OK:
             m_guess = float(np.ravel(initial.m0)[0])
             slope_guess = float(np.ravel(initial.slope)[0])
         _kernel.shoot(arm[0, 0], arm[0, 1], k, ei_c, ae_c, params.nodes, params.tolerance,
@@ -200,7 +200,7 @@ def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
     if initial is None:
         m_guess, slope_guess = np.full(n, np.nan), np.zeros(n)
     else:
-        ok = np.broadcast_to(np.asarray(initial.status) == Status.OK, (n,))
+        ok = np.broadcast_to(np.asarray(initial.status) == _kernel.OK, (n,))
         m_guess = np.where(ok, np.broadcast_to(initial.m0, (n,)), np.nan)
         slope_guess = np.broadcast_to(np.asarray(initial.slope, dtype=float), (n,)).copy()
     k = np.repeat(row[None, :], n, axis=0)
