@@ -12,7 +12,7 @@ from softarm_model.analysis.recording import Recording
 from softarm_model.analysis.simulate import hold_profile, Noise, simulate, sweep_levels
 from softarm_model.bag import read_recording, write_recording
 from softarm_model.cli import main
-from softarm_model.model import ArmParams, save_params
+from softarm_model.model import ArmParams, save_params, solve
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 START = 1767225600.0
@@ -181,9 +181,14 @@ def test_statistics_helpers():
     assert s['mean'] == 3.0 and s['max'] == 5.0 and s['rms'] == pytest.approx(np.sqrt(12.5))
     assert stats.error_stats([])['rms'] is None
     assert stats.angle_errors(np.pi - 0.01, -np.pi + 0.01) == pytest.approx(0.02)
-    X = np.linspace(0.0, 0.15, 16)
-    line = stats.points_along(X, 2 * X[None, :], -X[None, :], np.array([0.0375, 0.15]))
-    np.testing.assert_allclose(line[0], [[0.075, -0.0375, 0.0], [0.3, -0.15, 0.0]])
+    result = solve(ArmParams(), [[6.0, 0.0], [0.0, 3.0]])
+    at_nodes = stats.points_along(result, result.X)
+    np.testing.assert_allclose(at_nodes[..., 0], result.x, atol=1e-15)
+    np.testing.assert_allclose(at_nodes[..., 1], result.y, atol=1e-15)
+    assert at_nodes.shape == (2, ArmParams().nodes, 3) and not at_nodes[..., 2].any()
+    fine = solve(ArmParams(nodes=801), [6.0, 0.0])
+    between = stats.points_along(result, [0.0375, 0.1234])[0, :, :2]
+    np.testing.assert_allclose(between, fine.points_at([0.0375, 0.1234]), atol=1e-7)
     np.testing.assert_allclose(stats.marker_arc_positions(0.15, 3), [0.05, 0.1, 0.15])
     account = {'read': 10, 'used': 10, 'rejected': {}, 'topics': {
         't': {'read': 6, 'used': 6, 'rejected': {}}}}

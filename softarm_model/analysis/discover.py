@@ -804,8 +804,7 @@ def _markers(recording, params, updated):
         at = predict(p, recording, stamps=recording.marker_stamps)
         points = np.full(recording.markers.shape, np.nan)
         if at.result is not None:
-            points[at.covered] = replay.points_along(at.result.X, at.result.x, at.result.y,
-                                                     arc)
+            points[at.covered] = replay.points_along(at.result, arc)
         points[~at.valid] = np.nan
         out[name] = replay.shape_stats(recording.markers, points, params.length)
     return out

@@ -61,14 +61,16 @@ def marker_arc_positions(length, n_markers, given=None):
     return length * np.arange(1, n_markers + 1) / n_markers
 
 
-def points_along(X, x, y, arc):
-    """Curve positions (n, len(arc), 3) at arc positions ``arc``, linear along X (n, nodes)."""
-    X = np.asarray(X, dtype=float)
-    index = np.clip(np.searchsorted(X, arc, side='right') - 1, 0, X.size - 2)
-    weight = (arc - X[index]) / (X[index + 1] - X[index])
-    out = np.zeros((x.shape[0], len(arc), 3))
-    for axis, values in enumerate((x, y)):
-        out[..., axis] = values[:, index] * (1 - weight) + values[:, index + 1] * weight
+def points_along(result, arc):
+    """
+    Return curve positions (n, len(arc), 3) of a batch SolveResult at arc positions ``arc``.
+
+    Uses ``SolveResult.points_at`` (cubic Hermite with the exact tangents): between solver
+    nodes it is as accurate as the integrator; z is 0 (planar model).
+    """
+    planar = result.points_at(arc)
+    out = np.zeros(planar.shape[:-1] + (3,))
+    out[..., :2] = planar
     return out
 
 
@@ -88,7 +90,7 @@ def predict_markers(params, recording, prediction=None):
     at = prediction if same else predict(params, recording, stamps=recording.marker_stamps)
     points = np.full(recording.markers.shape, np.nan)
     if at.result is not None:
-        points[at.covered] = points_along(at.result.X, at.result.x, at.result.y, arc)
+        points[at.covered] = points_along(at.result, arc)
     points[~at.valid] = np.nan
     return arc, points, at
 
