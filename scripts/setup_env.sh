@@ -6,6 +6,15 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${SOFTARM_VENV:-$repo/.venv}"
 stamp="$venv/.softarm-requirements"
 if [ ! -x "$venv/bin/python" ]; then
+  if ! python3 -c 'import ensurepip, venv' 2>/dev/null; then
+    # Debian ships venv/ensurepip separately (package python3-venv).
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+      apt-get update -qq && apt-get install -y -qq python3-venv
+    else
+      echo "setup: python3 has no venv module; run: sudo apt-get install python3-venv" >&2
+      exit 1
+    fi
+  fi
   python3 -m venv "$venv"
 fi
 if ! cmp -s "$repo/requirements.txt" "$stamp" 2>/dev/null; then
