@@ -114,14 +114,14 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     marker_stamps = marker_positions = None
     metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
     if markers:
-        pick = np.linspace(0, truth.nodes - 1, markers + 1).round().astype(int)[1:]
+        # Flanges equally spaced along the undeformed arm, the last at the tip.
+        arc = truth.length * np.arange(1, markers + 1) / markers
         marker_stamps = tracker_stamps
         marker_positions = np.zeros((n, markers, 3))
-        marker_positions[..., 0] = result.x[:, pick]
-        marker_positions[..., 1] = result.y[:, pick]
+        marker_positions[..., :2] = result.points_at(arc)
         marker_positions += rng.normal(0.0, noise.tracker_m, marker_positions.shape)
-        # Where the markers sit along the undeformed arm (the nodes picked), for replay.
-        metadata['marker_arc_positions'] = result.X[pick].tolist()
+        # Where the markers sit along the undeformed arm, for replay.
+        metadata['marker_arc_positions'] = arc.tolist()
 
     shift = start_time - stamps[0]
     return Recording(tension_stamps=tension_stamps + shift, tensions=measured,
