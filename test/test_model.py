@@ -316,6 +316,9 @@ def test_nonphysical_compression_is_reported():
     batch = solve(soft, [[4.0, 0.0], [1.0, 0.0]])
     assert list(batch.status) == [Status.NONPHYSICAL, Status.OK]
     assert np.isfinite(batch.tip[1]).all()
+    # The reference method reports the same status instead of failing.
+    reference = solve(soft, [4.0, 0.0], method='functional')
+    assert reference.status == Status.NONPHYSICAL and np.all(np.isnan(reference.y))
 
 
 @pytest.mark.parametrize('tensions,fragment', [

@@ -278,7 +278,8 @@ def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, at
                             t_eval=X, rtol=rtol, atol=atol)
         except FloatingPointError:
             info[_kernel.I_STATUS] = Status.NONPHYSICAL
-            break
+            curve[:] = np.nan           # no pass completed that could be shown
+            return info
         m0_next = -(t1 - t2) * rc - moment_of_weight(sol)     # eq. (30): -(T1-T2) Rc + l W
         # Integrating eq. (19) shows the tip residual M(L) + (T1-T2)(L) Rc is m0 - m0_next.
         info[_kernel.I_RESIDUAL], info[_kernel.I_M0] = m0 - m0_next, m0
