@@ -23,7 +23,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'shape_node = softarm_model.node:main',
+            'shape_node = softarm_model.ros.node:main',
             'softarm = softarm_model.cli:main',
         ],
     },

@@ -38,7 +38,7 @@ def node_command(prefix, extra, exe=None):
     """Return the command line of the node under test, its topics under ``prefix``."""
     exe = exe or shutil.which('shape_node', path=os.path.dirname(sys.executable)) or \
         shutil.which('shape_node')
-    cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.node']
+    cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.ros.node']
     cmd += ['--ros-args', '--params-file', os.path.join(ROOT, 'config', 'softarm.yaml')]
     for topic in TOPICS:
         cmd += ['-r', f'{topic}:={prefix}/{topic.lstrip("/")}']

@@ -4,7 +4,7 @@ import sys
 import numpy as np
 
 from softarm_model.model import ArmParams, solve
-from softarm_model.plots import plot_shapes
+from softarm_model.plots.shapes import plot_shapes
 
 TABLE_I_TENSIONS = (2.73, 3.47, 6.69, 6.94, 7.43, 7.93, 9.66, 10.9)
 # Table I of the seed paper: measured tips x_exp, y_exp [m] (real data).

@@ -1,27 +1,20 @@
 """The ``softarm`` command: a thin shell that dispatches to ``softarm_model.commands``."""
 import argparse
-import importlib
 import sys
 
-# Subcommand name -> module in softarm_model.commands with add_arguments(parser) and run(args).
-SUBCOMMANDS = ('solve', 'replay', 'discover', 'calibrate', 'simulate')
+from softarm_model.commands import calibrate, discover, replay, simulate, solve
+from softarm_model.commands.common import CommandError
 
-
-class CommandError(Exception):
-    """A user-facing failure: printed to stderr without a traceback, exit code 1."""
+# Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
+SUBCOMMANDS = (solve, replay, discover, calibrate, simulate)
 
 
 def build_parser():
-    """Return the argument parser with every available subcommand."""
+    """Return the argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog='softarm', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
-    for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(f'softarm_model.commands.{name}')
-        except ModuleNotFoundError as err:
-            if err.name != f'softarm_model.commands.{name}':
-                raise
-            continue
+    for module in SUBCOMMANDS:
+        name = module.__name__.rsplit('.', 1)[1]
         doc = (module.__doc__ or name).strip().splitlines()[0]
         command = sub.add_parser(name, help=doc, description=doc)
         module.add_arguments(command)

@@ -21,9 +21,9 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from softarm_model import ros_convert
 from softarm_model.model import ArmParams, from_ros_parameters, solve
-from softarm_model.node import ShapeNode
+from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.node import ShapeNode
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 

@@ -18,9 +18,9 @@ import rclpy
 import rclpy.node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from softarm_model import ros_convert
 from softarm_model.model import load_params
 from softarm_model.model.directions import infer_directions
+from softarm_model.ros import convert as ros_convert
 from std_msgs.msg import Float64
 
 

@@ -14,10 +14,10 @@ import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
-from softarm_model import ros_convert
 from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  read_ros_parameters, solve)
-from softarm_model.node import MODEL_PARAMETERS, NODE_PARAMETERS, qos_profile, Settings
+from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.node import MODEL_PARAMETERS, NODE_PARAMETERS, qos_profile, Settings
 from visualization_msgs.msg import MarkerArray
 
 

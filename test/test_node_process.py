@@ -21,8 +21,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from softarm_model import ros_convert
 from softarm_model.model import load_params
+from softarm_model.ros import convert as ros_convert
 
 EXE = os.path.join(os.path.dirname(sys.executable), 'shape_node')
 

@@ -3,8 +3,8 @@ import os
 import sys
 
 from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
-from softarm_model.cli import CommandError
-from softarm_model.commands.common import add_params_argument, dump_json, params_from
+from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
+    params_from
 from softarm_model.model import MODEL_PARAMETER_NAMES, read_ros_parameters, save_params
 
 REPORT_JSON, REPORT_MD, REPORT_PNG = 'calibration.json', 'calibration.md', 'calibration.png'
@@ -233,7 +233,7 @@ def run(args):
     with open(files[1], 'w', encoding='utf-8') as stream:
         stream.write(render_markdown(report))
     if not args.no_plot:
-        from softarm_model.plots_calibrate import plot_calibration
+        from softarm_model.plots.calibrate import plot_calibration
         files.append(os.path.join(report_dir, REPORT_PNG))
         plot_calibration(result, files[-1])
     if args.json:

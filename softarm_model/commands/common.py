@@ -1,10 +1,14 @@
-"""Helpers shared by subcommands: the params option and JSON output."""
+"""Helpers shared by subcommands: the user-facing error, the params option and JSON output."""
 import json
 import math
 
 import numpy as np
 
 from softarm_model.model import ArmParams, load_params
+
+
+class CommandError(Exception):
+    """A user-facing failure: printed to stderr without a traceback, exit code 1."""
 
 
 def add_params_argument(parser):

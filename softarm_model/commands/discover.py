@@ -58,7 +58,7 @@ def run(args):
     report['params_updated'] = updated
     plots = []
     if not args.no_plots:
-        from softarm_model import plots_discover
+        from softarm_model.plots import discover as plots_discover
         plots = plots_discover.plot_all(result, args.out)
     report['plots'] = [os.path.basename(p) for p in plots]
     with open(os.path.join(args.out, 'report.json'), 'w', encoding='utf-8') as stream:

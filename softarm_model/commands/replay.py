@@ -16,8 +16,8 @@ from softarm_model.bag import cdr, read_recording, recording_topics, Topic, writ
     write_recording
 from softarm_model.bag.recording_io import MARKERS, NEGATIVE_LIMIT_N, SHAPE, \
     SYNTHETIC_LABEL, TIP_POSE, TRACKER, TYPES
-from softarm_model.cli import CommandError
-from softarm_model.commands.common import add_params_argument, dump_json, params_from
+from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
+    params_from
 from softarm_model.model import EFFECTS, save_params
 
 
@@ -180,7 +180,7 @@ def run(args):
         progress.done()
         if not args.no_plots:
             progress.stage('plotting')
-            from softarm_model.plots_replay import replay_plots
+            from softarm_model.plots.replay import replay_plots
             report['outputs']['plots'] = replay_plots(recording, arrays['prediction'],
                                                       arrays['errors'], args.out)
             progress.done()

@@ -47,7 +47,7 @@ def run(args):
         for warning in result.warnings:
             print(f'warning: {warning}', file=sys.stderr)
     if args.plot:
-        from softarm_model.plots import plot_shapes
+        from softarm_model.plots.shapes import plot_shapes
         plot_shapes([result], [f'T1={args.t1:g} N, T2={args.t2:g} N'], args.plot)
     if not result.ok:
         print(f'softarm solve: error: {result.message}', file=sys.stderr)

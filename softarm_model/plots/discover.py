@@ -1,13 +1,10 @@
 """Figures of ``softarm discover`` (headless, Agg): residuals, tip traces, diagnostics."""
 import os
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from softarm_model.analysis.residuals import hold_means  # noqa: E402
+from softarm_model.analysis.residuals import hold_means
 
 
 def _title(result, text):

@@ -1,12 +1,9 @@
 """Calibration figure like the paper's Fig. 8: per-trial EI and AE against tension, with laws."""
-import matplotlib
+import matplotlib.pyplot as plt
+from matplotlib.ticker import MaxNLocator
+import numpy as np
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-import numpy as np  # noqa: E402
-
-from softarm_model.analysis.calibrate import Z95  # noqa: E402
+from softarm_model.analysis.calibrate import Z95
 
 
 def _trial_points(ax, drives, values, cis, poor, label):

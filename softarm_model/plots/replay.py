@@ -1,10 +1,10 @@
 """Replay figures (PNG, Agg): tip trajectory, tip error over time and against tension."""
 import os
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from softarm_model.analysis.replay import loading
-from softarm_model.plots import plt
 
 
 def _save(fig, path):

@@ -28,12 +28,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from softarm_model import ros_convert
 from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  solve, Status, to_ros_parameters)
 from softarm_model.model.directions import DirectionTracker
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
-from softarm_model.ros_convert import REJECT_REASONS, RejectedInput
+from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.convert import REJECT_REASONS, RejectedInput
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 import yaml

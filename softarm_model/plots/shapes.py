@@ -1,8 +1,5 @@
-"""Matplotlib figures (headless, Agg backend); imported only by commands that plot."""
-import matplotlib
-
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
+"""Predicted centroidal curves in the bending plane."""
+import matplotlib.pyplot as plt
 
 
 def plot_shapes(results, labels, path, title='Predicted centroidal curves', measured=None,
