@@ -2,13 +2,17 @@
 """
 Regenerate the shipped bags in bags/ deterministically (same bytes on every run).
 
-- bags/table1: the seed paper's Table I, eight MEASURED static points (the only real data);
+- bags/table1: the seed paper's Table I, eight MEASURED static points;
+- bags/soromox: the SoRoMoX tentacle's eight MEASURED identification cases (MIT licence),
+  from ../shared/data/soromox (or --soromox DIR);
 - bags/sweep_clean, bags/sweep_friction: SYNTHETIC two-minute sweeps from the digital twin.
 
 Usage: ``python scripts/make_bags.py [--only NAME ...] [--out DIR]``.
 """
 import argparse
+import csv
 import os
+import shutil
 import sys
 
 import numpy as np
@@ -18,6 +22,11 @@ from softarm_model.bag import write_recording
 from softarm_model.cli import main as softarm
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SOROMOX = os.path.join(os.path.dirname(ROOT), 'shared', 'data', 'soromox')
+SOROMOX_CASES = ('m1_u01', 'm1_u015', 'm1_u02', 'm1_u025',
+                 'm2_u01', 'm2_u015', 'm2_u02', 'm2_u025')
+SOROMOX_RATE_HZ = 50.0   # tensions at the tracker's (decimated) rate
+SOROMOX_RAMP_S = 1.0     # linear ramp between cases; no tracker sample during it
 START = 1767225600.0     # 2026-01-01T00:00:00Z; the paper gives no times, these are invented
 
 # Table I of the seed paper, columns "Tension [N]", "x_exp [m]", "y_exp [m]", as printed.
@@ -63,11 +72,75 @@ def table1_recording():
                   'transcription': 'values as printed in Table I; T2 = 0 N, z = 0 m'})
 
 
-def make(name, out_dir):
+def _read_csv(path, label_column=False):
+    with open(path, newline='', encoding='utf-8') as stream:
+        rows = list(csv.reader(stream))
+    first = 1 if label_column else 0
+    return rows[0], [row[0] for row in rows[1:]], np.array([r[first:] for r in rows[1:]], float)
+
+
+def soromox_recording(data_dir=SOROMOX):
+    """
+    Return the tentacle's 8 identification cases as one Recording (MEASURED).
+
+    Each case holds its commanded tensions (constant) over its frames; 1 s linear ramps join
+    the cases. The tip tracker is M4; the markers are M1, M2, M3 (positions only).
+    """
+    _, names, table = _read_csv(os.path.join(data_dir, 'identification.csv'), True)
+    levels = {case: row[:2] for case, row in zip(names, table)}
+    tension_t, tension_v, tracker_t, tip, markers, cases = [], [], [], [], [], []
+    start, previous = START, None
+    for case in SOROMOX_CASES:
+        header, _, frames = _read_csv(os.path.join(data_dir, 'identification', case + '.csv'))
+        assert header[0] == 't_s' and len(header) == 13, header
+        level = levels[case]
+        if previous is not None:
+            ramp = np.arange(1, int(SOROMOX_RAMP_S * SOROMOX_RATE_HZ)) / SOROMOX_RATE_HZ
+            tension_t.append(start + ramp)
+            tension_v.append(previous + np.outer(ramp / SOROMOX_RAMP_S, level - previous))
+            start += SOROMOX_RAMP_S
+        stamps = start + frames[:, 0]
+        points = frames[:, 1:].reshape(-1, 4, 3)
+        tension_t.append(stamps)
+        tension_v.append(np.repeat(level[None, :], stamps.size, axis=0))
+        tracker_t.append(stamps)
+        tip.append(points[:, 3])
+        markers.append(points[:, :3])
+        cases.append({'case': case, 'tensions_n': level.tolist(),
+                      'start_s': round(float(stamps[0] - START), 6),
+                      'end_s': round(float(stamps[-1] - START), 6)})
+        start, previous = stamps[-1] + 1.0 / SOROMOX_RATE_HZ, level
+    tracker_stamps = np.concatenate(tracker_t)
+    return Recording(
+        tension_stamps=np.concatenate(tension_t), tensions=np.concatenate(tension_v),
+        tracker_stamps=tracker_stamps, tip=np.concatenate(tip),
+        tip_phi=np.full(tracker_stamps.size, np.nan),
+        marker_stamps=tracker_stamps, markers=np.concatenate(markers), synthetic=False,
+        description=('MEASURED: SoRoMoX soft tentacle (github.com/tud-phi/soromox, '
+                     'paper_results/secVa_system_identification, commit 4f03054a; MIT '
+                     'licence, see LICENSE-soromox.txt), the 8 static identification '
+                     'cases. Tensions are the commanded values (file value / 0.0325). Tip '
+                     'tracker = M4, markers = M1, M2, M3; orientation was not measured. '
+                     'Stamps are invented.'),
+        metadata={'source': 'SoRoMoX, tud-phi/soromox @ 4f03054a, MIT licence',
+                  'licence': 'MIT (Copyright (c) 2025-2026 SoRoMoX contributors)',
+                  'frame': 'softarm_base: x_sa = -z, y_sa = x, z_sa = -y of the authors',
+                  'tip_tracker': 'M4', 'markers': ['M1', 'M2', 'M3'],
+                  'cases': cases})
+
+
+def make(name, out_dir, soromox_dir=SOROMOX):
     """Write bag ``name`` into ``out_dir``; return its path."""
     path = os.path.join(out_dir, name)
     if name == 'table1':
         return write_recording(table1_recording(), path, compression='zstd')
+    if name == 'soromox':
+        if os.path.isdir(path):
+            shutil.rmtree(path)     # the licence file beside the bag blocks an overwrite
+        write_recording(soromox_recording(soromox_dir), path, compression='zstd')
+        shutil.copyfile(os.path.join(soromox_dir, 'LICENSE-soromox.txt'),
+                        os.path.join(path, 'LICENSE-soromox.txt'))
+        return path
     code = softarm(['simulate', '--out', path, *SWEEP_ARGS, *SWEEPS[name],
                     '--description', f'bags/{name}, made by scripts/make_bags.py'])
     if code:
@@ -78,12 +151,14 @@ def make(name, out_dir):
 def main(argv=None):
     """Regenerate the requested bags (default: all)."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    names = ['table1', *SWEEPS]
+    names = ['table1', 'soromox', *SWEEPS]
     parser.add_argument('--only', nargs='+', choices=names, default=names)
     parser.add_argument('--out', default=os.path.join(ROOT, 'bags'))
+    parser.add_argument('--soromox', default=SOROMOX, metavar='DIR',
+                        help='the SoRoMoX data folder (identification.csv, identification/)')
     args = parser.parse_args(argv)
     for name in args.only:
-        print(make(name, args.out))
+        print(make(name, args.out, args.soromox))
     return 0
 
 

@@ -3,6 +3,7 @@ import importlib.util
 import os
 
 import numpy as np
+import pytest
 
 from softarm_model.bag import read_recording
 
@@ -22,7 +23,7 @@ def test_labels_match_bags_readme():
     """table1 is measured, the sweeps SYNTHETIC, in the bags and in bags/README.md."""
     with open(os.path.join(BAGS, 'README.md'), encoding='utf-8') as stream:
         readme = stream.read()
-    for name, synthetic in (('table1', False), ('sweep_clean', True),
+    for name, synthetic in (('table1', False), ('soromox', False), ('sweep_clean', True),
                             ('sweep_friction', True)):
         recording, account = read_recording(os.path.join(BAGS, name))
         assert recording.synthetic is synthetic, name
@@ -64,3 +65,48 @@ def test_bags_folder_stays_small():
     total = sum(os.path.getsize(os.path.join(d, f)) for d, _, files in os.walk(BAGS)
                 for f in files)
     assert total < 4 * 2 ** 20
+
+
+SOROMOX_DATA = os.path.join(os.path.dirname(ROOT), 'shared', 'data', 'soromox')
+
+
+def test_soromox_is_measured_and_attributed():
+    """The tentacle bag: MEASURED, MIT licence beside it, M4 as tip, three markers."""
+    recording, account = read_recording(os.path.join(BAGS, 'soromox'))
+    assert recording.synthetic is False and account['rejected'] == {}
+    custom = recording.metadata['custom_data']
+    assert custom['softarm.label'] == 'MEASURED'
+    assert custom['softarm.tracker_orientation'] == 'unmeasured'
+    assert 'MIT' in custom['softarm.description'] and 'soromox' in custom['softarm.description']
+    assert os.path.exists(os.path.join(BAGS, 'soromox', 'LICENSE-soromox.txt'))
+    assert recording.markers.shape == (recording.tracker_stamps.size, 3, 3)
+    cases = recording.metadata['cases']
+    assert [c['case'] for c in cases] == list(_make_bags().SOROMOX_CASES)
+    for case in cases:
+        t0, t1 = (recording.tension_stamps[0] + case[k] for k in ('start_s', 'end_s'))
+        held = (recording.tension_stamps >= t0) & (recording.tension_stamps <= t1)
+        np.testing.assert_array_equal(recording.tensions[held],
+                                      np.broadcast_to(case['tensions_n'], (held.sum(), 2)))
+
+
+@pytest.mark.skipif(not os.path.isdir(SOROMOX_DATA), reason='shared/data/soromox not beside')
+def test_soromox_matches_the_data_folder(tmp_path):
+    """Per-case mean marker positions equal identification.csv; regenerates byte for byte."""
+    make_bags = _make_bags()
+    recording, _ = read_recording(os.path.join(BAGS, 'soromox'))
+    _, names, table = make_bags._read_csv(os.path.join(SOROMOX_DATA, 'identification.csv'),
+                                          True)
+    start = recording.tension_stamps[0]
+    assert [c['case'] for c in recording.metadata['cases']] == names
+    for case, row in zip(recording.metadata['cases'], table):
+        inside = (recording.tracker_stamps >= start + case['start_s'] - 1e-6) & \
+            (recording.tracker_stamps <= start + case['end_s'] + 1e-6)
+        assert inside.sum() == int(row[14])
+        np.testing.assert_allclose(recording.tip[inside].mean(axis=0), row[11:14], atol=2e-6)
+        np.testing.assert_allclose(recording.markers[inside].mean(axis=0),
+                                   row[2:11].reshape(3, 3), atol=2e-6)
+    make_bags.make('soromox', str(tmp_path))
+    for name in ('soromox_0.mcap', 'metadata.yaml', 'LICENSE-soromox.txt'):
+        with open(os.path.join(BAGS, 'soromox', name), 'rb') as a, \
+                open(os.path.join(str(tmp_path), 'soromox', name), 'rb') as b:
+            assert a.read() == b.read(), name
