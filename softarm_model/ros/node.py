@@ -381,10 +381,18 @@ class ShapeNode(Node):
                         f'[{count} so far; the last good estimate stays]')
 
     def _throttled(self, level, key, text):
+        # One throttle clock per (severity, key), and one logging call site per severity:
+        # rclpy raises ValueError if one call site logs at two severities.
         now = time.monotonic()
-        if now - self._last_log.get(key, -math.inf) >= LOG_THROTTLE_S:
-            self._last_log[key] = now
-            getattr(self.get_logger(), level)(text)
+        if now - self._last_log.get((level, key), -math.inf) < LOG_THROTTLE_S:
+            return
+        self._last_log[(level, key)] = now
+        if level == 'error':
+            self.get_logger().error(text)
+        elif level == 'warning':
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
     def _accept(self, tensions, stamp, stamp_ns):
         self._counts['accepted'] += 1

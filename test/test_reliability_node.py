@@ -1,0 +1,55 @@
+"""Issue 9: the node never dies on rejected input followed by a failed solve (real topics)."""
+from node_helpers import assert_tip, CONFIG, expected, Harness, joint_state, values
+import pytest
+
+
+RELIABLE = {'diagnostics_period': 0.2, 'qos.input.reliability': 'reliable',
+            'qos.input.depth': 100}
+
+
+@pytest.fixture
+def harness():
+    """Yield a Harness factory; close every harness made."""
+    made = []
+
+    def make(**kwargs):
+        made.append(Harness(**kwargs))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def test_rejected_input_then_failed_solve_does_not_kill_the_node(harness):
+    # Before: a warning and an error from one call site -> rclpy ValueError in the callback.
+    h = harness(overrides=RELIABLE)
+    params = h.params()
+    h.send(joint_state((float('nan'), 0.0), h.now_ns()))
+    h.send(joint_state((1e300, 0.0), h.now_ns()))
+    h.wait_diagnostics(lambda d: values(d['input'])['received'] == '2' and
+                       values(d['solver'])['failed'] == '1')
+    for tensions in ((2.0, 0.0), (0.0, 4.0)):
+        tip, _ = h.solve_one(tensions)
+        assert_tip(tip, expected(params, tensions))
+    h.send(joint_state((float('inf'), 0.0), h.now_ns()))      # and again, both severities
+    h.send(joint_state((1e300, 1.0), h.now_ns()))
+    tip, _ = h.solve_one((3.0, 0.0))
+    assert_tip(tip, expected(params, (3.0, 0.0)))
+
+
+def test_shipped_config_noisy_slack_tendon_then_live_max_iterations_1(harness):
+    h = harness(cli_args=['--ros-args', '--params-file', CONFIG],
+                overrides=RELIABLE)
+    params = h.params()
+    tip, _ = h.solve_one((5.0, 0.0))
+    assert_tip(tip, expected(params, (5.0, 0.0)))
+    h.send(joint_state((5.0, -0.8), h.now_ns()))     # beyond the noise tolerance: rejected
+    assert all(r.successful for r in h.set_parameters(max_iterations=1))
+    count = len(h.tips)
+    h.send(joint_state((6.0, 0.0), h.now_ns()))      # one iteration cannot converge
+    h.wait_diagnostics(lambda d: values(d['solver'])['failed'] == '1')
+    assert len(h.tips) == count
+    assert all(r.successful for r in h.set_parameters(max_iterations=30))
+    tip, _ = h.solve_one((7.0, 0.0))
+    assert_tip(tip, expected(params, (7.0, 0.0)))
