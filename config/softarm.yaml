@@ -32,8 +32,10 @@ softarm_shape:
       line_width: 0.004                       # m
     diagnostics_period: 1.0                   # s
     input_timeout: 1.0                        # s without valid input -> diagnostics WARN
-    negative_tolerance: 0.0                   # N: tensions in [-tol, 0) read as 0
+    negative_tolerance: 0.15                  # N: tensions in [-tol, 0) read as 0 (5 sigma)
     stamp_reset_count: 50                     # backwards stamps in a row -> new time line
+    stamp_future_tolerance: 1.0               # s: stamps further ahead of the clock rejected
+    stamp_jump: 1.0                           # s: a stamp this far back -> new time line
     qos:                                      # read at startup
       input:
         reliability: best_effort

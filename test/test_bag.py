@@ -382,7 +382,7 @@ def test_account_adds_up_with_malformed_messages(tmp_path):
         _joint(t0 + 104 * ms, good, [1.0]),                            # length mismatch
         _joint(t0 + 105 * ms, good, [float('nan'), 0.0]),              # non-finite
         _joint(t0 + 106 * ms, good, [-1.0, 0.0]),                      # clearly negative
-        _joint(t0 + 107 * ms, good, [3.0, -0.2]),                      # noise: kept
+        _joint(t0 + 107 * ms, good, [3.0, -0.05]),                     # noise: kept
         _joint(0, good, [1.0, 0.0]),                                   # unstamped
         _joint(t0 + 20 * ms, good, [9.0, 9.0]),                        # duplicate stamp
         _joint(t0 + 108 * ms, good, [1.0, 0.0])[:-3],                  # cut short
@@ -402,16 +402,16 @@ def test_account_adds_up_with_malformed_messages(tmp_path):
               Topic('/diagnostics_like', 'std_msgs/msg/Float64', [t0] * 3, other)]
     back, account = read_recording(write_bag(str(tmp_path / 'malformed'), topics))
     assert account['rejected'] == {
-        'duplicate_stamp': 1, 'duplicate_tendon_name': 1, 'invalid_quaternion': 1,
-        'length_mismatch': 1, 'missing_tendon': 1, 'negative_tension': 1, 'non_finite': 2,
-        'other_topic': 3, 'undecodable': 2, 'unknown_tendon_name': 1, 'unstamped': 1,
+        'duplicate': 1, 'duplicate_name': 1, 'invalid_quaternion': 1,
+        'length_mismatch': 1, 'missing_name': 1, 'negative': 1, 'non_finite': 2,
+        'other_topic': 3, 'undecodable': 2, 'unknown_name': 1, 'unstamped': 1,
         'wrong_frame': 1}
     assert account['read'] == len(tension_msgs) + len(pose_msgs) + 3
     assert account['used'] == 11 + 5
     assert account['used'] + sum(account['rejected'].values()) == account['read']
     assert back.tensions.shape == (11, 2) and back.tip.shape == (5, 3)
     assert back.tensions[2, 0] == pytest.approx(2.2)   # the first of the repeated stamps
-    assert back.tensions[-1].tolist() == [3.0, -0.2]   # small negative: load-cell noise
+    assert back.tensions[-1].tolist() == [3.0, -0.05]  # small negative: load-cell noise
     for part in account['topics'].values():
         assert part['used'] + sum(part['rejected'].values()) == part['read']
 

@@ -304,7 +304,9 @@ def _bad_message(kind, rng, stamp, last_good):
 def test_abuse_never_kills_the_node_nor_yields_a_wrong_shape(harness):
     h = harness(overrides={'qos.input.reliability': 'reliable', 'qos.input.depth': 100000,
                            'qos.output.depth': 100000, 'diagnostics_period': 0.25,
-                           'markers.enabled': False, 'path_points': 6},
+                           'markers.enabled': False, 'path_points': 6,
+                           'negative_tolerance': 0.0,
+                           'stamp_future_tolerance': 0.0},     # stamps run ahead of the clock
                 input_qos=qos(reliable=True, depth=100000))
     params = h.params()
     rng = np.random.default_rng(12345)

@@ -101,7 +101,9 @@ def test_tendon_paths_sit_at_plus_minus_rc_along_the_normal(result):
 
 
 def _js(names, efforts):
-    return JointState(name=list(names), effort=list(efforts))
+    msg = JointState(name=list(names), effort=list(efforts))
+    msg.header.stamp.sec = 1
+    return msg
 
 
 @pytest.mark.parametrize('names, efforts, reason', [
@@ -113,7 +115,7 @@ def _js(names, efforts):
     ([], [], 'missing_name'),
     (['tendon_1', 'tendon_2'], [math.nan, 1.0], 'non_finite'),
     (['tendon_1', 'tendon_2'], [1.0, math.inf], 'non_finite'),
-    (['tendon_1', 'tendon_2'], [1.0, -1e-9], 'negative'),
+    (['tendon_1', 'tendon_2'], [1.0, -0.2], 'negative'),
 ])
 def test_bad_joint_states_are_rejected_with_their_reason(names, efforts, reason):
     with pytest.raises(ros_convert.RejectedInput) as err:

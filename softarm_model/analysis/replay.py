@@ -6,9 +6,62 @@ shape along the arm. Here: error statistics over every tracker sample, a table p
 hold, the shape error at the markers, and the message account completed with what the
 prediction could not use.
 """
+from dataclasses import dataclass
+
 import numpy as np
 
-from softarm_model.analysis.recording import predict
+from softarm_model.analysis.recording import predict, Prediction
+
+MAX_GAP_PERIODS = 5.0       # tensions interpolated over a longer gap: the pose is rejected
+
+
+@dataclass(frozen=True)
+class GappedPrediction(Prediction):
+    """A ``Prediction`` with ``gap`` (n,): poses rejected as ``tension_gap``."""
+
+    gap: np.ndarray = None
+
+
+def tension_gaps(tension_stamps, stamps, max_periods=MAX_GAP_PERIODS):
+    """
+    Return True where ``stamps`` fall in a tension gap longer than ``max_periods`` periods.
+
+    The period is the median spacing of ``tension_stamps`` [s]; a stamp equal to a tension
+    stamp needs no interpolation and is never in a gap. ``max_periods`` 0: no gaps.
+    """
+    ts = np.asarray(tension_stamps, dtype=float)
+    stamps = np.asarray(stamps, dtype=float)
+    if not max_periods or ts.size < 2:
+        return np.zeros(stamps.shape, bool)
+    spacing = np.diff(ts)
+    limit = max_periods * float(np.median(spacing))
+    right = np.clip(np.searchsorted(ts, stamps, side='left'), 1, ts.size - 1)
+    exact = ts[np.clip(np.searchsorted(ts, stamps), 0, ts.size - 1)] == stamps
+    return (spacing[right - 1] > limit) & ~exact & (stamps > ts[0]) & (stamps < ts[-1])
+
+
+def without_gaps(recording, prediction, time_offset=0.0, max_periods=MAX_GAP_PERIODS,
+                 stamps=None):
+    """Return ``prediction`` with the poses inside a tension gap made invalid (and NaN)."""
+    stamps = recording.tracker_stamps if stamps is None else stamps
+    gap = tension_gaps(recording.tension_stamps, np.asarray(stamps) - time_offset,
+                       max_periods) & prediction.covered
+    sensor, phi = prediction.sensor.copy(), prediction.phi.copy()
+    sensor[gap], phi[gap] = np.nan, np.nan
+    fields = {k: getattr(prediction, k) for k in Prediction.__dataclass_fields__}
+    return GappedPrediction(**dict(fields, sensor=sensor, phi=phi,
+                                   valid=prediction.valid & ~gap), gap=gap)
+
+
+def outside_calibrated(prediction):
+    """Return how many valid poses evaluate a stiffness law outside its calibrated range."""
+    result = prediction.result
+    flags = getattr(result, 'out_of_range', None)
+    if result is None or flags is None:
+        return 0
+    flags = np.broadcast_to(np.asarray(flags, bool), (int(np.count_nonzero(
+        prediction.covered)),))
+    return int(np.count_nonzero(flags & prediction.valid[prediction.covered]))
 
 
 def error_stats(errors):
@@ -133,16 +186,19 @@ def hold_table(holds, measured, predicted, directions, start=0.0):
     return rows
 
 
-def complete_account(account, topic, covered, valid):
+def complete_account(account, topic, covered, valid, gap=None):
     """
     Move the samples of ``topic`` that replay could not use from used to rejected.
 
     ``covered`` (n,) is True inside the tension coverage, ``valid`` where the solve also
-    succeeded. Returns a new account; used + sum(rejected) == read still holds.
+    succeeded, ``gap`` where the tensions were interpolated over too long a gap. Returns a
+    new account; used + sum(rejected) == read still holds.
     """
     covered, valid = np.asarray(covered, bool), np.asarray(valid, bool)
+    gap = np.zeros(covered.shape, bool) if gap is None else np.asarray(gap, bool) & covered
     reasons = {'outside_tension_coverage': int(np.count_nonzero(~covered)),
-               'solver_failed': int(np.count_nonzero(covered & ~valid))}
+               'tension_gap': int(np.count_nonzero(gap)),
+               'solver_failed': int(np.count_nonzero(covered & ~gap & ~valid))}
     out = dict(account, rejected=dict(account['rejected']))
     out['topics'] = {k: dict(v, rejected=dict(v['rejected']))
                      for k, v in account.get('topics', {}).items()}

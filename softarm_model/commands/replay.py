@@ -14,11 +14,13 @@ from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import predict
 from softarm_model.bag import cdr, read_recording, recording_topics, Topic, write_bag, \
     write_recording
-from softarm_model.bag.recording_io import MARKERS, NEGATIVE_LIMIT_N, SHAPE, \
-    SYNTHETIC_LABEL, TIP_POSE, TRACKER, TYPES
+from softarm_model.bag.recording_io import MARKERS, SHAPE, SYNTHETIC_LABEL, TIP_POSE, \
+    TRACKER, TYPES
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
     params_from
-from softarm_model.model import EFFECTS, save_params
+from softarm_model.commands.outputs import OutputDir
+from softarm_model.model import EFFECTS, read_ros_parameters, save_params
+from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N, TENDON_NAMES
 
 
 def add_arguments(parser):
@@ -33,6 +35,11 @@ def add_arguments(parser):
     parser.add_argument('--through-node', action='store_true',
                         help='also play the tensions through a running shape_node and '
                              'compare its outputs with the offline predictions')
+    parser.add_argument('--max-tension-gap', type=float, default=stats.MAX_GAP_PERIODS,
+                        metavar='PERIODS',
+                        help='reject a pose whose tensions are interpolated over a gap longer '
+                             'than this many median tension periods as tension_gap '
+                             f'(default {stats.MAX_GAP_PERIODS:g}; 0: never)')
     parser.add_argument('--domain-id', type=int, metavar='ID',
                         help='ROS_DOMAIN_ID for --through-node, 80-99 (default: from the '
                              'process id)')
@@ -61,12 +68,29 @@ def _effects(params):
             if effect.value(params) != effect.null}
 
 
-def analyse(params, recording, account):
+def input_settings(path):
+    """Return (tendon_names, negative_tolerance) of a params file (the node's keys) or defaults."""
+    values = read_ros_parameters(path) if path else {}
+    names = values.get('tendon_names', TENDON_NAMES)
+    tolerance = values.get('negative_tolerance', NEGATIVE_TOLERANCE_N)
+    if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) and n for n in names) \
+            or len(set(names)) != len(names):
+        raise ValueError(f'{path}: tendon_names must be a list of distinct names, got {names!r}')
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) or \
+            not 0.0 <= tolerance <= 100.0:
+        raise ValueError(f'{path}: negative_tolerance must be a number in [0, 100] N, got '
+                         f'{tolerance!r}')
+    return tuple(names), float(tolerance)
+
+
+def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
     """Predict every tracker (and marker) sample; return (report dict, arrays for output)."""
     started = time.perf_counter()
-    prediction = predict(params, recording)
+    prediction = stats.without_gaps(recording, predict(params, recording),
+                                    params.time_offset, max_gap)
     solve_s = time.perf_counter() - started
-    account = stats.complete_account(account, TRACKER, prediction.covered, prediction.valid)
+    account = stats.complete_account(account, TRACKER, prediction.covered, prediction.valid,
+                                     prediction.gap)
     errors = stats.tip_errors(recording.tip, prediction.sensor)
     valid = prediction.valid
     tip = stats.error_stats(errors[valid])
@@ -87,6 +111,7 @@ def analyse(params, recording, account):
         'holds': stats.hold_table(find_holds(recording), recording.tip, prediction.sensor,
                                   prediction.directions, start=_start(recording)),
         'solve_time_s': solve_s,
+        'outside_calibrated_range': stats.outside_calibrated(prediction),
     }
     arrays = {'prediction': prediction, 'errors': errors}
     if recording.markers is not None and recording.markers.shape[0]:
@@ -157,44 +182,16 @@ def _prediction_arrays(recording, prediction, errors):
 def run(args):
     """Replay the bag: print the summary, write replay.json, the predictions bag, plots."""
     params = params_from(args)
-    progress = _Progress(4 if args.no_plots else 5)
-    try:
-        progress.stage('reading bag')
-        recording, account = read_recording(args.bag, salvage=args.salvage)
-        progress.done()
-        if not recording.tracker_stamps.size or not recording.tension_stamps.size:
-            raise ValueError(f'{args.bag}: no usable tension or tracker messages '
-                             f'(read {account["read"]}, rejected {account["rejected"]})')
-        progress.stage(f'solving {recording.tracker_stamps.size} poses')
-        report, arrays = analyse(params, recording, account)
-        progress.done()
-        if not report['samples']:
-            raise ValueError(f'{args.bag}: no tracker pose could be predicted (rejected: '
-                             f'{report["messages"]["rejected"]})')
-        os.makedirs(args.out, exist_ok=True)
-        progress.stage('writing predictions bag')
-        bag_dir = os.path.join(args.out, 'predictions')
-        write_recording(recording, bag_dir, compression='zstd',
-                        predictions=_prediction_arrays(recording, **arrays))
-        report['outputs'] = {'predictions_bag': bag_dir, 'plots': []}
-        progress.done()
-        if not args.no_plots:
-            progress.stage('plotting')
-            from softarm_model.plots.replay import replay_plots
-            report['outputs']['plots'] = replay_plots(recording, arrays['prediction'],
-                                                      arrays['errors'], args.out)
-            progress.done()
-        if args.through_node:
-            progress.stage('playing through shape_node')
-            report['through_node'] = compare_with_node(args, params, recording)
-        progress.stage('writing replay.json')
-        with open(os.path.join(args.out, 'replay.json'), 'w', encoding='utf-8') as stream:
-            dump_json(report, stream, indent=1)
-            stream.write('\n')
-        progress.done()
-    finally:
-        progress.close()
+    tendon_names, tolerance = input_settings(args.params)
+    if not args.max_tension_gap >= 0:
+        raise CommandError(f'--max-tension-gap must be >= 0, got {args.max_tension_gap}')
+    with OutputDir(args.out, [args.bag], 'softarm replay') as out:
+        report, bag_dir = _run(args, params, out, tendon_names, tolerance)
     print_report(report)
+    if report['outside_calibrated_range']:
+        print(f'warning: {report["outside_calibrated_range"]} of {report["samples"]} poses '
+              f'evaluate a stiffness law outside its calibrated tension range',
+              file=sys.stderr)
     if report.get('through_node'):
         node = report['through_node']
         print(f'through shape_node: {node["compared"]} tension samples, max tip difference '
@@ -203,16 +200,64 @@ def run(args):
     return 0 if not report.get('through_node') or report['through_node']['agrees'] else 2
 
 
+def _run(args, params, out, tendon_names, tolerance):
+    progress = _Progress(4 if args.no_plots else 5)
+    try:
+        progress.stage('reading bag')
+        recording, account = read_recording(args.bag, salvage=args.salvage,
+                                            tendon_names=tendon_names,
+                                            negative_tolerance=tolerance)
+        progress.done()
+        if not recording.tracker_stamps.size or not recording.tension_stamps.size:
+            raise ValueError(f'{args.bag}: no usable tension or tracker messages '
+                             f'(read {account["read"]}, rejected {account["rejected"]})')
+        progress.stage(f'solving {recording.tracker_stamps.size} poses')
+        report, arrays = analyse(params, recording, account, args.max_tension_gap)
+        progress.done()
+        if not report['samples']:
+            raise ValueError(f'{args.bag}: no tracker pose could be predicted (rejected: '
+                             f'{report["messages"]["rejected"]})')
+        progress.stage('writing predictions bag')
+        bag_dir = os.path.join(args.out, 'predictions')
+        write_recording(recording, out.path('predictions'), compression='zstd',
+                        predictions=_prediction_arrays(recording, **arrays))
+        report['outputs'] = {'predictions_bag': bag_dir, 'plots': []}
+        progress.done()
+        if not args.no_plots:
+            progress.stage('plotting')
+            from softarm_model.plots.replay import replay_plots
+            report['outputs']['plots'] = [
+                out.final(p) for p in replay_plots(recording, arrays['prediction'],
+                                                   arrays['errors'], out.tmp)]
+            progress.done()
+        if args.through_node:
+            progress.stage('playing through shape_node')
+            node = compare_with_node(args, params, recording, out.tmp, tolerance)
+            report['through_node'] = dict(node, node_bag=out.final(node['node_bag']))
+        progress.stage('writing replay.json')
+        with open(out.path('replay.json'), 'w', encoding='utf-8') as stream:
+            dump_json(report, stream, indent=1)
+            stream.write('\n')
+        out.commit()
+        progress.done()
+    finally:
+        progress.close()
+    return report, bag_dir
+
+
 NODE_TOLERANCE_M = 1e-9      # the node and the offline solve must agree to this
 NODE_DOMAIN_IDS = range(80, 100)
 NODE_START_S = 60.0          # the node warms its solver up before it subscribes
 NODE_ANSWER_S = 5.0          # wait at most this long for the node's answer to one input
 
 
-def _node_params(params, path):
-    """Write the node's params file: the model, and inputs and outputs that lose nothing."""
+def _node_params(params, path, negative_tolerance=NEGATIVE_TOLERANCE_N,
+                 tendon_names=TENDON_NAMES):
+    """Write the node's params file: the model, the reader's input contract, lossless QoS."""
     save_params(params.replace(time_offset=0.0), path, extra={
-        'negative_tolerance': -NEGATIVE_LIMIT_N,       # the bag reader's limit
+        'tendon_names': list(tendon_names),
+        'negative_tolerance': negative_tolerance,      # the value the bag reader used
+        'stamp_future_tolerance': 0.0,                 # recorded stamps: as the bag reader
         'markers.enabled': False,
         'qos.input.reliability': 'reliable', 'qos.input.depth': 1000,
         'qos.output.reliability': 'reliable', 'qos.output.depth': 1000})
@@ -314,32 +359,36 @@ class _NodeRun:
             self.log.close()
 
 
-def compare_with_node(args, params, recording):
+def compare_with_node(args, params, recording, out_dir=None,
+                      negative_tolerance=NEGATIVE_TOLERANCE_N):
     """
     Play the tensions through a running shape_node; compare with the offline solves.
 
     The node infers tendon directions from the stream itself, so the tension messages go
     in stamp order, one at a time; its tip and shape for each message are compared with
     the offline solve for that message's tensions and the directions inferred up to it.
-    Its outputs are recorded in DIR/through_node/.
+    Its outputs are recorded in DIR/through_node/. Both sides failing on the same inputs
+    (nothing published, offline not converged) agree.
     """
+    out_dir = args.out if out_dir is None else out_dir
     domain_id = args.domain_id if args.domain_id is not None else \
         NODE_DOMAIN_IDS[os.getpid() % len(NODE_DOMAIN_IDS)]
     if domain_id not in NODE_DOMAIN_IDS:
         raise CommandError(f'--domain-id must be in 80-99, got {domain_id}')
     tensions = recording_topics(recording)[0]
     stamps = np.asarray(tensions.log_times)
-    params_file = os.path.join(args.out, 'through_node_params.yaml')
-    _node_params(params, params_file)
-    run = _NodeRun(params_file, domain_id, os.path.join(args.out, 'through_node.log'))
-    try:
-        run.connect()
-        answered = [run.ask(payload, stamp) for payload, stamp in
-                    _progress(zip(tensions.payloads, stamps), stamps.size)]
-    finally:
-        run.close()
+    params_file = os.path.join(out_dir, 'through_node_params.yaml')
+    _node_params(params, params_file, negative_tolerance)
     offline = predict(params.replace(time_offset=0.0), recording,
                       stamps=recording.tension_stamps)
+    run = _NodeRun(params_file, domain_id, os.path.join(out_dir, 'through_node.log'))
+    try:
+        run.connect()
+        answered = [run.ask(payload, stamp) if ok else _ask_failing(run, payload, stamp)
+                    for payload, stamp, ok in
+                    _progress(zip(tensions.payloads, stamps, offline.valid), stamps.size)]
+    finally:
+        run.close()
     tips, shapes = run.answers['tip_pose'], run.answers['shape']
     got = np.flatnonzero(answered)
     topics = [tensions,
@@ -347,13 +396,25 @@ def compare_with_node(args, params, recording):
                     [tips[s] for s in stamps[got]]),
               Topic(SHAPE, TYPES[SHAPE], stamps[got].tolist(),
                     [shapes[s] for s in stamps[got]])]
-    bag = write_bag(os.path.join(args.out, 'through_node'), topics, compression='zstd')
-    difference = _largest_difference(offline, topics[1], topics[2], got)
+    bag = write_bag(os.path.join(out_dir, 'through_node'), topics, compression='zstd')
+    difference = _largest_difference(offline, topics[1], topics[2], got) if got.size else 0.0
+    same_failures = bool(np.array_equal(np.asarray(answered, bool), offline.valid))
     return {'domain_id': domain_id, 'published': int(stamps.size),
             'answered': int(got.size), 'compared': int(got.size),
+            'failed_both': int(np.count_nonzero(~offline.valid & ~np.asarray(answered, bool))),
             'max_difference_m': difference, 'tolerance_m': NODE_TOLERANCE_M,
-            'agrees': bool(got.size == stamps.size and difference <= NODE_TOLERANCE_M),
+            'agrees': same_failures and difference <= NODE_TOLERANCE_M,
             'node_bag': bag}
+
+
+NODE_FAIL_WAIT_S = 1.0       # offline failed: wait this long for a (wrong) answer
+
+
+def _ask_failing(run, payload, stamp):
+    """Ask for an input the offline solve failed on: a short wait, nothing should come."""
+    run.publisher.publish(payload)
+    return run._spin_until(lambda: all(stamp in a for a in run.answers.values()),
+                           NODE_FAIL_WAIT_S)
 
 
 def _progress(items, total):

@@ -2,12 +2,12 @@
 ROS messages <-> plain arrays: the one place that knows both (pure functions, no node).
 
 Inbound: a ``sensor_msgs/JointState`` (or one ``std_msgs/Float64`` per tendon) becomes a
-tension array (T1, T2) [N], or a ``RejectedInput`` naming the reason. Outbound: a solved
-curve (arrays, or a ``SolveResult``) becomes ``nav_msgs/Path``, ``geometry_msgs/PoseStamped``
-and ``visualization_msgs/MarkerArray``. Orientations are the cross-section frame, a
-rotation by phi about z (MODEL.md). Stamps are ``builtin_interfaces/Time`` or integer
-nanoseconds. The node and the bag tools share these functions, so a replayed shape is
-built exactly like a live one.
+tension array [N], or a ``RejectedInput`` naming the reason (``model.inputs``). Outbound:
+a solved curve (arrays, or a ``SolveResult``) becomes ``nav_msgs/Path``,
+``geometry_msgs/PoseStamped`` and ``visualization_msgs/MarkerArray``. Orientations are
+the cross-section frame, a rotation by phi about z (MODEL.md). Stamps are
+``builtin_interfaces/Time`` or integer nanoseconds. The node and the bag tools share
+these functions, so a replayed shape is built exactly like a live one.
 
 Each outbound builder also has a ``*_cdr`` twin that returns the serialized message
 (little-endian plain CDR with its encapsulation header, as rmw_fastrtps writes it):
@@ -22,25 +22,18 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from nav_msgs.msg import Path
 import numpy as np
+from softarm_model.model.inputs import (check_tension_sample, clip_noise, FUTURE_TOLERANCE_S,
+                                        NEGATIVE_TOLERANCE_N, REASONS, RejectedInput,
+                                        SAMPLE_REASONS, value_reasons)
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-# Reasons an input message is rejected, in the order they are checked.
-REJECT_REASONS = ('length_mismatch', 'duplicate_name', 'unknown_name', 'missing_name',
-                  'non_finite', 'negative', 'stamp_backwards')
+# Reasons the node rejects an input for, in the order they are checked (the one
+# vocabulary and the checks live in softarm_model.model.inputs).
+REJECT_REASONS = SAMPLE_REASONS + ('stamp_backwards',)
 
 BACKBONE_COLOR = (0.15, 0.55, 0.95, 1.0)
 TENDON_COLORS = ((0.95, 0.3, 0.2, 1.0), (0.2, 0.8, 0.3, 1.0))   # tendon_1 (+y), tendon_2
-
-
-class RejectedInput(ValueError):
-    """An input message that must not reach the solver; ``reason`` is in REJECT_REASONS."""
-
-    def __init__(self, reason, detail):
-        """Record the reason code and a human-readable detail."""
-        super().__init__(f'{reason}: {detail}')
-        self.reason = reason
-        self.detail = detail
 
 
 # --- stamps -------------------------------------------------------------------------------
@@ -67,48 +60,34 @@ def header(stamp, frame_id):
 
 # --- inbound ------------------------------------------------------------------------------
 
-def check_tensions(values, negative_tolerance=0.0):
+def check_tensions(values, negative_tolerance=NEGATIVE_TOLERANCE_N):
     """
     Return ``values`` as a float array after the finite / non-negative checks.
 
     Values in ``[-negative_tolerance, 0)`` (load-cell noise around zero) become 0; anything
     more negative is rejected, as is NaN or inf. Raises RejectedInput.
     """
-    tensions = [float(v) for v in values]          # a few numbers: plain floats are fastest
-    if not all(math.isfinite(v) for v in tensions):
-        raise RejectedInput('non_finite', f'tensions {tensions} are not all finite')
-    if any(v < -negative_tolerance for v in tensions):
-        raise RejectedInput('negative', f'tensions {tensions} N include a negative value '
-                                        f'(a tendon cannot push)')
-    return np.array([max(v, 0.0) for v in tensions])
+    row = np.array([[float(v) for v in values]])
+    reason = value_reasons(row, negative_tolerance)[0]
+    if reason:
+        raise RejectedInput(reason, f'tensions {row[0].tolist()} N: {REASONS[reason]}')
+    return clip_noise(row[0])
 
 
-def tensions_from_joint_state(msg, tendon_names, negative_tolerance=0.0):
+def tensions_from_joint_state(msg, tendon_names, negative_tolerance=NEGATIVE_TOLERANCE_N,
+                              reference_ns=None, future_tolerance=FUTURE_TOLERANCE_S):
     """
-    Return the tensions (T1, T2, ...) [N] of ``msg`` ordered as ``tendon_names``.
+    Return the tensions of a JointState ordered as ``tendon_names`` [N].
 
     ``msg`` is a ``sensor_msgs/JointState`` whose ``effort`` holds tensions; names are
-    matched, the order in the message does not matter. Raises RejectedInput for a length
-    mismatch, duplicate, unknown or missing names, non-finite or negative tensions.
+    matched, the order in the message does not matter. The verdict, stamp included, is
+    ``inputs.check_tension_sample``'s, the same as the bag reader's. Raises RejectedInput.
     """
-    names = list(msg.name)
-    effort = msg.effort
-    if len(names) != len(effort):
-        raise RejectedInput('length_mismatch',
-                            f'{len(names)} names but {len(effort)} efforts')
-    index = {}
-    for i, name in enumerate(names):
-        if name in index:
-            raise RejectedInput('duplicate_name', f'name {name!r} appears twice')
-        index[name] = i
-    unknown = [name for name in names if name not in tendon_names]
-    if unknown:
-        raise RejectedInput('unknown_name', f'unknown names {unknown}, expected '
-                                            f'{list(tendon_names)}')
-    missing = [name for name in tendon_names if name not in index]
-    if missing:
-        raise RejectedInput('missing_name', f'missing tendons {missing}')
-    return check_tensions([effort[index[name]] for name in tendon_names], negative_tolerance)
+    stamp = msg.header.stamp
+    return check_tension_sample(
+        msg.name, msg.effort, tendon_names, negative_tolerance,
+        stamp=(stamp.sec, stamp.nanosec), other_lengths=(len(msg.position), len(msg.velocity)),
+        reference_ns=reference_ns, future_tolerance=future_tolerance)[0]
 
 
 # --- outbound -----------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  solve, Status, to_ros_parameters)
 from softarm_model.model.directions import DirectionTracker
+from softarm_model.model.inputs import FUTURE_TOLERANCE_S, NEGATIVE_TOLERANCE_N, TENDON_NAMES
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
 from softarm_model.ros import convert as ros_convert
 from softarm_model.ros.convert import REJECT_REASONS, RejectedInput
@@ -69,10 +70,16 @@ NODE_PARAMETERS = {
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', (0.01, 3600.0), True),
     'input_timeout': (1.0, 'no valid input for this long [s] makes diagnostics WARN '
                            '(0: never)', (0.0, 3600.0), False),
-    'negative_tolerance': (0.0, 'tensions in [-tolerance, 0) are taken as 0 [N]; more '
-                                'negative ones are rejected', (0.0, 100.0), False),
+    'negative_tolerance': (NEGATIVE_TOLERANCE_N, 'tensions in [-tolerance, 0) are taken as '
+                           '0 [N] (load-cell noise at slack); more negative ones are rejected',
+                           (0.0, 100.0), False),
     'stamp_reset_count': (50, 'this many consecutive inputs stamped before the last one '
                               'accept the new time line (0: never)', (0, 1000000), False),
+    'stamp_future_tolerance': (FUTURE_TOLERANCE_S, 'inputs stamped more than this after the '
+                               'node clock are rejected as stamp_future [s] (0: never)',
+                               (0.0, 1e9), False),
+    'stamp_jump': (1.0, 'an input stamped more than this before the last one starts a new '
+                        'time line at once [s] (0: never)', (0.0, 1e9), False),
     'qos.input.reliability': ('best_effort', 'tension subscriptions: reliable | best_effort',
                               None, True),
     'qos.input.history': ('keep_last', 'tension subscriptions: keep_last | keep_all', None,
@@ -102,16 +109,19 @@ class Settings:
     markers_max_rate: float = 30.0
     line_width: float = 0.004
     input_timeout: float = 1.0
-    negative_tolerance: float = 0.0
+    negative_tolerance: float = NEGATIVE_TOLERANCE_N
     stamp_reset_count: int = 50
+    stamp_future_tolerance: float = FUTURE_TOLERANCE_S
+    stamp_jump: float = 1.0
 
     def __post_init__(self):
         """Check what the parameter descriptors cannot express."""
         if not self.frame_id:
             raise ValueError('frame_id must not be empty')
         names = tuple(self.tendon_names)
-        if len(names) != 2 or len(set(names)) != 2 or not all(names):
-            raise ValueError(f'tendon_names must be two distinct non-empty names, got '
+        count = len(TENDON_NAMES)
+        if len(names) != count or len(set(names)) != count or not all(names):
+            raise ValueError(f'tendon_names must be {count} distinct non-empty names, got '
                              f'{list(names)}')
         object.__setattr__(self, 'tendon_names', names)
         if self.path_points == 1 or self.path_points < 0:
@@ -124,7 +134,8 @@ class Settings:
                 'path_points': 'path_points', 'markers.enabled': 'markers_enabled',
                 'markers.max_rate': 'markers_max_rate', 'markers.line_width': 'line_width',
                 'input_timeout': 'input_timeout', 'negative_tolerance': 'negative_tolerance',
-                'stamp_reset_count': 'stamp_reset_count'}
+                'stamp_reset_count': 'stamp_reset_count',
+                'stamp_future_tolerance': 'stamp_future_tolerance', 'stamp_jump': 'stamp_jump'}
         return cls(**{field: values[name] for name, field in keys.items() if name in values})
 
 
@@ -224,9 +235,9 @@ class ShapeNode(Node):
         events = SubscriptionEventCallbacks(use_default_callbacks=False)
         topics = self._values.get('tendon_topics') or []
         if topics:
-            if len(topics) != 2:
-                raise ValueError(f'tendon_topics must list 2 topics (tendon 1, tendon 2), '
-                                 f'got {list(topics)}')
+            if len(topics) != len(self._settings.tendon_names):
+                raise ValueError(f'tendon_topics must list one topic per tendon '
+                                 f'{list(self._settings.tendon_names)}, got {list(topics)}')
             self._float_values = [None] * len(topics)
             self._inputs = [self.create_subscription(
                 Float64, topic, lambda msg, i=i: self._on_tension(i, msg), in_qos,
@@ -333,8 +344,11 @@ class ShapeNode(Node):
         self._counts['received'] += 1
         settings = self._settings
         try:
-            tensions = ros_convert.tensions_from_joint_state(msg, settings.tendon_names,
-                                                             settings.negative_tolerance)
+            now_ns = self.get_clock().now().nanoseconds
+            tensions = ros_convert.tensions_from_joint_state(
+                msg, settings.tendon_names, settings.negative_tolerance,
+                reference_ns=now_ns or None,        # sim time not started: no clock yet
+                future_tolerance=settings.stamp_future_tolerance)
             stamp_ns = ros_convert.stamp_to_ns(msg.header.stamp)
             self._check_stamp(stamp_ns)
         except RejectedInput as err:
@@ -362,7 +376,15 @@ class ShapeNode(Node):
             self._backwards_run = 0
             return
         self._backwards_run += 1
-        reset = self._settings.stamp_reset_count
+        reset, jump = self._settings.stamp_reset_count, self._settings.stamp_jump
+        if jump and self._last_stamp_ns - stamp_ns > jump * 1e9:
+            self._throttled('warning', 'time_jump',
+                            f'input stamped {(self._last_stamp_ns - stamp_ns) * 1e-9:.3f} s '
+                            f'before the last one: taking the new time line (controller '
+                            f'restart or bag loop?)')
+            self._counts['time_resets'] += 1
+            self._backwards_run = 0
+            return
         if reset and self._backwards_run >= reset:
             self.get_logger().warning(
                 f'{reset} consecutive inputs stamped before the last one: taking the new '
