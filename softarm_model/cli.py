@@ -1,9 +1,19 @@
 """The ``softarm`` command: a thin shell that dispatches to ``softarm_model.commands``."""
 import argparse
+import signal
 import sys
 
-from softarm_model.commands import calibrate, discover, replay, simulate, solve
-from softarm_model.commands.common import CommandError
+
+def _interrupted(signum, frame):
+    print('softarm: interrupted', file=sys.stderr)
+    sys.exit(130)
+
+
+# Ctrl-C while the commands (numpy, numba, ...) load: a message, not a traceback.
+signal.signal(signal.SIGINT, _interrupted)
+
+from softarm_model.commands import calibrate, discover, replay, simulate, solve  # noqa: E402
+from softarm_model.commands.common import CommandError  # noqa: E402
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
 SUBCOMMANDS = (solve, replay, discover, calibrate, simulate)
@@ -24,6 +34,7 @@ def build_parser():
 
 def main(argv=None):
     """Run ``softarm`` and return its exit code."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     try:
         return int(args.run(args) or 0)

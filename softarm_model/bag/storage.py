@@ -249,8 +249,7 @@ class _FileReader:
         if not self.salvage:
             raise ValueError(
                 f'{self.path} is {reason}: readable up to byte {self.readable} of {self.size} '
-                f'({self.count} messages); use salvage (softarm replay --salvage) to keep '
-                f'the readable part')
+                f'({self.count} messages); use --salvage to keep the readable part')
         raise _Damaged(self.readable, reason)
 
     def _records(self):
@@ -357,11 +356,19 @@ def _load_metadata(path):
         with open(meta_path, encoding='utf-8') as stream:
             doc = yaml.safe_load(stream)
         info = doc['rosbag2_bagfile_information']
-        files = [str(p) for p in info['relative_file_paths']]
+        paths = info['relative_file_paths']
     except OSError as err:
         raise ValueError(f'cannot read {meta_path}: {err.strerror}') from None
-    except (yaml.YAMLError, KeyError, TypeError) as err:
-        raise ValueError(f'{meta_path} is not a rosbag2 metadata file: {err}') from None
+    except yaml.YAMLError as err:
+        raise ValueError(f'{meta_path} is not valid YAML: {_first_line(err)}') from None
+    except (KeyError, TypeError):
+        raise ValueError(f'{meta_path} is not a rosbag2 metadata file (no '
+                         f'rosbag2_bagfile_information.relative_file_paths)') from None
+    if not isinstance(info, dict) or not isinstance(paths, list) or \
+            not all(isinstance(p, str) and p for p in paths):
+        raise ValueError(f'{meta_path}: relative_file_paths must be a list of file names, got '
+                         f'{paths!r}'[:200])
+    files = paths
     if info.get('storage_identifier', 'mcap') != 'mcap':
         raise ValueError(f'{path}: storage {info["storage_identifier"]!r} is not supported, '
                          f'only mcap (convert with ros2 bag convert)')
@@ -374,10 +381,19 @@ def _load_metadata(path):
 def _expected_counts(info):
     """Messages per file according to metadata.yaml, where it says."""
     counts = {}
-    for entry in (info or {}).get('files') or []:
+    entries = (info or {}).get('files') or []
+    for entry in entries if isinstance(entries, list) else []:
         if isinstance(entry, dict) and 'path' in entry and 'message_count' in entry:
-            counts[os.path.basename(str(entry['path']))] = int(entry['message_count'])
+            count = entry['message_count']
+            if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+                raise ValueError(f'metadata.yaml: files[{entry["path"]}].message_count must be '
+                                 f'a whole number >= 0, got {count!r}'[:200])
+            counts[os.path.basename(str(entry['path']))] = count
     return counts
+
+
+def _first_line(err):
+    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
 
 
 def read_bag(path, salvage=False):
@@ -439,7 +455,11 @@ def read_bag(path, salvage=False):
         if not info and 'rosbag2' in reader.metadata:
             custom.update(_custom_from_record(reader.metadata['rosbag2']))
     if info:
-        custom = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
+        data = info.get('custom_data') or {}
+        if not isinstance(data, dict):
+            raise ValueError(f'{path}: metadata.yaml custom_data must be a mapping, got '
+                             f'{type(data).__name__}')
+        custom = {str(k): str(v) for k, v in data.items()}
     return Bag(path=path, topics=topics, custom_data=custom, lost=lost, damage=damage,
                metadata=info)
 

@@ -10,6 +10,45 @@ from softarm_model.commands.common import add_params_argument, params_from
 from softarm_model.model import EFFECTS
 
 START_TIME = 1767225600.0   # 2026-01-01T00:00:00Z: a fixed epoch keeps output reproducible
+MAX_RATE_HZ = 100000.0      # per stream
+MAX_SAMPLES = 20_000_000    # tension + tracker samples in one bag (about 2 GiB of arrays)
+_FINITE = ('low', 'high', 'hold', 'ramp', 'duration', 't2', 'tracker_noise',
+           'tracker_angle_noise', 'tension_noise', 'jitter', 'tension_rate', 'tracker_rate',
+           'start_time')
+_NOT_NEGATIVE = ('tracker_noise', 'tracker_angle_noise', 'tension_noise', 'jitter')
+
+
+def check_arguments(args):
+    """Raise ValueError naming the option for a value simulate cannot use."""
+    for name in _FINITE:
+        value = getattr(args, name)
+        if value is not None and not np.isfinite(value):
+            raise ValueError(f'--{name.replace("_", "-")} must be a finite number, got {value}')
+    for name in _NOT_NEGATIVE:
+        if getattr(args, name) < 0:
+            raise ValueError(f'--{name.replace("_", "-")} must be >= 0, got '
+                             f'{getattr(args, name)}')
+    for name in ('tension_rate', 'tracker_rate'):
+        rate = getattr(args, name)
+        if not 0 < rate <= MAX_RATE_HZ:
+            raise ValueError(f'--{name.replace("_", "-")} must be in (0, {MAX_RATE_HZ:g}] Hz, '
+                             f'got {rate:g}')
+    if args.duration is not None and args.duration <= 0:
+        raise ValueError(f'--duration must be > 0 s, got {args.duration:g}')
+    if not 0 < args.start_time < 2 ** 31 - 1e6:
+        raise ValueError(f'--start-time must be in (0, 2^31) s since the epoch (ROS Time), '
+                         f'got {args.start_time:g}')
+    if args.markers < 0:
+        raise ValueError('--markers must be >= 0')
+
+
+def _check_size(args, stamps):
+    duration = float(stamps[-1] - stamps[0])
+    samples = duration * (args.tension_rate + args.tracker_rate)
+    if samples > MAX_SAMPLES:
+        raise ValueError(f'{duration:g} s at {args.tension_rate:g} + {args.tracker_rate:g} Hz '
+                         f'is {samples:.3g} samples, more than {MAX_SAMPLES:.3g}: shorten '
+                         f'--duration or lower the rates')
 
 
 def _effect(text):
@@ -98,7 +137,7 @@ def profile_from(args):
         levels = np.array([args.low, args.high, args.low] * args.cycles)
     hold = 0.0 if args.profile == 'ramp' else args.hold
     ramp = args.ramp
-    if args.duration:
+    if args.duration is not None:
         scale = args.duration / (hold * levels.size + ramp * (levels.size - 1))
         hold, ramp = hold * scale, ramp * scale
     if hold < 0 or ramp <= 0:
@@ -127,14 +166,14 @@ def describe(args, levels, effects):
 
 def run(args):
     """Simulate and write the bag; print what was written."""
+    check_arguments(args)
     params = params_from(args)
     effects = dict(args.effect)
     truth = params
     for name, value in effects.items():
         truth = EFFECTS[name].apply(truth, value)
     (stamps, tensions), levels = profile_from(args)
-    if args.markers < 0:
-        raise ValueError('--markers must be >= 0')
+    _check_size(args, stamps)
     noise = Noise(tension_n=args.tension_noise, tracker_m=args.tracker_noise,
                   tracker_rad=args.tracker_angle_noise, jitter_s=args.jitter,
                   tension_rate_hz=args.tension_rate, tracker_rate_hz=args.tracker_rate)
