@@ -10,9 +10,9 @@ import pytest
 from softarm_model.analysis import replay as stats
 from softarm_model.analysis.recording import Recording
 from softarm_model.analysis.simulate import hold_profile, Noise, simulate, sweep_levels
+from softarm_model.bag import cdr
 from softarm_model.bag import read_recording, recording_topics, Topic, write_bag, \
     write_recording
-from softarm_model.bag import cdr
 from softarm_model.bag.recording_io import TENSIONS, TRACKER
 from softarm_model.cli import main
 from softarm_model.commands.common import CommandError
