@@ -53,3 +53,36 @@ def test_shipped_config_noisy_slack_tendon_then_live_max_iterations_1(harness):
     assert all(r.successful for r in h.set_parameters(max_iterations=30))
     tip, _ = h.solve_one((7.0, 0.0))
     assert_tip(tip, expected(params, (7.0, 0.0)))
+
+
+def test_far_future_stamp_is_rejected_and_good_inputs_go_on(harness):
+    # Before: the future stamp was answered, then 49 good inputs rejected as stamp_backwards.
+    h = harness(overrides=RELIABLE)
+    params = h.params()
+    h.solve_one((1.0, 0.0))
+    h.send(joint_state((2.0, 0.0), h.now_ns() + 10 ** 15))      # 11.6 days ahead
+    for k in range(5):
+        tensions = (3.0 + k, 0.0)
+        tip, _ = h.solve_one(tensions)
+        assert_tip(tip, expected(params, tensions))
+    diag = h.wait_diagnostics(lambda d: values(d['input'])['received'] == '7')
+    got = values(diag['input'])
+    assert got['rejected stamp_future'] == '1' and got['rejected stamp_backwards'] == '0'
+    assert got['accepted'] == '6' and got['time resets'] == '0'
+
+
+def test_a_jumping_time_line_is_reanchored_without_rejecting_good_data(harness):
+    h = harness(overrides=RELIABLE)
+    params = h.params()
+    now = h.now_ns()
+    h.solve_one((1.0, 0.0), now)
+    for k, tensions in enumerate(((2.0, 0.0), (2.5, 0.0), (3.0, 0.0))):   # restarted clock
+        tip, _ = h.solve_one(tensions, now - 3600 * 10 ** 9 + k * 10 ** 7)
+        assert_tip(tip, expected(params, tensions))
+    h.send(joint_state((4.0, 0.0), now - 3600 * 10 ** 9 + 10 ** 7 - 1000))   # jitter: rejected
+    tip, _ = h.solve_one((5.0, 0.0), now - 3600 * 10 ** 9 + 10 ** 8)
+    assert_tip(tip, expected(params, (5.0, 0.0)))
+    diag = h.wait_diagnostics(lambda d: values(d['input'])['received'] == '6')
+    got = values(diag['input'])
+    assert got['time resets'] == '1' and got['rejected stamp_backwards'] == '1'
+    assert got['accepted'] == '5'
