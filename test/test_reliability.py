@@ -290,3 +290,20 @@ def test_recording_rejects_nothing_it_should_keep(recording, tmp_path):
                     recording.tracker_stamps, recording.tip, recording.tip_phi)
     _, account = read_recording(write_recording(rec, str(tmp_path / 'b')))
     assert account['rejected'] == {} and account['used'] == account['read']
+
+
+def test_through_node_agrees_when_both_sides_fail_on_the_same_inputs(tmp_path):
+    # AE = 10 N: lambda^2 = 1 + 2 N / AE < 0 once T1 + T2 > 5 N, live and offline alike.
+    stamps, tensions = hold_profile([2.0, 7.0, 3.0], hold_s=0.15, ramp_s=0.15)
+    params = ArmParams(ae=dataclasses.replace(ArmParams().ae, coefficients=(10.0,)))
+    rec = simulate(ArmParams(), stamps, tensions, seed=6, start_time=START)
+    bag = write_recording(rec, str(tmp_path / 'bag'))
+    path = tmp_path / 'ae.yaml'
+    from softarm_model.model import save_params
+    save_params(params, str(path))
+    code, report = _replay(bag, tmp_path / 'o', '--through-node', '--params', str(path))
+    node = report['through_node']
+    assert node['failed_both'] > 5 and node['answered'] == node['published'] - \
+        node['failed_both']
+    assert node['max_difference_m'] <= 1e-9
+    assert code == 0 and node['agrees'] is True        # before: DIFFERS, exit 2

@@ -407,7 +407,7 @@ def compare_with_node(args, params, recording, out_dir=None,
             'node_bag': bag}
 
 
-NODE_FAIL_WAIT_S = 1.0       # offline failed: wait this long for a (wrong) answer
+NODE_FAIL_WAIT_S = 0.25      # offline failed: wait this long for a (wrong) answer
 
 
 def _ask_failing(run, payload, stamp):
