@@ -1,9 +1,21 @@
-"""Packaging for softarm_model (ament_python)."""
+"""Packaging for softarm_model (ament_python; also plain pip)."""
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
 package_name = 'softarm_model'
+share = os.path.join('share', package_name)
+
+
+def _tree(source):
+    """Return data_files entries installing every file under ``source`` to share/."""
+    entries = {}
+    for path in sorted(glob(os.path.join(source, '**', '*'), recursive=True)):
+        if os.path.isfile(path):
+            entries.setdefault(os.path.join(share, os.path.dirname(path)), []).append(path)
+    return sorted(entries.items())
+
 
 setup(
     name=package_name,
@@ -11,10 +23,20 @@ setup(
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        (share, ['package.xml', 'README.md', 'LICENSE', 'CHANGELOG.rst']),
+        *_tree('config'), *_tree('bags'), *_tree('docs'), *_tree('launch'), *_tree('rviz'),
+        *_tree('foxglove'),
     ],
-    install_requires=['setuptools'],
+    python_requires='>=3.11',
+    # Names only; requirements.txt pins them. A ROS workspace gets the same through
+    # package.xml (rosdep), except mcap, zstandard and lz4 (pip, see README).
+    install_requires=[
+        'setuptools',
+        'numpy', 'scipy', 'numba', 'PyYAML', 'matplotlib', 'tqdm',
+        'mcap', 'zstandard', 'lz4',
+        'ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces',
+        'ros-jazzy-ament-index-python',
+    ],
     zip_safe=True,
     maintainer='softarm_model developers',
     maintainer_email='softarm@example.com',
