@@ -13,7 +13,6 @@ run (a backlog would show as growth), the node's CPU use and its own solve time.
 import argparse
 import math
 import os
-import shutil
 import signal
 import struct
 import subprocess
@@ -29,6 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from softarm_model.ros.locate import find_executable
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOPICS = ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics')
@@ -36,8 +36,7 @@ TOPICS = ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics
 
 def node_command(prefix, extra, exe=None):
     """Return the command line of the node under test, its topics under ``prefix``."""
-    exe = exe or shutil.which('shape_node', path=os.path.dirname(sys.executable)) or \
-        shutil.which('shape_node')
+    exe = exe or find_executable('shape_node')
     cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.ros.node']
     cmd += ['--ros-args', '--params-file', os.path.join(ROOT, 'config', 'softarm.yaml')]
     for topic in TOPICS:

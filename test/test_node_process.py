@@ -8,7 +8,6 @@ a traceback, and exits 1 with a one-line reason on a bad configuration.
 import os
 import signal
 import subprocess
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,8 +22,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params
 from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.locate import find_executable
 
-EXE = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+EXE = find_executable('shape_node')
 
 
 def _command(prefix, *extra):
@@ -49,7 +49,7 @@ def probe():
 
 
 def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
-    assert os.path.exists(EXE), 'pip install -e . creates the shape_node entry point'
+    assert EXE and os.path.exists(EXE), 'shape_node is installed (ament index, venv or PATH)'
     node, executor = probe
     prefix = unique_namespace()
     tips, shapes, diags = [], [], []

@@ -1,9 +1,5 @@
 """Replay a recorded bag through the model and report how well it predicts the tip."""
 import os
-import shutil
-import signal
-import struct
-import subprocess
 import sys
 import time
 
@@ -205,8 +201,6 @@ def run(args):
 
 NODE_TOLERANCE_M = 1e-9      # the node and the offline solve must agree to this
 NODE_DOMAIN_IDS = range(80, 100)
-NODE_START_S = 60.0          # the node warms its solver up before it subscribes
-NODE_ANSWER_S = 5.0          # wait at most this long for the node's answer to one input
 
 
 def _node_params(params, path):
@@ -216,102 +210,6 @@ def _node_params(params, path):
         'markers.enabled': False,
         'qos.input.reliability': 'reliable', 'qos.input.depth': 1000,
         'qos.output.reliability': 'reliable', 'qos.output.depth': 1000})
-
-
-def _stamp_ns(raw):
-    """Header stamp [ns] of a serialized stamped message (sec, nanosec after the header)."""
-    sec, nanosec = struct.unpack_from('<iI', raw, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
-class _NodeRun:
-    """A shape_node subprocess in an isolated ROS domain, and our end of its topics."""
-
-    def __init__(self, params_file, domain_id, log_path):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-        self.rclpy = rclpy
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        executable = shutil.which('shape_node', path=os.path.dirname(sys.executable)) or \
-            shutil.which('shape_node')
-        if executable is None:
-            raise CommandError('--through-node: the shape_node executable is not installed')
-        self.log = open(log_path, 'w', encoding='utf-8')
-        self.process = subprocess.Popen(
-            [executable, '--ros-args', '--params-file', params_file], env=env,
-            stdout=self.log, stderr=subprocess.STDOUT)
-        saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        try:
-            self.context = rclpy.context.Context()
-            rclpy.init(context=self.context, domain_id=domain_id,
-                       signal_handler_options=SignalHandlerOptions.NO)
-        finally:
-            if saved is None:
-                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
-            else:
-                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
-        from geometry_msgs.msg import PoseStamped
-        from nav_msgs.msg import Path
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.node = rclpy.create_node('softarm_replay', context=self.context)
-        self.publisher = self.node.create_publisher(JointState, 'tendon_tensions', qos)
-        self.answers = {'tip_pose': {}, 'shape': {}}
-        self.subscriptions = [
-            self.node.create_subscription(kind, topic, self._store(topic), qos, raw=True)
-            for kind, topic in ((PoseStamped, 'tip_pose'), (Path, 'shape'))]
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def _store(self, topic):
-        def store(raw):
-            self.answers[topic][_stamp_ns(raw)] = bytes(raw)
-        return store
-
-    def _spin_until(self, done, timeout):
-        deadline = time.monotonic() + timeout
-        while not done():
-            if self.process.poll() is not None:
-                raise CommandError(f'--through-node: shape_node exited with code '
-                                   f'{self.process.returncode} (log: {self.log.name})')
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
-
-    def connect(self):
-        """Wait until the node's topics are matched both ways."""
-        if not self._spin_until(lambda: self.publisher.get_subscription_count() > 0 and
-                                all(s.get_publisher_count() > 0 for s in self.subscriptions),
-                                NODE_START_S):
-            raise CommandError(f'--through-node: shape_node did not connect within '
-                               f'{NODE_START_S:g} s (log: {self.log.name})')
-
-    def ask(self, payload, stamp_ns):
-        """Publish one tension message; wait for the node's tip and shape for its stamp."""
-        self.publisher.publish(payload)
-        return self._spin_until(lambda: all(stamp_ns in a for a in self.answers.values()),
-                                NODE_ANSWER_S)
-
-    def close(self):
-        """Stop our end, then the node we started (SIGINT, then kill if it hangs)."""
-        try:
-            self.executor.shutdown()
-            self.node.destroy_node()
-            self.rclpy.try_shutdown(context=self.context)
-        finally:
-            if self.process.poll() is None:
-                self.process.send_signal(signal.SIGINT)
-                try:
-                    self.process.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    self.process.kill()
-                    self.process.wait()
-            self.log.close()
 
 
 def compare_with_node(args, params, recording):
@@ -331,7 +229,8 @@ def compare_with_node(args, params, recording):
     stamps = np.asarray(tensions.log_times)
     params_file = os.path.join(args.out, 'through_node_params.yaml')
     _node_params(params, params_file)
-    run = _NodeRun(params_file, domain_id, os.path.join(args.out, 'through_node.log'))
+    from softarm_model.ros.harness import NodeRun
+    run = NodeRun(params_file, domain_id, os.path.join(args.out, 'through_node.log'))
     try:
         run.connect()
         answered = [run.ask(payload, stamp) for payload, stamp in

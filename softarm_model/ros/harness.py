@@ -1,0 +1,110 @@
+"""A shape_node subprocess in its own ROS domain, and our end of its topics (rclpy)."""
+import os
+import signal
+import struct
+import subprocess
+import time
+
+from softarm_model.commands.common import CommandError
+from softarm_model.ros.locate import find_executable
+
+START_S = 60.0          # the node warms its solver up before it subscribes
+ANSWER_S = 5.0          # wait at most this long for the node's answer to one input
+
+
+def stamp_ns(raw):
+    """Header stamp [ns] of a serialized stamped message (sec, nanosec after the header)."""
+    sec, nanosec = struct.unpack_from('<iI', raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class NodeRun:
+    """A shape_node subprocess in an isolated ROS domain, and our end of its topics."""
+
+    def __init__(self, params_file, domain_id, log_path, label='--through-node'):
+        """Start the node with ``params_file``; create our publisher and subscriptions."""
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        self.rclpy = rclpy
+        self.label = label
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        executable = find_executable('shape_node')
+        if executable is None:
+            raise CommandError(f'{label}: the shape_node executable is not installed')
+        self.log = open(log_path, 'w', encoding='utf-8')
+        self.process = subprocess.Popen(
+            [executable, '--ros-args', '--params-file', params_file], env=env,
+            stdout=self.log, stderr=subprocess.STDOUT)
+        saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        try:
+            self.context = rclpy.context.Context()
+            rclpy.init(context=self.context, domain_id=domain_id,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        finally:
+            if saved is None:
+                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+            else:
+                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node = rclpy.create_node('softarm_replay', context=self.context)
+        self.publisher = self.node.create_publisher(JointState, 'tendon_tensions', qos)
+        self.answers = {'tip_pose': {}, 'shape': {}}
+        self.subscriptions = [
+            self.node.create_subscription(kind, topic, self._store(topic), qos, raw=True)
+            for kind, topic in ((PoseStamped, 'tip_pose'), (Path, 'shape'))]
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _store(self, topic):
+        def store(raw):
+            self.answers[topic][stamp_ns(raw)] = bytes(raw)
+        return store
+
+    def spin_until(self, done, timeout):
+        """Spin until ``done()``; False after ``timeout`` s; CommandError if the node exits."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            if self.process.poll() is not None:
+                raise CommandError(f'{self.label}: shape_node exited with code '
+                                   f'{self.process.returncode} (log: {self.log.name})')
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def connect(self):
+        """Wait until the node's topics are matched both ways."""
+        if not self.spin_until(lambda: self.publisher.get_subscription_count() > 0 and
+                               all(s.get_publisher_count() > 0 for s in self.subscriptions),
+                               START_S):
+            raise CommandError(f'{self.label}: shape_node did not connect within '
+                               f'{START_S:g} s (log: {self.log.name})')
+
+    def ask(self, payload, stamp):
+        """Publish one tension message; wait for the node's tip and shape for its stamp."""
+        self.publisher.publish(payload)
+        return self.spin_until(lambda: all(stamp in a for a in self.answers.values()),
+                               ANSWER_S)
+
+    def close(self):
+        """Stop our end, then the node we started (SIGINT, then kill if it hangs)."""
+        try:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            self.rclpy.try_shutdown(context=self.context)
+        finally:
+            if self.process.poll() is None:
+                self.process.send_signal(signal.SIGINT)
+                try:
+                    self.process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait()
+            self.log.close()
