@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# The colcon job of scripts/test: the ROS-workspace route, checked in a fresh workspace.
+#   1. copy the package (the files a clone has) into WS/src/softarm_model
+#   2. colcon build
+#   3. colcon test, bounded: the lint and the workspace tests only (COLCON_PYTEST_ARGS)
+#   4. install/softarm_model/lib/softarm_model/{shape_node,softarm} exist, share/ has the data
+#   5. `softarm solve --t1 7.43` from the installed tree prints the reference tip
+# Needs the venv on PATH (colcon-common-extensions is pinned in requirements.txt).
+# Prints one line per check and ends with "colcon job: N passed, M failed"; exit 1 if any failed.
+set -uo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv_bin="$(dirname "$(command -v python)")"
+tests="${COLCON_PYTEST_ARGS:-test/test_flake8.py test/test_pep257.py test/test_dependencies.py \
+test/test_locate.py test/test_node_process.py}"
+ws="$(mktemp -d "${TMPDIR:-/tmp}/softarm_colcon.XXXXXX")"
+keep="${SOFTARM_KEEP_WS:-}"
+trap '[ -n "$keep" ] || rm -rf "$ws"' EXIT
+passed=0
+failed=0
+check() {   # check NAME COMMAND...: run it, log to WS/NAME.log, count and report
+  local name="$1"; shift
+  if "$@" >"$ws/$name.log" 2>&1; then
+    passed=$((passed + 1)); echo "colcon job: $name ok"
+  else
+    failed=$((failed + 1)); echo "colcon job: $name FAILED (last lines of its log:)"
+    tail -n 25 "$ws/$name.log" | sed 's/^/    /'
+  fi
+}
+in_ws() {   # run a command in the workspace with the install tree sourced, as a user would
+  (cd "$ws" && set +u && export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$venv_bin/..}" \
+    && . install/setup.bash && "$@")
+}
+copy() {
+  mkdir -p "$ws/src/softarm_model" && cd "$repo" &&
+    git ls-files -z --cached --others --exclude-standard | tar --null -T - -cf - |
+    tar -xf - -C "$ws/src/softarm_model"
+}
+tip() {
+  local out
+  out="$(in_ws install/softarm_model/lib/softarm_model/softarm solve --t1 7.43)" || return 1
+  echo "$out"
+  grep -q 'x=0.129008 m y=0.061451 m' <<<"$out" && grep -q 'status=ok' <<<"$out" &&
+    in_ws python -c "import softarm_model, sys; f = softarm_model.__file__; print(f);
+sys.exit(not f.startswith('$ws/install/'))"
+}
+installed() {
+  local share="$ws/install/softarm_model/share/softarm_model" exe
+  for exe in shape_node softarm; do
+    [ -x "$ws/install/softarm_model/lib/softarm_model/$exe" ] || { echo "no $exe"; return 1; }
+  done
+  for f in package.xml LICENSE config/softarm.yaml bags/sweep_friction/metadata.yaml \
+      docs/node.md; do
+    [ -f "$share/$f" ] || { echo "not installed: share/softarm_model/$f"; return 1; }
+  done
+  in_ws python -c "from softarm_model.ros.locate import find_executable as f
+assert f('shape_node') == '$ws/install/softarm_model/lib/softarm_model/shape_node', f()"
+}
+check copy copy
+# shellcheck disable=SC2086  # $tests is a list of pytest arguments
+check build bash -c "cd '$ws' && colcon build --event-handlers console_direct+"
+check test in_ws bash -c "colcon test --event-handlers console_direct+ --pytest-args $tests \
+  && colcon test-result --verbose"
+check installed installed
+check solve tip
+echo "colcon job: $passed passed, $failed failed"
+[ "$failed" = 0 ]
