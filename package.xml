@@ -23,6 +23,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/shape.launch.{xml,py}: ros2 launch and the static transform publisher -->
+  <exec_depend>ros2launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>tf2_ros</exec_depend>
   <!-- mcap, zstandard and lz4 (bag I/O) have no rosdep keys: pip install them (README). -->
 
   <test_depend>ament_flake8</test_depend>

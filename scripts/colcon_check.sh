@@ -48,8 +48,9 @@ installed() {
   for exe in shape_node softarm; do
     [ -x "$ws/install/softarm_model/lib/softarm_model/$exe" ] || { echo "no $exe"; return 1; }
   done
-  for f in package.xml LICENSE config/softarm.yaml bags/sweep_friction/metadata.yaml \
-      docs/node.md; do
+  for f in package.xml LICENSE config/softarm.yaml launch/shape.launch.xml \
+      launch/shape.launch.py rviz/softarm.rviz foxglove/softarm_layout.json \
+      bags/sweep_friction/metadata.yaml docs/node.md; do
     [ -f "$share/$f" ] || { echo "not installed: share/softarm_model/$f"; return 1; }
   done
   in_ws python -c "from softarm_model.ros.locate import find_executable as f

@@ -10,8 +10,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    """No flake8 findings in the package, tests, benchmarks or scripts."""
+    """No flake8 findings in the package, tests, benchmarks, scripts or launch files."""
     paths = [os.path.join(ROOT, p) for p in ('softarm_model', 'test', 'benchmarks', 'scripts',
-                                             'setup.py')]
+                                             'launch', 'setup.py')]
     rc, errors = main_with_errors(argv=[p for p in paths if os.path.exists(p)])
     assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
