@@ -2,11 +2,11 @@
 import argparse
 import sys
 
-from softarm_model.commands import calibrate, discover, replay, simulate, solve
+from softarm_model.commands import calibrate, discover, play, replay, simulate, solve
 from softarm_model.commands.common import CommandError
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
-SUBCOMMANDS = (solve, replay, discover, calibrate, simulate)
+SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, play)
 
 
 def build_parser():

@@ -1,6 +1,8 @@
 """Helpers shared by subcommands: the user-facing error, the params option and JSON output."""
 import json
 import math
+import sys
+import time
 
 import numpy as np
 
@@ -42,3 +44,39 @@ def to_jsonable(value):
 def dump_json(value, stream, **kwargs):
     """Write ``value`` as JSON (numpy-aware, NaN as null)."""
     json.dump(to_jsonable(value), stream, **kwargs)
+
+
+class Status:
+    """
+    A one-line status on stderr, rewritten in place (at most 10 times a second).
+
+    Silent when stderr is not a terminal or with ``quiet``; ``close`` clears the line.
+    """
+
+    def __init__(self, quiet=False, stream=None):
+        """Write to ``stream`` (default stderr) unless quiet or not a terminal."""
+        self.stream = stream or sys.stderr
+        self.enabled = not quiet and self.stream.isatty()
+        self.last, self.width = 0.0, 0
+
+    def show(self, text, force=False):
+        """Replace the status line with ``text``."""
+        now = time.monotonic()
+        if not self.enabled or (not force and now - self.last < 0.1):
+            return
+        self.last = now
+        self.stream.write('\r' + text.ljust(self.width))
+        self.stream.flush()
+        self.width = len(text)
+
+    def close(self):
+        """Clear the status line."""
+        if self.enabled and self.width:
+            self.stream.write('\r' + ' ' * self.width + '\r')
+            self.stream.flush()
+        self.width = 0
+
+
+def add_quiet_argument(parser):
+    """Add ``--quiet`` (no progress line on stderr)."""
+    parser.add_argument('--quiet', action='store_true', help='no progress line on stderr')
