@@ -4,8 +4,12 @@
   <name>softarm_model</name>
   <version>0.1.0</version>
   <description>Large-strain continuum model of a tendon-driven soft arm: shape from tendon tensions, a ROS 2 node, and bag replay, calibration and effect discovery tools.</description>
-  <maintainer email="softarm@example.com">softarm_model developers</maintainer>
+  <!-- Contact placeholder (reserved .invalid domain, RFC 2606): see README "Metadata". -->
+  <maintainer email="maintainers@softarm-model.invalid">softarm_model project</maintainer>
   <license>Apache-2.0</license>
+  <url type="website">https://softarm-model.invalid/</url>
+  <url type="repository">https://softarm-model.invalid/softarm_model.git</url>
+  <url type="bugtracker">https://softarm-model.invalid/softarm_model/issues</url>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

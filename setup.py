@@ -38,8 +38,8 @@ setup(
         'ros-jazzy-ament-index-python',
     ],
     zip_safe=True,
-    maintainer='softarm_model developers',
-    maintainer_email='softarm@example.com',
+    maintainer='softarm_model project',
+    maintainer_email='maintainers@softarm-model.invalid',    # placeholder: README, Metadata
     description='Large-strain continuum model of a tendon-driven soft arm.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},     # colcon test runs pytest when this is set

@@ -1,4 +1,5 @@
-"""The ``softarm`` command: a thin shell that dispatches to ``softarm_model.commands``."""
+"""The ``softarm`` command: the soft-arm model on tensions, bags and a live shape_node."""
+# A thin shell that dispatches to softarm_model.commands.
 import argparse
 import sys
 
@@ -9,14 +10,31 @@ from softarm_model.commands.common import CommandError
 SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, play)
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show each default, except None, False and those the help text already gives."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or 'default' in (action.help or ''):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def plain(text):
+    """Return a docstring line as plain text (no reST markup)."""
+    return text.replace('``', '')
+
+
 def build_parser():
     """Return the argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(prog='softarm', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='softarm', description=plain(__doc__.splitlines()[0]),
+                                     formatter_class=HelpFormatter,
+                                     epilog='softarm COMMAND --help gives the options of one '
+                                            'command.')
     sub = parser.add_subparsers(dest='command', required=True)
     for module in SUBCOMMANDS:
         name = module.__name__.rsplit('.', 1)[1]
-        doc = (module.__doc__ or name).strip().splitlines()[0]
-        command = sub.add_parser(name, help=doc, description=doc)
+        doc = plain((module.__doc__ or name).strip().splitlines()[0])
+        command = sub.add_parser(name, help=doc, description=doc, formatter_class=HelpFormatter)
         module.add_arguments(command)
         command.set_defaults(run=module.run)
     return parser

@@ -108,3 +108,23 @@ def test_bad_configuration_exits_1_with_a_reason_and_no_traceback(extra, reason)
     assert proc.returncode == 1
     assert 'invalid configuration' in proc.stderr and reason in proc.stderr, proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_help_prints_usage_and_exits_without_starting_ros():
+    """--help: topics, params file and parameters on stdout, exit 0, rclpy never initialised."""
+    env = dict(ros_env(), ROS_DOMAIN_ID='1000')     # rclpy.init would fail: no such domain
+    for flag in ('--help', '-h'):
+        proc = subprocess.run([EXE, flag], env=env, capture_output=True, text=True,
+                              timeout=60)
+        assert proc.returncode == 0 and not proc.stderr, proc.stderr
+        out = proc.stdout
+        assert out.startswith('usage: shape_node')
+        for word in ('--params-file', 'softarm.yaml', 'tendon_tensions', 'shape', 'tip_pose',
+                     'shape_markers', '/diagnostics', 'tendon_names', 'frame_id', 'mu',
+                     'direction_threshold', 'qos.input.reliability'):
+            assert word in out, word
+        assert max(len(line) for line in out.splitlines()) <= 100
+    # After --ros-args, -h is a ROS argument, not ours: the node starts (and fails here).
+    proc = subprocess.run([EXE, '--ros-args', '-h'], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode != 0 and not proc.stdout.startswith('usage: shape_node')

@@ -634,6 +634,10 @@ def _fmt(value):
 
 def main(args=None):
     """Run the node until Ctrl-C; return the exit code (1 for a bad configuration)."""
+    from softarm_model.ros.usage import help_text, wants_help
+    if wants_help(sys.argv if args is None else args):
+        print(help_text(NODE_PARAMETERS, MODEL_PARAMETER_NAMES))
+        return 0
     rclpy.init(args=args)
     node = None
     try:

@@ -1,0 +1,42 @@
+"""`softarm --help` and each subcommand's help: plain text, defaults shown, exit 0."""
+import re
+import subprocess
+import sys
+
+from softarm_model.cli import build_parser, SUBCOMMANDS
+
+
+def _help(*args):
+    proc = subprocess.run([sys.executable, '-m', 'softarm_model.cli', *args, '--help'],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_top_level_help_lists_every_command_in_plain_text():
+    """Every subcommand is listed with its summary; no reST markup."""
+    out = _help()
+    assert out.startswith('usage: softarm')
+    for module in SUBCOMMANDS:
+        assert module.__name__.rsplit('.', 1)[1] in out
+    assert 'play' in out and 'softarm COMMAND --help' in out
+    assert not re.search(r'``|:(class|func|mod):|\.\. ', out)
+
+
+def _sub_help(name):
+    """Return a subcommand's help text, formatted in this process."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == 'command')
+    return sub.choices[name].format_help()
+
+
+def test_subcommand_help_shows_defaults():
+    """Defaults appear once each (ArgumentDefaultsHelpFormatter), never 'default: None'."""
+    assert _help('play').startswith('usage: softarm play')
+    for module in SUBCOMMANDS:
+        out = _sub_help(module.__name__.rsplit('.', 1)[1])
+        assert '``' not in out and 'default: None' not in out and 'default: False' not in out
+        assert not re.search(r'\(default: [^)]*\)\s*\(default:', out)
+    flat = ' '.join(_sub_help('play').split())
+    assert '(default: 1.0)' in flat and '(default: 10.0)' in flat
+    assert '(default: 0.0)' in ' '.join(_sub_help('solve').split())
