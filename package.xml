@@ -4,8 +4,12 @@
   <name>softarm_model</name>
   <version>0.1.0</version>
   <description>Large-strain continuum model of a tendon-driven soft arm: shape from tendon tensions, a ROS 2 node, and bag replay, calibration and effect discovery tools.</description>
-  <maintainer email="softarm@example.com">softarm_model developers</maintainer>
+  <!-- Contact placeholder (reserved .invalid domain, RFC 2606): see README "Metadata". -->
+  <maintainer email="maintainers@softarm-model.invalid">softarm_model project</maintainer>
   <license>Apache-2.0</license>
+  <url type="website">https://softarm-model.invalid/</url>
+  <url type="repository">https://softarm-model.invalid/softarm_model.git</url>
+  <url type="bugtracker">https://softarm-model.invalid/softarm_model/issues</url>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -19,6 +23,15 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/shape.launch.{xml,py}: ros2 launch and the static transform publisher -->
+  <exec_depend>ros2launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>tf2_ros</exec_depend>
+  <!-- mcap, zstandard and lz4 (bag I/O) have no rosdep keys: pip install them (README). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

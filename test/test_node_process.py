@@ -8,7 +8,6 @@ a traceback, and exits 1 with a one-line reason on a bad configuration.
 import os
 import signal
 import subprocess
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,8 +22,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params
 from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.locate import find_executable
 
-EXE = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+EXE = find_executable('shape_node')
 
 
 def _command(prefix, *extra):
@@ -49,7 +49,7 @@ def probe():
 
 
 def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
-    assert os.path.exists(EXE), 'pip install -e . creates the shape_node entry point'
+    assert EXE and os.path.exists(EXE), 'shape_node is installed (ament index, venv or PATH)'
     node, executor = probe
     prefix = unique_namespace()
     tips, shapes, diags = [], [], []
@@ -108,3 +108,23 @@ def test_bad_configuration_exits_1_with_a_reason_and_no_traceback(extra, reason)
     assert proc.returncode == 1
     assert 'invalid configuration' in proc.stderr and reason in proc.stderr, proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_help_prints_usage_and_exits_without_starting_ros():
+    """--help: topics, params file and parameters on stdout, exit 0, rclpy never initialised."""
+    env = dict(ros_env(), ROS_DOMAIN_ID='1000')     # rclpy.init would fail: no such domain
+    for flag in ('--help', '-h'):
+        proc = subprocess.run([EXE, flag], env=env, capture_output=True, text=True,
+                              timeout=60)
+        assert proc.returncode == 0 and not proc.stderr, proc.stderr
+        out = proc.stdout
+        assert out.startswith('usage: shape_node')
+        for word in ('--params-file', 'softarm.yaml', 'tendon_tensions', 'shape', 'tip_pose',
+                     'shape_markers', '/diagnostics', 'tendon_names', 'frame_id', 'mu',
+                     'direction_threshold', 'qos.input.reliability'):
+            assert word in out, word
+        assert max(len(line) for line in out.splitlines()) <= 100
+    # After --ros-args, -h is a ROS argument, not ours: the node starts (and fails here).
+    proc = subprocess.run([EXE, '--ros-args', '-h'], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode != 0 and not proc.stdout.startswith('usage: shape_node')
