@@ -1,6 +1,11 @@
 """Issue 9: the node never dies on rejected input followed by a failed solve (real topics)."""
-from node_helpers import assert_tip, CONFIG, expected, Harness, joint_state, values
+import os
+import subprocess
+import sys
+
+from node_helpers import assert_tip, CONFIG, expected, Harness, joint_state, ros_env, values
 import pytest
+from softarm_model.ros.node import main as node_main, params_file_problem
 
 
 RELIABLE = {'diagnostics_period': 0.2, 'qos.input.reliability': 'reliable',
@@ -86,3 +91,49 @@ def test_a_jumping_time_line_is_reanchored_without_rejecting_good_data(harness):
     got = values(diag['input'])
     assert got['time resets'] == '1' and got['rejected stamp_backwards'] == '1'
     assert got['accepted'] == '5'
+
+
+BAD_PARAMS_FILES = {
+    'syntax': ('softarm_shape:\n  ros__parameters:\n    length: [\n', 'not valid YAML'),
+    'list': ('- softarm_shape\n- 1\n', 'must map node names'),
+    'no_value': ('softarm_shape:\n  ros__parameters:\n    length:\n', 'length has no value'),
+    'empty': ('', 'has no "softarm_shape: ros__parameters:" section'),
+    'other_node': ('other:\n  ros__parameters:\n    length: 0.2\n', 'section'),
+    'other_namespace': ('/ns/softarm_shape:\n  ros__parameters:\n    length: 0.2\n',
+                        'section'),
+    'out_of_range': ('softarm_shape:\n  ros__parameters:\n    length: -1.0\n', 'length'),
+}
+
+
+@pytest.mark.parametrize('kind', sorted(BAD_PARAMS_FILES))
+def test_bad_params_file_is_one_line_before_rclpy_parses_it(tmp_path, capsys, kind):
+    text, words = BAD_PARAMS_FILES[kind]
+    path = tmp_path / f'{kind}.yaml'
+    path.write_text(text, encoding='utf-8')
+    assert node_main(['shape_node', '--ros-args', '--params-file', str(path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err and str(path) in err, err
+    assert err.startswith('[ERROR] [softarm_shape]: invalid configuration: ')
+
+
+def test_params_file_problem_accepts_what_rclpy_applies(tmp_path):
+    path = tmp_path / 'ns.yaml'
+    path.write_text(BAD_PARAMS_FILES['other_namespace'][0], encoding='utf-8')
+    args = ['--ros-args', '-r', '__ns:=/ns', '--params-file', str(path)]
+    assert params_file_problem(args) == ''
+    assert params_file_problem(['--ros-args', '--params-file', CONFIG]) == ''
+    assert params_file_problem(['--ros-args', '-r', '__node:=other', '--params-file',
+                                str(path)]) != ''
+
+
+def test_installed_node_prints_no_traceback_for_a_bad_params_file(tmp_path):
+    path = tmp_path / 'list.yaml'
+    path.write_text('- a\n- b\n', encoding='utf-8')
+    exe = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+    done = subprocess.run([exe, '--ros-args', '--params-file', str(path)], env=ros_env(),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1
+    assert 'Traceback' not in done.stderr and 'RCLError' not in done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f'[ERROR] [softarm_shape]: invalid configuration: params file {path} must map node '
+        f'names to ros__parameters']

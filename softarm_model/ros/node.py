@@ -29,7 +29,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER_NAMES,
-                                 solve, Status, to_ros_parameters)
+                                 read_ros_parameters, solve, Status, to_ros_parameters)
 from softarm_model.model.directions import DirectionTracker
 from softarm_model.model.inputs import FUTURE_TOLERANCE_S, NEGATIVE_TOLERANCE_N, TENDON_NAMES
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
@@ -662,8 +662,54 @@ def _fmt(value):
     return str(value)
 
 
+def params_file_problem(args):
+    """
+    Return the one-line problem with the ``--params-file`` arguments in ``args`` ('' if none).
+
+    Each file is read with the package's loader (``read_ros_parameters``): YAML syntax, a
+    mapping of node names, a section for this node (an empty file or one keyed to another
+    node is refused), no key without a value, and model values ``ArmParams`` accepts.
+    Run before ``rclpy.init``, whose parser would raise an RCLError traceback instead.
+    """
+    args = list(args)
+    name = next((a.split(':=', 1)[1] for a in args
+                 if a.startswith(('__node:=', '__name:='))), NODE_NAME)
+    namespace = next((a.split(':=', 1)[1] for a in args if a.startswith('__ns:=')), '/')
+    files = [args[i + 1] for i, a in enumerate(args[:-1]) if a == '--params-file']
+    for path in files:
+        try:
+            values = read_ros_parameters(path, name)
+        except ValueError as err:
+            if 'section' in str(err) and _namespaced_section(path, name, namespace):
+                continue                    # /ns/softarm_shape: rclpy matches it
+            return str(err).splitlines()[0]
+        empty = [key for key, value in values.items() if value is None]
+        if empty:
+            return f'params file {path}: {empty[0]} has no value'
+        try:
+            from_ros_parameters(values)
+        except (ValueError, TypeError) as err:
+            return f'params file {path}: {str(err).splitlines()[0]}'
+    return ''
+
+
+def _namespaced_section(path, name, namespace):
+    # A section for this node under its namespace (or a wildcard one) that the package's
+    # loader, which knows no namespace, does not look for.
+    with open(path, encoding='utf-8') as stream:
+        doc = yaml.safe_load(stream) or {}
+    full = f'{namespace.rstrip("/")}/{name}'.lstrip('/')
+    return any(isinstance(key, str) and (key.strip('/') == full or key.strip('/') == '**' or
+                                         (key.startswith('/**') and key.endswith('/' + name)))
+               for key in doc)
+
+
 def main(args=None):
     """Run the node until Ctrl-C; return the exit code (1 for a bad configuration)."""
+    problem = params_file_problem(sys.argv if args is None else args)
+    if problem:
+        print(f'[ERROR] [{NODE_NAME}]: invalid configuration: {problem}', file=sys.stderr)
+        return 1
     rclpy.init(args=args)
     node = None
     try:
