@@ -1,6 +1,8 @@
 """
-The one input contract: the node (real topics) and the bag reader (a real MCAP) give the
-same verdict, with the same reason name, for the same malformed and noisy tension samples.
+The one input contract: node and bag reader judge every tension sample alike.
+
+The node (over real topics) and the bag reader (on a real MCAP) give the same verdict, with
+the same reason name, for the same malformed and noisy tension samples.
 """
 from collections import Counter
 import json
