@@ -20,7 +20,7 @@ setup(
     maintainer_email='softarm@example.com',
     description='Large-strain continuum model of a tendon-driven soft arm.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    tests_require=['pytest', 'hypothesis'],
     entry_points={
         'console_scripts': [
             'shape_node = softarm_model.ros.node:main',

@@ -699,9 +699,10 @@ def _namespaced_section(path, name, namespace):
     with open(path, encoding='utf-8') as stream:
         doc = yaml.safe_load(stream) or {}
     full = f'{namespace.rstrip("/")}/{name}'.lstrip('/')
-    return any(isinstance(key, str) and (key.strip('/') == full or key.strip('/') == '**' or
-                                         (key.startswith('/**') and key.endswith('/' + name)))
-               for key in doc)
+    standard = ('/**', f'/**/{name}', name, f'/{name}')
+    return isinstance(doc, dict) and any(
+        isinstance(key, str) and key not in standard and key.strip('/') == full and
+        isinstance(doc[key], dict) and doc[key].get('ros__parameters') for key in doc)
 
 
 def main(args=None):

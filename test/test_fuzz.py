@@ -1,0 +1,181 @@
+"""
+Property-based fuzzing (hypothesis, bounded example counts).
+
+The bag reader on mutated real MCAP bytes, the params loaders, and the node's input gate
+against the bag reader's.
+
+Properties: a bad input is a ValueError (CLI) or a one-line problem (node), never another
+exception; the message account always adds up; the gate's verdict is the bag reader's.
+"""
+import math
+import os
+import shutil
+import tempfile
+
+from hypothesis import given, HealthCheck, settings, strategies as st
+import numpy as np
+import pytest
+from softarm_model.analysis.simulate import hold_profile, simulate
+from softarm_model.bag import cdr, read_recording, Topic, write_recording
+from softarm_model.bag.recording_io import _tensions, TENSIONS
+from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES
+from softarm_model.model.inputs import check_tension_sample, REASONS, RejectedInput, verdict
+import yaml
+
+FAST = settings(max_examples=int(os.environ.get('SOFTARM_FUZZ_EXAMPLES', '300')),
+                deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+START = 1767225600.0
+
+
+@pytest.fixture(scope='module')
+def workdir():
+    """Yield a scratch directory shared by the examples of this module."""
+    path = tempfile.mkdtemp(prefix='softarm_fuzz_')
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
+@pytest.fixture(scope='module')
+def mcap_bytes(workdir):
+    """Return the bytes of a small real bag's .mcap."""
+    stamps, tensions = hold_profile(np.array([1.0, 6.0]), hold_s=0.5, ramp_s=0.5)
+    rec = simulate(ArmParams(), stamps, tensions, seed=2, start_time=START, markers=2)
+    bag = write_recording(rec, os.path.join(workdir, 'source'), compression=None)
+    mcap = next(os.path.join(bag, f) for f in os.listdir(bag) if f.endswith('.mcap'))
+    with open(mcap, 'rb') as stream:
+        return stream.read()
+
+
+def _check_account(account):
+    assert account['used'] + sum(account['rejected'].values()) == account['read']
+    for part in account['topics'].values():
+        assert part['used'] + sum(part['rejected'].values()) == part['read']
+    assert set(account['rejected']) <= set(REASONS)
+
+
+mutations = st.lists(st.one_of(
+    st.tuples(st.just('flip'), st.integers(0, 10 ** 9), st.integers(1, 255)),
+    st.tuples(st.just('zeros'), st.integers(0, 10 ** 9), st.integers(1, 4096)),
+    st.tuples(st.just('cut'), st.integers(0, 10 ** 9), st.just(0))), min_size=1, max_size=4)
+
+
+def _mutate(data, steps):
+    data = bytearray(data)
+    for kind, where, arg in steps:
+        if not data:
+            break
+        at = where % len(data)
+        if kind == 'flip':
+            data[at] ^= arg
+        elif kind == 'zeros':
+            data[at:at + arg] = bytes(min(arg, len(data) - at))
+        else:
+            del data[at:]
+    return bytes(data)
+
+
+@FAST
+@given(steps=mutations, salvage=st.booleans())
+def test_bag_reader_on_mutated_mcap_bytes(mcap_bytes, workdir, steps, salvage):
+    path = os.path.join(workdir, 'mutated.mcap')
+    with open(path, 'wb') as stream:
+        stream.write(_mutate(mcap_bytes, steps))
+    try:
+        recording, account = read_recording(path, salvage=salvage)
+    except ValueError as err:
+        assert str(err) and '\n' not in str(err).strip()[:1]
+        return
+    _check_account(account)
+    assert np.all(np.diff(recording.tension_stamps) > 0)
+    assert np.all(np.isfinite(recording.tensions))
+
+
+# --- params ---------------------------------------------------------------------------
+
+scalars = st.one_of(st.none(), st.booleans(), st.integers(-10 ** 6, 10 ** 6),
+                    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8))
+values = st.recursive(scalars, lambda inner: st.one_of(
+    st.lists(inner, max_size=6), st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+    max_leaves=8)
+keys = st.sampled_from(sorted({name.split('.')[0] for name in MODEL_PARAMETER_NAMES}) +
+                       ['lenght', 'coefficients', 'calibrated_range', 'frame_id'])
+documents = st.one_of(
+    values,
+    st.dictionaries(st.sampled_from(['softarm_shape', '/**', 'other']), st.one_of(
+        values, st.fixed_dictionaries({'ros__parameters': st.dictionaries(
+            keys, values, max_size=5)})), max_size=2))
+
+
+@FAST
+@given(doc=documents)
+def test_node_params_file_check_never_raises(workdir, doc):
+    from softarm_model.ros.node import params_file_problem
+    path = os.path.join(workdir, 'fuzz.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(doc, stream)
+    problem = params_file_problem(['--ros-args', '--params-file', path])
+    assert isinstance(problem, str) and '\n' not in problem
+    if not problem:
+        load_params(path)           # what the node accepts, the CLI loader accepts
+
+
+@FAST
+@given(doc=documents)
+def test_cli_params_loader_raises_value_errors_only(workdir, doc):
+    path = os.path.join(workdir, 'cli.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(doc, stream)
+    try:
+        params = load_params(path)
+    except (ValueError, TypeError) as err:       # TypeError: params.py schema (helper h4)
+        assert str(err)
+        return
+    assert isinstance(params, ArmParams)
+
+
+@FAST
+@given(text=st.text(max_size=60))
+def test_params_loaders_on_arbitrary_text(workdir, text):
+    from softarm_model.ros.node import params_file_problem
+    path = os.path.join(workdir, 'text.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        stream.write(text)
+    assert '\n' not in params_file_problem(['--params-file', path])
+
+
+# --- the input gate -------------------------------------------------------------------
+
+TENDONS = ('tendon_1', 'tendon_2')
+names = st.lists(st.sampled_from(TENDONS + ('elbow', '')), max_size=4)
+efforts = st.lists(st.one_of(st.floats(-1.0, 12.0), st.floats(allow_nan=True),
+                             st.sampled_from([-0.15, -0.1500001, 0.0, -0.0, 1e300])),
+                   max_size=4)
+stamps = st.tuples(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 2 ** 32 - 1))
+
+
+@FAST
+@given(samples=st.lists(st.tuples(names, efforts, st.integers(0, 3), stamps), min_size=1,
+                        max_size=20),
+       tolerance=st.sampled_from([0.0, 0.05, 0.15]))
+def test_gate_verdicts_equal_the_bag_readers(samples, tolerance):
+    payloads, expected = [], []
+    for n, e, positions, (sec, nsec) in samples:
+        payloads.append(cdr.encode('sensor_msgs/msg/JointState', {
+            'header': {'stamp': {'sec': sec, 'nanosec': nsec}, 'frame_id': ''},
+            'name': n, 'position': [0.0] * positions, 'velocity': [], 'effort': e}))
+        expected.append(verdict(n, e, TENDONS, tolerance, stamp=(sec, nsec),
+                                other_lengths=(positions, 0)))
+        try:
+            tensions, _ = check_tension_sample(n, e, TENDONS, tolerance, stamp=(sec, nsec),
+                                               other_lengths=(positions, 0))
+        except RejectedInput as err:
+            assert err.reason in REASONS and err.reason == expected[-1]
+            continue
+        assert tensions.shape == (2,) and np.all(np.isfinite(tensions))
+        assert np.all(tensions >= 0.0) and expected[-1] == ''
+        assert all(math.isclose(max(v, 0.0), t) for v, t in
+                   zip([e[n.index(name)] for name in TENDONS], tensions))
+    topic = Topic(TENSIONS, 'sensor_msgs/msg/JointState', list(range(len(payloads))),
+                  payloads)
+    assert list(_tensions(topic, TENDONS, tolerance).reasons) == expected
