@@ -42,7 +42,11 @@ setup(
     maintainer_email='maintainers@softarm-model.invalid',    # placeholder: README, Metadata
     description='Large-strain continuum model of a tendon-driven soft arm.',
     license='Apache-2.0',
+<<<<<<< HEAD
     extras_require={'test': ['pytest']},     # colcon test runs pytest when this is set
+=======
+    tests_require=['pytest', 'hypothesis'],
+>>>>>>> h1
     entry_points={
         'console_scripts': [
             'shape_node = softarm_model.ros.node:main',

@@ -16,7 +16,7 @@ from node_helpers import DOMAIN_ID, ros_env, TOL_M
 import numpy as np
 from softarm_model.analysis.recording import predict
 from softarm_model.bag import cdr, read_bag, read_recording
-from softarm_model.bag.recording_io import NEGATIVE_LIMIT_N, TENSIONS
+from softarm_model.bag.recording_io import TENSIONS
 from softarm_model.model import ArmParams, save_params
 from softarm_model.ros.harness import NodeRun, stamp_ns
 
@@ -35,7 +35,7 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
     params = ArmParams(mu=0.08)
     params_file = tmp_path / 'node.yaml'
     save_params(params, params_file, extra={
-        'negative_tolerance': -NEGATIVE_LIMIT_N, 'markers.enabled': False,
+        'negative_tolerance': NEGATIVE_TOLERANCE_N, 'markers.enabled': False,
         'qos.input.reliability': 'reliable', 'qos.input.depth': 1000,
         'qos.output.reliability': 'reliable', 'qos.output.depth': 1000})
     run = NodeRun(str(params_file), DOMAIN_ID, str(tmp_path / 'node.log'), label='test')
