@@ -4,10 +4,11 @@ import argparse
 import sys
 
 from softarm_model.commands import calibrate, discover, play, replay, simulate, solve
-from softarm_model.commands.common import CommandError
+from softarm_model.commands.common import CommandError, Progress
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
 SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, play)
+OWN_PROGRESS = ('replay',)      # draws its own progress bar (tqdm); the others get Progress
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -36,6 +37,10 @@ def build_parser():
         doc = plain((module.__doc__ or name).strip().splitlines()[0])
         command = sub.add_parser(name, help=doc, description=doc, formatter_class=HelpFormatter)
         module.add_arguments(command)
+        if '--quiet' not in command._option_string_actions:
+            command.add_argument('--quiet', action='store_true',
+                                 help='no progress line on stderr (there is none either when '
+                                      'stderr is not a terminal)')
         command.set_defaults(run=module.run)
     return parser
 
@@ -44,7 +49,8 @@ def main(argv=None):
     """Run ``softarm`` and return its exit code."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        with Progress(args.command, quiet=args.quiet, draw=args.command not in OWN_PROGRESS):
+            return int(args.run(args) or 0)
     except (CommandError, ValueError, OSError) as err:
         print(f'softarm {args.command}: error: {err}', file=sys.stderr)
         return 1

@@ -72,15 +72,17 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
     assert np.any(directions != directions[0])     # loading and unloading both played
 
 
-def test_bad_input_is_one_line():
+def test_bad_input_is_one_line(capsys):
     """A missing bag or a bad option: exit 1, one line, no traceback."""
+    from softarm_model.cli import main
     for args, fragment in [(['/no/such/bag'], 'no bag at'),
                            ([BAG, '--rate', '0'], '--rate must be > 0'),
-                           ([BAG, '--max-messages', '0'], '--max-messages must be >= 1')]:
-        proc = _play(*args)
-        assert proc.returncode == 1, proc.stderr
-        assert fragment in proc.stderr and 'Traceback' not in proc.stderr
-        assert len(proc.stderr.strip().splitlines()) == 1
+                           ([BAG, '--max-messages', '0'], '--max-messages must be >= 1'),
+                           ([os.path.join(ROOT, 'config', 'softarm.yaml')], 'softarm.yaml')]:
+        assert main(['play', *args]) == 1
+        err = capsys.readouterr().err
+        assert fragment in err and 'Traceback' not in err
+        assert len(err.strip().splitlines()) == 1, err
 
 
 def test_wait_gives_up_and_plays_without_a_subscriber():

@@ -4,7 +4,7 @@ import sys
 
 from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
-    params_from
+    params_from, stage
 from softarm_model.model import MODEL_PARAMETER_NAMES, read_ros_parameters, save_params
 
 REPORT_JSON, REPORT_MD, REPORT_PNG = 'calibration.json', 'calibration.md', 'calibration.png'
@@ -209,9 +209,11 @@ def run(args):
     """Read the bags, calibrate, write params, report and plot."""
     _check_options(args)
     params = params_from(args)
+    stage('reading the bags')
     recordings, accounts = read_bags(args.bags, args.salvage)
     hold_options = {'window_s': args.hold_window, 'tolerance_n': args.hold_tolerance,
                     'min_duration_s': args.hold_min, 'settle_s': args.hold_settle}
+    stage('fitting EI and AE on the static holds')
     result = calibrate(recordings, params, ei_law=args.ei_law, ae_law=args.ae_law,
                        method=args.method, hold_options=hold_options,
                        marker_arc=_marker_arc(args.marker_arc),
@@ -226,6 +228,7 @@ def run(args):
                              'AE': list(params.ae.coefficients)}
     report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
     os.makedirs(report_dir, exist_ok=True)
+    stage('writing the params, report and plot')
     _write_params(result, args)
     files = [os.path.join(report_dir, name) for name in (REPORT_JSON, REPORT_MD)]
     with open(files[0], 'w', encoding='utf-8') as stream:

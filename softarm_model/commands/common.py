@@ -1,7 +1,9 @@
 """Helpers shared by subcommands: the user-facing error, the params option and JSON output."""
 import json
 import math
+import shutil
 import sys
+import threading
 import time
 
 import numpy as np
@@ -46,37 +48,94 @@ def dump_json(value, stream, **kwargs):
     json.dump(to_jsonable(value), stream, **kwargs)
 
 
-class Status:
+class _Clearing:
+    """A stream that clears the status line before anything else is written to it."""
+
+    def __init__(self, stream, progress):
+        self._stream, self._progress = stream, progress
+
+    def write(self, text):
+        self._progress.clear()
+        return self._stream.write(text)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+class _NotATerminal(_Clearing):
+    """stderr for --quiet: writes pass, but progress bars see no terminal."""
+
+    def isatty(self):
+        return False
+
+
+class Progress:
     """
-    A one-line status on stderr, rewritten in place (at most 10 times a second).
+    One status line on stderr: the command, its stage and the elapsed time.
 
-    Silent when stderr is not a terminal or with ``quiet``; ``close`` clears the line.
+    Drawn by a thread every 0.5 s once the command has run ``after_s``; silent when stderr
+    is not a terminal or with ``quiet``. While it is shown, anything printed to stdout or
+    stderr first clears it. ``stage(text)`` (module level) sets the stage.
     """
 
-    def __init__(self, quiet=False, stream=None):
-        """Write to ``stream`` (default stderr) unless quiet or not a terminal."""
-        self.stream = stream or sys.stderr
-        self.enabled = not quiet and self.stream.isatty()
-        self.last, self.width = 0.0, 0
+    current = None
 
-    def show(self, text, force=False):
-        """Replace the status line with ``text``."""
-        now = time.monotonic()
-        if not self.enabled or (not force and now - self.last < 0.1):
-            return
-        self.last = now
-        self.stream.write('\r' + text.ljust(self.width))
-        self.stream.flush()
-        self.width = len(text)
-
-    def close(self):
-        """Clear the status line."""
-        if self.enabled and self.width:
-            self.stream.write('\r' + ' ' * self.width + '\r')
-            self.stream.flush()
+    def __init__(self, label, quiet=False, draw=True, after_s=2.0):
+        """Prepare the line for command ``label`` (``draw`` False: the command draws its own)."""
+        self.label, self.after_s, self.text = label, after_s, ''
+        self.stream = sys.stderr
+        self.enabled = draw and not quiet and self.stream.isatty()
+        self.quiet = quiet
         self.width = 0
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.thread = None
+        self.saved = None
+
+    def __enter__(self):
+        """Start the thread; route stdout and stderr through the clearing streams."""
+        self.saved = sys.stdout, sys.stderr
+        wrap = _NotATerminal if self.quiet else _Clearing
+        sys.stdout, sys.stderr = _Clearing(sys.stdout, self), wrap(sys.stderr, self)
+        Progress.current = self
+        if self.enabled:
+            self.started = time.monotonic()
+            self.thread = threading.Thread(target=self._draw, daemon=True)
+            self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        """Stop drawing, clear the line, restore the streams."""
+        self.stop.set()
+        if self.thread is not None:
+            self.thread.join()
+        self.clear()
+        sys.stdout, sys.stderr = self.saved
+        Progress.current = None
+        return False
+
+    def _draw(self):
+        while not self.stop.wait(0.5):
+            elapsed = time.monotonic() - self.started
+            if elapsed < self.after_s:
+                continue
+            line = f'softarm {self.label}: {self.text or "working"} ({elapsed:.0f} s)'
+            line = line[:max(20, shutil.get_terminal_size().columns - 1)]
+            with self.lock:
+                self.stream.write('\r' + line.ljust(self.width))
+                self.stream.flush()
+                self.width = len(line)
+
+    def clear(self):
+        """Remove the status line (it is drawn again at the next tick)."""
+        with self.lock:
+            if self.width:
+                self.stream.write('\r' + ' ' * self.width + '\r')
+                self.stream.flush()
+                self.width = 0
 
 
-def add_quiet_argument(parser):
-    """Add ``--quiet`` (no progress line on stderr)."""
-    parser.add_argument('--quiet', action='store_true', help='no progress line on stderr')
+def stage(text):
+    """Set the stage shown by the running command's progress line (no-op without one)."""
+    if Progress.current is not None:
+        Progress.current.text = text

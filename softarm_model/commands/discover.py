@@ -5,6 +5,7 @@ import sys
 from softarm_model.analysis.discover import discover
 from softarm_model.bag import read_recording
 from softarm_model.commands.common import add_params_argument, dump_json, params_from
+from softarm_model.commands.common import stage as set_stage
 from softarm_model.model import EFFECTS, MODEL_PARAMETER_NAMES, read_ros_parameters, \
     save_params
 
@@ -45,7 +46,9 @@ def run(args):
     effects = [name.strip() for name in args.effects.split(',')] if args.effects else None
     if args.tracker_noise is not None and not args.tracker_noise > 0:
         raise ValueError(f'--tracker-noise must be > 0, got {args.tracker_noise!r}')
+    set_stage('reading the bag')
     recording, account = read_recording(args.bag, salvage=args.salvage)
+    set_stage('fitting the effect catalog on held-out blocks')
     result = discover(recording, params, folds=args.folds, max_effects=args.max_effects,
                       tracker_noise=args.tracker_noise, effects=effects)
     report = result.report
@@ -56,6 +59,7 @@ def run(args):
     updated = os.path.join(args.out, 'params_updated.yaml')
     save_params(result.params, updated, extra=_node_extras(args.params))
     report['params_updated'] = updated
+    set_stage('writing the report and plots')
     plots = []
     if not args.no_plots:
         from softarm_model.plots import discover as plots_discover

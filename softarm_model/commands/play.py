@@ -7,7 +7,7 @@ import numpy as np
 
 from softarm_model.bag import cdr, read_bag
 from softarm_model.bag.recording_io import TENDONS, TENSIONS
-from softarm_model.commands.common import add_quiet_argument, CommandError, Status
+from softarm_model.commands.common import CommandError, stage
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WAIT_S = 10.0           # default wait for a subscriber before playing
@@ -36,7 +36,6 @@ def add_arguments(parser):
                         help='play only the first N tension messages')
     parser.add_argument('--wait', type=float, default=WAIT_S, metavar='S',
                         help='wait up to S seconds for a subscriber before playing')
-    add_quiet_argument(parser)
 
 
 def _tension_topic(bag):
@@ -140,7 +139,6 @@ def run(args):
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    status = Status(quiet=args.quiet)
     sent, passes, started, interrupted = 0, 0, time.monotonic(), False
     try:
         node = rclpy.create_node('softarm_play', context=context)
@@ -165,8 +163,8 @@ def run(args):
                         raw = _stamp(raw, stamps[i] + passes * shift_per_pass)
                     publisher.publish(raw)
                     sent += 1
-                    status.show(f'play: pass {passes + 1}, {i + 1}/{len(payloads)} messages, '
-                                f'{(times[i] - times[0]) * 1e-9:.1f} s of bag time')
+                    stage(f'pass {passes + 1}, {i + 1}/{len(payloads)} messages, '
+                          f'{(times[i] - times[0]) * 1e-9:.1f} s of bag time')
             except KeyboardInterrupt:       # Ctrl-C ends a --loop (or any) playback
                 interrupted = True
             passes += 1
@@ -174,7 +172,6 @@ def run(args):
         # Let reliable deliveries finish before the publisher goes away.
         publisher.wait_for_all_acked(Duration(seconds=2.0))
     finally:
-        status.close()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
