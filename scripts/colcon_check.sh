@@ -50,7 +50,7 @@ installed() {
   done
   for f in package.xml LICENSE config/softarm.yaml launch/shape.launch.xml \
       launch/shape.launch.py rviz/softarm.rviz foxglove/softarm_layout.json \
-      bags/sweep_friction/metadata.yaml docs/node.md; do
+      bags/sweep_friction/metadata.yaml docs/model.md docs/ros.md; do
     [ -f "$share/$f" ] || { echo "not installed: share/softarm_model/$f"; return 1; }
   done
   in_ws python -c "from softarm_model.ros.locate import find_executable as f
