@@ -15,10 +15,11 @@ signal.signal(signal.SIGINT, _interrupted)
 
 from softarm_model.commands import (  # noqa: E402
     calibrate, discover, play, replay, simulate, solve)
-from softarm_model.commands.common import CommandError  # noqa: E402
+from softarm_model.commands.common import CommandError, Progress  # noqa: E402
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
 SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, play)
+OWN_PROGRESS = ('replay',)      # draws its own progress bar (tqdm); the others get Progress
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -47,6 +48,10 @@ def build_parser():
         doc = plain((module.__doc__ or name).strip().splitlines()[0])
         command = sub.add_parser(name, help=doc, description=doc, formatter_class=HelpFormatter)
         module.add_arguments(command)
+        if '--quiet' not in command._option_string_actions:
+            command.add_argument('--quiet', action='store_true',
+                                 help='no progress line on stderr (there is none either when '
+                                      'stderr is not a terminal)')
         command.set_defaults(run=module.run)
     return parser
 
@@ -56,7 +61,8 @@ def main(argv=None):
     signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        with Progress(args.command, quiet=args.quiet, draw=args.command not in OWN_PROGRESS):
+            return int(args.run(args) or 0)
     except (CommandError, ValueError, OSError) as err:
         print(f'softarm {args.command}: error: {err}', file=sys.stderr)
         return 1
