@@ -42,11 +42,7 @@ setup(
     maintainer_email='maintainers@softarm-model.invalid',    # placeholder: README, Metadata
     description='Large-strain continuum model of a tendon-driven soft arm.',
     license='Apache-2.0',
-<<<<<<< HEAD
-    extras_require={'test': ['pytest']},     # colcon test runs pytest when this is set
-=======
-    tests_require=['pytest', 'hypothesis'],
->>>>>>> h1
+    extras_require={'test': ['pytest', 'hypothesis']},  # colcon test runs pytest when set
     entry_points={
         'console_scripts': [
             'shape_node = softarm_model.ros.node:main',

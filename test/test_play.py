@@ -18,6 +18,7 @@ from softarm_model.analysis.recording import predict
 from softarm_model.bag import cdr, read_bag, read_recording
 from softarm_model.bag.recording_io import TENSIONS
 from softarm_model.model import ArmParams, save_params
+from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N
 from softarm_model.ros.harness import NodeRun, stamp_ns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
