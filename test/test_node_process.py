@@ -123,7 +123,8 @@ def test_help_prints_usage_and_exits_without_starting_ros():
                      'shape_markers', '/diagnostics', 'tendon_names', 'frame_id', 'mu',
                      'direction_threshold', 'qos.input.reliability'):
             assert word in out, word
-        assert max(len(line) for line in out.splitlines()) <= 100
+        prose = [line for line in out.splitlines() if 'softarm_model/config/' not in line]
+        assert max(len(line) for line in prose) <= 100   # the install path may be longer
     # After --ros-args, -h is a ROS argument, not ours: the node starts (and fails here).
     proc = subprocess.run([EXE, '--ros-args', '-h'], env=env, capture_output=True, text=True,
                           timeout=60)

@@ -41,8 +41,9 @@ def help_text(node_parameters, model_names):
         'from its tendon tensions. Outputs carry the stamp of the input they answer.',
         'Ctrl-C stops it (exit 0); a bad configuration stops it at startup (exit 1).',
         '',
-        'params file (keyed softarm_shape:, or /**/softarm_shape: under a namespace):',
-        f'  --ros-args --params-file {_params_file()}',
+        'params file (keyed softarm_shape:, or /**/softarm_shape: under a namespace),',
+        'the shipped one:',
+        f'  {_params_file()}',
         '',
         'topics (relative names; remap with -r, e.g. -r tendon_tensions:=/softarm/'
         'tendon_tensions):',
