@@ -1,0 +1,185 @@
+"""
+The tip Jacobian d(tip pose)/dT and marker derivatives, from the solver's own equations.
+
+The derivative is the tangent-linear twin of the shooting solve (``_sensitivity``): exact
+for the discrete RK4 solution that ``solve`` returns, with the shooting unknown M(0)
+eliminated by the implicit-function theorem. No finite differences.
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from softarm_model.model import _kernel, _sensitivity
+from softarm_model.model.params import ArmParams
+from softarm_model.model.solver import _compiled, _directions, _tensions, solve, SolveResult
+
+PLANAR_ROWS = ('x', 'y', 'phi')
+N_TENDONS = _sensitivity.P_M0       # tendons the planar kernel carries (T1, T2)
+
+
+def tendon_count(params):
+    """Return the number of tendons ``params`` describes (the planar model: T1, T2)."""
+    angles = getattr(params, 'tendon_angles', None)
+    return len(angles) if angles is not None else N_TENDONS
+
+
+@dataclass(frozen=True)
+class TipJacobian:
+    """
+    Derivatives of the tip pose and of marker positions with respect to each base tension.
+
+    ``matrix[r, i]`` is d rows[r] / d T_i (m/N, rad/N); ``markers[j, c, i]`` is
+    d (x, y)[c] / d T_i of the centroid at arc length ``marker_arc[j]``. Non-OK solves hold
+    NaN.
+    """
+
+    rows: tuple
+    tip: np.ndarray
+    matrix: np.ndarray
+    marker_arc: np.ndarray
+    marker_points: np.ndarray
+    markers: np.ndarray
+    result: SolveResult
+
+    @property
+    def ok(self):
+        """Return True where the underlying solve converged."""
+        return bool(self.result.ok)
+
+
+def _check_single(params, tensions):
+    if not isinstance(params, ArmParams):
+        raise ValueError('params must be an ArmParams')
+    measured = _tensions(tensions)
+    if measured.ndim != 1:
+        raise ValueError(f'jacobian takes one set of tensions, shape ({N_TENDONS},), got '
+                         f'{measured.shape}')
+    if measured.size != tendon_count(params):
+        raise ValueError(f'tensions must list {tendon_count(params)} tendons, got '
+                         f'{measured.size}')
+    return measured
+
+
+def jacobian(params, tensions, *, directions=None, markers=(), initial=None, result=None):
+    """
+    Solve at ``tensions`` [N] and return the TipJacobian of the tip pose (x, y, phi).
+
+    ``markers`` are undeformed arc lengths [m] whose centroid derivatives are wanted;
+    ``initial`` warm-starts the solve; ``result``, a solve already made at these tensions
+    and directions, is used instead of solving again. Raises ValueError for bad input.
+    """
+    measured = _check_single(params, tensions)
+    dirs = _directions(directions, measured.shape)
+    arc = np.atleast_1d(np.asarray(markers, dtype=float))
+    if arc.ndim != 1 or not np.isfinite(arc).all() or (arc < 0).any() or \
+            (arc > params.length).any():
+        raise ValueError(f'markers must be arc lengths in [0, {params.length}] m')
+    if result is None:
+        result = solve(params, measured, directions=dirs, initial=initial)
+    elif not isinstance(result, SolveResult) or np.ndim(result.status) != 0:
+        raise ValueError('result must be a single SolveResult')
+    rows, n = len(PLANAR_ROWS), measured.size
+    nan = np.full((rows, n), np.nan)
+    if not result.ok:
+        return TipJacobian(PLANAR_ROWS, np.full(rows, np.nan), nan, arc,
+                           np.full((arc.size, 2), np.nan), np.full((arc.size, 2, n), np.nan),
+                           result)
+    row, ei_c, ae_c, X = _compiled(params)
+    k = row.copy()
+    k[_kernel.C_S1], k[_kernel.C_S2] = dirs
+    arm = np.maximum(measured - params.tension_bias, 0.0)
+    # tension_offset: the arm gets max(T - bias, 0), so dT_arm/dT is 1 or 0 (right-sided).
+    passes = (measured - params.tension_bias >= 0.0).astype(float)
+    nodes = params.nodes
+    curve = np.empty((nodes, _kernel.N_STATE))
+    dcurve = np.empty((nodes, _kernel.N_STATE, _sensitivity.N_PARAM))
+    dres = np.empty(_sensitivity.N_PARAM)
+    _sensitivity.integrate_tangent(float(result.m0), arm[0], arm[1], k, ei_c, ae_c, nodes,
+                                   curve, dcurve, dres)
+    total = np.empty((nodes, _kernel.N_STATE, n))
+    _sensitivity.eliminate(curve, dcurve, dres, nodes, total)
+    total *= passes
+    tip, matrix = np.empty(rows), np.empty((rows, n))
+    _sensitivity.tip_outputs(curve, total, nodes, tip, matrix)
+    tip = np.asarray(result.tip, dtype=float)     # identical up to rounding; report solve's
+    points = result.points_at(arc)
+    dmark = _marker_derivatives(params, result, curve, total, arc)
+    return TipJacobian(PLANAR_ROWS, tip, matrix, arc, points, dmark, result)
+
+
+def _marker_derivatives(params, result, curve, total, arc):
+    """Differentiate ``SolveResult.points_at`` (cubic Hermite on nodes) along ``total``."""
+    n = total.shape[-1]
+    if arc.size == 0:
+        return np.empty((0, 2, n))
+    X = result.X
+    c, s = curve[:, _kernel.S_C], curve[:, _kernel.S_S]
+    r = np.hypot(c, s)
+    dc, ds = total[:, _kernel.S_C], total[:, _kernel.S_S]
+    cross = (c[:, None] * ds - s[:, None] * dc) / r[:, None] ** 3
+    cn, sn = c / r, s / r
+    dcn, dsn = -sn[:, None] * cross, cn[:, None] * cross
+    gx_unit, gy_unit = params.gravity_vector
+    w = params.mass / params.length * (params.length - X) + params.payload_mass
+    axial = curve[:, _kernel.S_T1] + curve[:, _kernel.S_T2]
+    daxial = total[:, _kernel.S_T1] + total[:, _kernel.S_T2]
+    ae = params.ae(axial)
+    dae = np.polyval(np.polyder(params.ae.coefficients), axial)[:, None] * daxial
+    normal = -axial + w * (cn * gx_unit + sn * gy_unit)
+    dnormal = -daxial + (w * gx_unit)[:, None] * dcn + (w * gy_unit)[:, None] * dsn
+    lam = np.sqrt(1.0 + 2.0 * normal / ae)
+    dlam = (dnormal - (normal / ae)[:, None] * dae) / (ae * lam)[:, None]
+    i = np.clip(np.searchsorted(X, arc, side='right') - 1, 0, X.size - 2)
+    h = X[i + 1] - X[i]
+    u = ((arc - X[i]) / h)[:, None]
+    h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, (u ** 3 - 2 * u ** 2 + u) * h[:, None]
+    h01, h11 = -2 * u ** 3 + 3 * u ** 2, (u ** 3 - u ** 2) * h[:, None]
+    out = []
+    for state, unit, dunit in ((_kernel.S_X, cn, dcn), (_kernel.S_Y, sn, dsn)):
+        dvalue = total[:, state]
+        dslope = dlam * unit[:, None] + lam[:, None] * dunit
+        out.append(h00 * dvalue[i] + h10 * dslope[i] + h01 * dvalue[i + 1] +
+                   h11 * dslope[i + 1])
+    return np.stack(out, axis=1)
+
+
+class PoseModel:
+    """
+    The forward map T -> (tip pose, d pose/dT) for the inverse: one compiled call per pose.
+
+    Newton shooting with the exact slope, warm-started from the last M(0) it converged to.
+    """
+
+    def __init__(self, params, directions=None):
+        """Compile the kernel inputs of ``params`` (``directions``: +1/-1 per tendon)."""
+        self.params = params
+        self.tendons = tendon_count(params)
+        self.rows = PLANAR_ROWS
+        row, self._ei, self._ae, _ = _compiled(params)
+        self._k = row.copy()
+        dirs = _directions(directions, (self.tendons,))
+        self._k[_kernel.C_S1], self._k[_kernel.C_S2] = dirs
+        nodes = params.nodes
+        self._curve = np.empty((nodes, _kernel.N_STATE))
+        self._dcurve = np.empty((nodes, _kernel.N_STATE, _sensitivity.N_PARAM))
+        self._total = np.empty((nodes, _kernel.N_STATE, self.tendons))
+        self._info = np.empty(_sensitivity.N_JINFO)
+        self.m0 = math.nan
+
+    def __call__(self, tensions):
+        """Return (ok, tip (rows,), jac (rows, tendons)) at measured ``tensions``."""
+        p = self.params
+        tip, jac = np.empty(len(self.rows)), np.empty((len(self.rows), self.tendons))
+        arm = np.maximum(tensions - p.tension_bias, 0.0)
+        _sensitivity.shoot_tangent(arm[0], arm[1], self._k, self._ei, self._ae, p.nodes,
+                                   p.tolerance, p.max_iterations, self.m0, self._curve,
+                                   self._dcurve, self._total, tip, jac, self._info)
+        ok = self._info[_sensitivity.J_STATUS] == _kernel.OK
+        if ok:
+            self.m0 = self._info[_sensitivity.J_M0]
+            if p.tension_bias > 0.0:
+                jac *= tensions - p.tension_bias >= 0.0
+        else:
+            self.m0 = math.nan
+        return ok, tip, jac
