@@ -1,0 +1,387 @@
+"""
+Inverse statics: the base tensions that put the tip (or the tip and its angle) at a target.
+
+Projected Gauss-Newton on the tensions inside their bounds, with the exact Jacobian of
+``jacobian.PoseModel``; where the tip leaves tensions free (a null space of the Jacobian),
+a step along it lowers the total tension until a bound stops it. A target outside the
+workspace ends at the closest reachable pose (NEAREST), a bound-constrained least-squares
+point.
+"""
+from dataclasses import dataclass
+import enum
+import math
+
+import numpy as np
+
+from softarm_model.model.jacobian import PoseModel, tendon_count
+from softarm_model.model.params import ArmParams
+from softarm_model.model.solver import solve
+
+DEFAULT_MAX_TENSION = 20.0      # N, per tendon, when no law gives a calibrated range
+STALL = 4                       # accepted iterations over which a stalled distance is judged
+RANK_RTOL = 1e-9                # singular values below this share of the largest: null space
+TARGET_ROWS = ('x', 'y', 'z', 'phi')
+
+
+class InverseStatus(enum.IntEnum):
+    """Outcome of an inverse."""
+
+    REACHED = 0     # the tip is at the target (within tolerance)
+    NEAREST = 1     # outside the workspace: the closest reachable pose
+    FAILED = 2      # no converged answer (the solves failed or the iteration stalled)
+
+
+@dataclass(frozen=True)
+class TensionBounds:
+    """
+    Per-tendon tension limits [N]: a minimum pretension and a maximum.
+
+    Validated on construction; ``for_params`` builds one for a params set.
+    """
+
+    minimum: tuple
+    maximum: tuple
+
+    def __post_init__(self):
+        lo = tuple(float(v) for v in np.atleast_1d(self.minimum))
+        hi = tuple(float(v) for v in np.atleast_1d(self.maximum))
+        if len(lo) == 1 and len(hi) > 1:
+            lo = lo * len(hi)
+        if len(hi) == 1 and len(lo) > 1:
+            hi = hi * len(lo)
+        if len(lo) != len(hi):
+            raise ValueError(f'bounds: minimum has {len(lo)} tendons, maximum {len(hi)}')
+        for i, (a, b) in enumerate(zip(lo, hi)):
+            if not (math.isfinite(a) and math.isfinite(b)):
+                raise ValueError(f'bounds: tendon {i + 1} limits must be finite, got {a}, {b}')
+            if a < 0 or b <= a:
+                raise ValueError(f'bounds: tendon {i + 1} needs 0 <= minimum < maximum, got '
+                                 f'{a}, {b}')
+        object.__setattr__(self, 'minimum', lo)
+        object.__setattr__(self, 'maximum', hi)
+
+    @classmethod
+    def for_params(cls, params, minimum=0.0, maximum=None):
+        """
+        Return bounds for every tendon of ``params``.
+
+        ``maximum`` defaults to the upper end of the AE law's calibrated range (it is fitted on
+        the summed tension, so no tendon alone should exceed it), else DEFAULT_MAX_TENSION.
+        """
+        n = tendon_count(params)
+        if maximum is None:
+            hi = params.ae.calibrated_range[1]
+            maximum = hi if math.isfinite(hi) else DEFAULT_MAX_TENSION
+        lo = np.broadcast_to(np.asarray(minimum, dtype=float), (n,))
+        hi = np.broadcast_to(np.asarray(maximum, dtype=float), (n,))
+        return cls(tuple(lo), tuple(hi))
+
+    @property
+    def lower(self):
+        """Minimum tensions as an array."""
+        return np.array(self.minimum)
+
+    @property
+    def upper(self):
+        """Maximum tensions as an array."""
+        return np.array(self.maximum)
+
+    def __len__(self):
+        """Return the number of tendons."""
+        return len(self.minimum)
+
+
+@dataclass(frozen=True)
+class InverseResult:
+    """
+    The answer of ``inverse``: tensions, the pose they give, and how close it is.
+
+    ``pose`` holds the model's rows (``rows``: x, y, phi planar); ``distance`` is the tip's
+    distance to the target position [m], ``angle_error`` the tip angle error [rad] (NaN
+    without an angle target). ``m0`` is warm-start data for the next call.
+    """
+
+    status: InverseStatus
+    tensions: np.ndarray
+    rows: tuple
+    pose: np.ndarray
+    target: dict
+    distance: float
+    angle_error: float
+    jacobian: np.ndarray
+    iterations: int
+    message: str
+    m0: float = math.nan
+
+    @property
+    def ok(self):
+        """Return True unless the inverse FAILED."""
+        return self.status != InverseStatus.FAILED
+
+    @property
+    def tip(self):
+        """The reached tip as {row: value} (z is 0 on a planar arm)."""
+        return dict(zip(self.rows, (float(v) for v in self.pose)))
+
+
+def _target(params, target, phi):
+    values = np.asarray(target, dtype=float).ravel()
+    if values.size not in (2, 3):
+        raise ValueError(f'target must be (x, y) or (x, y, z) [m], got {values.size} values')
+    named = dict(zip(TARGET_ROWS, values))
+    if phi is not None:
+        named['phi'] = float(phi)
+    for name, value in named.items():
+        if not math.isfinite(value):
+            raise ValueError(f'target {name} must be finite, got {value}')
+    reach = 2.0 * params.length
+    if math.hypot(*values) > 10.0 * reach:
+        raise ValueError(f'target is {math.hypot(*values):.3g} m from the base; the arm is '
+                         f'{params.length} m long')
+    return named
+
+
+def _bounds(params, bounds, n):
+    if bounds is None:
+        bounds = TensionBounds.for_params(params)
+    if not isinstance(bounds, TensionBounds):
+        raise ValueError('bounds must be a TensionBounds')
+    if len(bounds) != n:
+        raise ValueError(f'bounds list {len(bounds)} tendons, the arm has {n}')
+    return bounds
+
+
+class _Problem:
+    """Weighted residual rows of the target; an angle counts as its arc over L, in m."""
+
+    def __init__(self, model, named, length):
+        self.model = model
+        self.names = tuple(named)
+        self.target = np.array([named[k] for k in self.names])
+        self.weights = np.array([length if k == 'phi' else 1.0 for k in self.names])
+        rows = model.rows
+        self.index = [rows.index(k) if k in rows else -1 for k in self.names]
+        self.position = np.array([k != 'phi' for k in self.names])
+
+    def __call__(self, tensions):
+        ok, pose, jac = self.model(tensions)
+        if not ok:
+            return ok, pose, jac, None, None
+        values = np.array([pose[i] if i >= 0 else 0.0 for i in self.index])
+        grads = np.array([jac[i] if i >= 0 else np.zeros(jac.shape[1]) for i in self.index])
+        r = self.weights * (values - self.target)
+        return ok, pose, jac, r, self.weights[:, None] * grads
+
+    def errors(self, r):
+        pos = float(np.linalg.norm(r[self.position]))
+        ang = r[~self.position] / self.weights[~self.position]
+        return pos, (float(abs(ang[0])) if ang.size else math.nan)
+
+
+def _free_step(J, r, free, damping=0.0):
+    """
+    Least-norm Gauss-Newton step on the free tensions, and their null-space basis.
+
+    ``damping`` (a share of the largest singular value) regularises it Levenberg-Marquardt
+    style, s / (s^2 + mu^2), so a fold of the map (a singular Jacobian) gives no huge step.
+    """
+    n = J.shape[1]
+    step = np.zeros(n)
+    idx = np.flatnonzero(free)
+    if idx.size == 0:
+        return step, np.zeros((n, 0))
+    u, s, vt = np.linalg.svd(J[:, idx])
+    rank = int(np.count_nonzero(s > RANK_RTOL * s[0])) if s.size and s[0] > 0 else 0
+    if rank:
+        mu2 = (damping * s[0]) ** 2
+        gain = s[:rank] / (s[:rank] ** 2 + mu2)
+        step[idx] = -vt[:rank].T @ ((u[:, :rank].T @ r) * gain)
+    null = np.zeros((n, idx.size - rank))
+    null[idx] = vt[rank:].T
+    return step, null
+
+
+def _limit(T, d, lo, hi):
+    """Largest a in (0, 1] keeping T + a d inside [lo, hi]."""
+    a = 1.0
+    with np.errstate(divide='ignore', invalid='ignore'):
+        a = min(a, np.min(np.where(d < 0, (lo - T) / d, np.inf)),
+                np.min(np.where(d > 0, (hi - T) / d, np.inf)))
+    return max(a, 0.0)
+
+
+def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=None,
+            tolerance=1e-9, max_iterations=100, restarts=True):
+    """
+    Return the InverseResult of the tensions that put the tip at ``target``.
+
+    ``target`` is (x, y) or (x, y, z) [m] in softarm_base; ``phi`` [rad], if given, asks for
+    the tip angle too. ``bounds`` is a TensionBounds (default: ``for_params``); ``initial`` a
+    previous InverseResult (or tensions) to start from; ``directions`` the friction signs per
+    tendon, eq. (1). Among tensions reaching the target, the least total tension is chosen.
+    ``tolerance`` [m] is the REACHED distance (an angle counts as its arc over the length).
+    A target not reached from the start is retried from the box corners and the nearest grid
+    tensions (the distance is not convex); ``restarts=False`` skips that after a warm start
+    that ends NEAREST (tracking a goal beside the workspace stays cheap).
+    Raises ValueError for bad input; an unreachable target is a status, not an error.
+    """
+    if not isinstance(params, ArmParams):
+        raise ValueError('params must be an ArmParams')
+    named = _target(params, target, phi)
+    n = tendon_count(params)
+    bounds = _bounds(params, bounds, n)
+    if not (tolerance > 0 and math.isfinite(tolerance)):
+        raise ValueError(f'tolerance must be a positive number of metres, got {tolerance}')
+    lo, hi = bounds.lower, bounds.upper
+    model = PoseModel(params, directions)
+    problem = _Problem(model, named, params.length)
+    if isinstance(initial, InverseResult):
+        start = np.asarray(initial.tensions, dtype=float)
+        if initial.status != InverseStatus.FAILED:
+            model.m0 = initial.m0
+    elif initial is not None:
+        start = np.asarray(initial, dtype=float).ravel()
+    else:
+        start = lo.copy()
+    if start.shape != (n,) or not np.isfinite(start).all():
+        raise ValueError(f'initial must give {n} finite tensions')
+    answer = _iterate(problem, np.clip(start, lo, hi), lo, hi, tolerance, max_iterations)
+    if answer.status == InverseStatus.REACHED or (
+            initial is not None and answer.status == InverseStatus.NEAREST and not restarts):
+        return answer
+    # Outside (or stuck): the distance is not convex in the tensions, so also start from
+    # the box corners and from the grid tensions whose tips come closest; keep the closest.
+    for corner in _starts(problem, lo, hi, directions):
+        model.m0 = math.nan
+        other = _iterate(problem, corner, lo, hi, tolerance, max_iterations)
+        if other.status == InverseStatus.REACHED:
+            return other
+        if other.status == InverseStatus.NEAREST and (
+                answer.status == InverseStatus.FAILED or other.distance < answer.distance -
+                1e-12 or (other.distance <= answer.distance + 1e-12 and
+                          other.tensions.sum() < answer.tensions.sum())):
+            answer = other
+    return answer
+
+
+def _starts(problem, lo, hi, directions, per_tendon=9, nearest=4):
+    """Yield the grid tensions whose poses are nearest the target, then the corners."""
+    n = lo.size
+    axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
+    dirs = np.ones_like(grid) if directions is None else \
+        np.broadcast_to(np.asarray(directions, dtype=float), grid.shape)
+    poses = solve(problem.model.params, grid, directions=dirs).tip
+    values = np.stack([poses[:, i] if i >= 0 else np.zeros(len(grid)) for i in problem.index],
+                      axis=-1)
+    cost = np.sum((problem.weights * (values - problem.target)) ** 2, axis=-1)
+    cost[~np.isfinite(cost)] = np.inf
+    for k in np.argsort(cost)[:nearest]:
+        if np.isfinite(cost[k]):
+            yield grid[k]
+    for mask in range(2 ** n):
+        yield np.where([(mask >> i) & 1 for i in range(n)], hi, lo).astype(float)
+
+
+def _null_descent(Jr, r, T, free, at_lo, at_hi):
+    """Direction lowering the total tension without moving the tip (first order), or 0."""
+    free = free.copy()
+    for _ in range(T.size):
+        _, null = _free_step(Jr, r, free)
+        if not null.shape[1]:
+            break
+        e = -null @ (null.T @ np.ones_like(T))
+        blocked = free & ((at_lo & (e < 0)) | (at_hi & (e > 0)))
+        if not blocked.any():
+            return e if np.abs(e).max() > 1e-9 else np.zeros_like(T)
+        free &= ~blocked
+    return np.zeros_like(T)
+
+
+def _iterate(problem, T, lo, hi, tol, max_iterations):
+    model = problem.model
+    length = model.params.length
+    span = hi - lo
+    best = None             # (tensions, pose, jac, r, cost, m0, Jr) of the last accepted point
+    step = None
+    null_move = False
+    costs = []
+    it = 0
+    while it < max_iterations:
+        it += 1
+        ok, pose, jac, r, Jr = problem(T)
+        cost = float(r @ r) if ok else math.inf
+        if best is not None and not null_move and not cost <= best[4] * (1 + 1e-12) + 1e-30:
+            # Backtrack toward the last accepted point (a failed solve or a worse fit).
+            step = 0.5 * step
+            if np.abs(step).max() <= 1e-13 * (1.0 + np.abs(best[0]).max()):
+                break
+            model.m0 = best[5]
+            T = best[0] + step
+            continue
+        if not ok:
+            if best is None:
+                return _answer(problem, InverseStatus.FAILED, T, None, it,
+                               'the solve fails at the start tensions')
+            break
+        costs.append(cost)
+        best = (T, pose, jac, r, cost, model.m0, Jr)
+        g = Jr.T @ r
+        at_lo, at_hi = T <= lo + 1e-12 * span, T >= hi - 1e-12 * span
+        free = ~((at_lo & (g > 0)) | (at_hi & (g < 0)))
+        # Damping shrinks with the residual: none at a zero-residual solution (quadratic).
+        d, null = _free_step(Jr, r, free, min(0.1, math.sqrt(cost) / length))
+        null_move = False
+        if math.sqrt(cost) <= tol:
+            e = _null_descent(Jr, r, T, free, at_lo, at_hi) if null.shape[1] else None
+            if e is None or not e.any():
+                return _answer(problem, InverseStatus.REACHED, T, best, it, 'reached')
+            # Redundant tensions: lower the total along the null space, to a bound at most.
+            reach = span.max() / np.abs(e).max()
+            d = e * reach * _limit(T, e * reach, lo, hi)
+            null_move = True
+        a = _limit(T, d, lo, hi)
+        # A step that leaves the box is cut at the bound; one into a bound is projected.
+        T_new = np.clip(T + d if a < 1e-6 else T + a * d, lo, hi)
+        step = T_new - T
+        # Stalled: the distance has not changed (a fold makes the cost flat, quartic).
+        stalled = not null_move and len(costs) > STALL and \
+            costs[-1 - STALL] - cost <= 1e-9 * cost
+        if np.abs(step).max() <= 1e-12 * (1.0 + np.abs(T).max()) or stalled:
+            return _settled(problem, best, it, tol, lo, hi, costs)
+        T = T_new
+    if best is None:
+        return _answer(problem, InverseStatus.FAILED, T, None, it, 'no converged solve')
+    return _settled(problem, best, it, tol, lo, hi, costs, exhausted=True)
+
+
+def _settled(problem, best, it, tol, lo, hi, costs, exhausted=False):
+    """Classify the last accepted point: REACHED, NEAREST (stationary) or FAILED."""
+    T, _, _, r, cost, _, Jr = best
+    dist = problem.errors(r)[0]
+    if math.sqrt(cost) <= tol:
+        return _answer(problem, InverseStatus.REACHED, T, best, it, 'reached')
+    # Stationary for the bounded least squares: the projected gradient step is small.
+    g = Jr.T @ r
+    scale = float(np.linalg.norm(Jr, 2)) ** 2
+    moved = np.clip(T - g / max(scale, 1e-300), lo, hi) - T
+    flat = len(costs) > STALL and costs[-1 - STALL] - cost <= 1e-6 * cost
+    if not exhausted or flat or np.abs(moved).max() <= 1e-6 * (1.0 + np.abs(T).max()):
+        return _answer(problem, InverseStatus.NEAREST, T, best, it,
+                       f'outside the workspace: nearest pose {dist:.3g} m away')
+    return _answer(problem, InverseStatus.FAILED, T, best, it,
+                   f'no convergence in {it} iterations ({dist:.3g} m from the target)')
+
+
+def _answer(problem, status, T, best, iterations, message):
+    model = problem.model
+    if best is None:
+        nan = np.full(len(model.rows), np.nan)
+        return InverseResult(status, np.asarray(T, dtype=float), model.rows, nan,
+                             dict(zip(problem.names, problem.target)), math.nan, math.nan,
+                             np.full((len(model.rows), T.size), np.nan), iterations, message)
+    T, pose, jac, r, _, m0, _ = best
+    dist, angle = problem.errors(r)
+    return InverseResult(status, np.array(T, dtype=float), model.rows, np.array(pose),
+                         dict(zip(problem.names, (float(v) for v in problem.target))),
+                         dist, angle, np.array(jac), iterations, message, m0)
