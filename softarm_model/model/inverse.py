@@ -120,7 +120,7 @@ class InverseResult:
 
     @property
     def tip(self):
-        """The reached tip as {row: value} (z is 0 on a planar arm)."""
+        """Return the reached tip as {row: value}."""
         return dict(zip(self.rows, (float(v) for v in self.pose)))
 
 
