@@ -2,11 +2,12 @@
 import argparse
 import sys
 
-from softarm_model.commands import calibrate, discover, replay, simulate, solve
+from softarm_model.commands import (calibrate, discover, inverse, replay, simulate, solve,
+                                    workspace)
 from softarm_model.commands.common import CommandError
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
-SUBCOMMANDS = (solve, replay, discover, calibrate, simulate)
+SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, inverse, workspace)
 
 
 def build_parser():

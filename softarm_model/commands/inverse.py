@@ -1,0 +1,83 @@
+"""Find the tendon tensions that put the tip at a target (inverse statics)."""
+import math
+import sys
+
+from softarm_model.commands.common import (add_params_argument, CommandError, dump_json,
+                                           params_from)
+from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
+from softarm_model.model.jacobian import tendon_count
+from softarm_model.model.params import read_ros_parameters
+
+
+def add_arguments(parser):
+    """Declare the options of ``softarm inverse``."""
+    parser.add_argument('--x', type=float, required=True, help='target tip x [m]')
+    parser.add_argument('--y', type=float, required=True, help='target tip y [m]')
+    parser.add_argument('--z', type=float, help='target tip z [m] (3-D arms)')
+    parser.add_argument('--phi', type=float, help='target tip angle [rad] (optional)')
+    add_bounds_arguments(parser)
+    add_params_argument(parser)
+    parser.add_argument('--json', action='store_true', help='print the answer as JSON')
+
+
+def add_bounds_arguments(parser):
+    """Add ``--min-tension`` and ``--max-tension`` (shared with ``softarm workspace``)."""
+    parser.add_argument('--min-tension', type=float, default=0.0, metavar='N',
+                        help='minimum pretension per tendon [N] (default 0)')
+    parser.add_argument('--max-tension', type=float, metavar='N',
+                        help='maximum tension per tendon [N] (default: the upper end of the '
+                             'AE law calibrated range)')
+
+
+def bounds_from(args, params):
+    """Return the TensionBounds of ``--min-tension``/``--max-tension`` for ``params``."""
+    for name in ('min_tension', 'max_tension'):
+        value = getattr(args, name)
+        if value is not None and not math.isfinite(value):
+            raise CommandError(f'--{name.replace("_", "-")} must be finite')
+    return TensionBounds.for_params(params, args.min_tension, args.max_tension)
+
+
+def tendon_names(args, params):
+    """Return the tendon names from the params file's ``tendon_names`` (default tendon_1, ...)."""
+    names = None
+    if args.params:
+        names = read_ros_parameters(args.params).get('tendon_names')
+    n = tendon_count(params)
+    if not names or len(names) != n:
+        names = [f'tendon_{i + 1}' for i in range(n)]
+    return list(names)
+
+
+def answer_dict(answer, names):
+    """Return the CONTRACT.md JSON form of an InverseResult."""
+    return {'status': answer.status.name,
+            'tensions': dict(zip(names, (float(t) for t in answer.tensions))),
+            'tip': answer.tip,
+            'distance_m': answer.distance,
+            'angle_error_rad': answer.angle_error,
+            'target': answer.target,
+            'iterations': answer.iterations,
+            'message': answer.message}
+
+
+def run(args):
+    """Solve the inverse and print it; exit code 2 if it FAILED."""
+    params = params_from(args)
+    bounds = bounds_from(args, params)
+    target = [args.x, args.y] + ([args.z] if args.z is not None else [])
+    answer = inverse(params, target, phi=args.phi, bounds=bounds)
+    names = tendon_names(args, params)
+    if args.json:
+        dump_json(answer_dict(answer, names), sys.stdout, indent=1)
+        print()
+    else:
+        tensions = ' '.join(f'{n}={t:.6f} N' for n, t in zip(names, answer.tensions))
+        tip = ' '.join(f'{k}={v:.6f}' for k, v in answer.tip.items())
+        print(f'{answer.status.name}: {tensions}  tip {tip}  distance={answer.distance:.3g} m')
+        if answer.status != InverseStatus.REACHED:
+            print(f'note: {answer.message}', file=sys.stderr)
+    if answer.status == InverseStatus.FAILED:
+        print(f'softarm inverse: error: {answer.message}', file=sys.stderr)
+        return 2
+    return 0

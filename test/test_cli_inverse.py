@@ -1,0 +1,71 @@
+"""`softarm inverse` and `softarm workspace` as a user runs them: real processes."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from softarm_model.model import ArmParams, solve
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run(*args):
+    """Run the ``softarm`` CLI module in a subprocess."""
+    return subprocess.run([sys.executable, '-m', 'softarm_model.cli', *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=180)
+
+
+def test_inverse_json_round_trip(tmp_path):
+    """CONTRACT.md keys; the tensions put the tip at the target; names from the file."""
+    params_file = tmp_path / 'p.yaml'
+    params_file.write_text('softarm_shape:\n  ros__parameters:\n    mu: 0.05\n'
+                           '    tendon_names: [left, right]\n')
+    params = ArmParams(mu=0.05)
+    x, y = solve(params, [6.0, 0.5]).tip[:2]
+    out = run('inverse', '--x', repr(float(x)), '--y', repr(float(y)),
+              '--params', str(params_file), '--min-tension', '0.5', '--json')
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc['status'] == 'REACHED' and doc['distance_m'] <= 1e-9
+    assert list(doc['tensions']) == ['left', 'right']
+    assert set(doc['tip']) >= {'x', 'y', 'phi'}
+    tip = solve(params, [doc['tensions']['left'], doc['tensions']['right']]).tip
+    assert np.hypot(tip[0] - x, tip[1] - y) <= 1e-6
+    assert doc['tensions']['right'] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_inverse_outside_is_nearest_with_distance():
+    """A target beyond reach answers NEAREST, exit 0, with the distance in the summary."""
+    out = run('inverse', '--x', '0.2', '--y', '0.0')
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith('NEAREST:') and 'distance=0.0476 m' in out.stdout
+
+
+@pytest.mark.parametrize('args, fragment', [
+    (('--x', 'nan', '--y', '0'), 'target x must be finite'),
+    (('--x', '0.1', '--y', '0', '--max-tension', '-1'), 'minimum < maximum'),
+    (('--x', '0.1', '--y', '0', '--params', '/nonexistent.yaml'), 'cannot read params'),
+])
+def test_inverse_bad_input_is_one_line(args, fragment):
+    """Bad input: exit 1, one line on stderr, no traceback."""
+    out = run('inverse', *args)
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0] and 'Traceback' not in out.stderr
+
+
+def test_workspace_draws_and_summarises(tmp_path):
+    """The figure is written; the extent covers the straight and fully bent tips."""
+    png = tmp_path / 'ws.png'
+    out = run('workspace', '--out', str(png), '--max-tension', '8', '--lines', '41', '--json')
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert png.stat().st_size > 10000
+    bent = solve(ArmParams(), [8.0, 0.0]).tip
+    straight = solve(ArmParams(), [0.0, 0.0]).tip
+    assert doc['y_m'][1] == pytest.approx(bent[1], abs=1e-12)
+    assert doc['x_m'][1] == pytest.approx(straight[0], abs=1e-12)
+    assert len(doc['boundary_segments']) > 40
