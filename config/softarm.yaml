@@ -34,6 +34,14 @@ softarm_shape:
     input_timeout: 1.0                        # s without valid input -> diagnostics WARN
     negative_tolerance: 0.0                   # N: tensions in [-tol, 0) read as 0
     stamp_reset_count: 50                     # backwards stamps in a row -> new time line
+    jacobian:
+      enabled: true                           # publish tip_jacobian with each shape
+    goals:                                    # tip_goal -> tension_setpoint (docs/control.md)
+      enabled: false                          # read at startup
+      max_age: 0.5                            # s: goals stamped longer ago are rejected
+      use_orientation: false                  # also reach the goal's tip angle
+      min_tension: 0.0                        # N, every tendon
+      max_tension: 0.0                        # N (0: upper end of the AE calibrated range)
     qos:                                      # read at startup
       input:
         reliability: best_effort

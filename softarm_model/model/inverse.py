@@ -220,9 +220,9 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
     previous InverseResult (or tensions) to start from; ``directions`` the friction signs per
     tendon, eq. (1). Among tensions reaching the target, the least total tension is chosen.
     ``tolerance`` [m] is the REACHED distance (an angle counts as its arc over the length).
-    A target not reached from the start is retried from the box corners and the nearest grid
-    tensions (the distance is not convex); ``restarts=False`` skips that after a warm start
-    that ends NEAREST (tracking a goal beside the workspace stays cheap).
+    A target not reached from the start is retried from the grid tensions whose tips come
+    nearest (the distance is not convex: the map folds); ``restarts=False`` skips that after
+    a warm start that ends NEAREST (cheap, but it may stop at a local minimum).
     Raises ValueError for bad input; an unreachable target is a status, not an error.
     """
     if not isinstance(params, ArmParams):
@@ -249,8 +249,8 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
     if answer.status == InverseStatus.REACHED or (
             initial is not None and answer.status == InverseStatus.NEAREST and not restarts):
         return answer
-    # Outside (or stuck): the distance is not convex in the tensions, so also start from
-    # the box corners and from the grid tensions whose tips come closest; keep the closest.
+    # Outside, or a local minimum: the distance is not convex in the tensions (the map folds),
+    # so also start from the grid tensions whose tips come closest; keep the closest.
     for corner in _starts(problem, lo, hi, directions):
         model.m0 = math.nan
         other = _iterate(problem, corner, lo, hi, tolerance, max_iterations)
@@ -264,8 +264,8 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
     return answer
 
 
-def _starts(problem, lo, hi, directions, per_tendon=9, nearest=4):
-    """Yield the grid tensions whose poses are nearest the target, then the corners."""
+def _starts(problem, lo, hi, directions, per_tendon=9, nearest=3):
+    """Yield the grid tensions (corners included) whose poses come nearest the target."""
     n = lo.size
     axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
     grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
@@ -279,10 +279,6 @@ def _starts(problem, lo, hi, directions, per_tendon=9, nearest=4):
     for k in np.argsort(cost)[:nearest]:
         if np.isfinite(cost[k]):
             yield grid[k]
-    for mask in range(2 ** n):
-        yield np.where([(mask >> i) & 1 for i in range(n)], hi, lo).astype(float)
-
-
 def _null_descent(Jr, r, T, free, at_lo, at_hi):
     """Direction lowering the total tension without moving the tip (first order), or 0."""
     free = free.copy()
@@ -326,11 +322,18 @@ def _iterate(problem, T, lo, hi, tol, max_iterations):
             break
         costs.append(cost)
         best = (T, pose, jac, r, cost, model.m0, Jr)
-        g = Jr.T @ r
         at_lo, at_hi = T <= lo + 1e-12 * span, T >= hi - 1e-12 * span
-        free = ~((at_lo & (g > 0)) | (at_hi & (g < 0)))
         # Damping shrinks with the residual: none at a zero-residual solution (quadratic).
-        d, null = _free_step(Jr, r, free, min(0.1, math.sqrt(cost) / length))
+        damping = min(0.1, math.sqrt(cost) / length)
+        # Active set: a tension at a bound stays there while the Gauss-Newton step of the
+        # tensions still free pushes it out of the box.
+        free = np.ones(T.size, dtype=bool)
+        for _ in range(T.size + 1):
+            d, null = _free_step(Jr, r, free, damping)
+            out = free & ((at_lo & (d < 0)) | (at_hi & (d > 0)))
+            if not out.any():
+                break
+            free &= ~out
         null_move = False
         if math.sqrt(cost) <= tol:
             e = _null_descent(Jr, r, T, free, at_lo, at_hi) if null.shape[1] else None

@@ -33,6 +33,7 @@ from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER
 from softarm_model.model.directions import DirectionTracker
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
 from softarm_model.ros import convert as ros_convert
+from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.convert import REJECT_REASONS, RejectedInput
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
@@ -87,6 +88,7 @@ NODE_PARAMETERS = {
                               None, True),
 }
 
+NODE_PARAMETERS.update(ros_goals.NODE_PARAMETERS)     # tip_jacobian, tip_goal (issue 14)
 STARTUP_NAMES = tuple(name for name, spec in NODE_PARAMETERS.items() if spec[3])
 PARAMETER_NAMES = tuple(MODEL_PARAMETER_NAMES) + tuple(NODE_PARAMETERS)
 
@@ -235,6 +237,7 @@ class ShapeNode(Node):
             self._inputs = [self.create_subscription(JointState, 'tendon_tensions',
                                                      self._on_joint_state, in_qos,
                                                      event_callbacks=events)]
+        self._goals = ros_goals.GoalServer(self, out_qos, quiet)
         self._warm_up()
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -433,6 +436,7 @@ class ShapeNode(Node):
             self._markers_pub.publish(ros_convert.markers_from_result(
                 result, params.tendon_offset, stamp, frame, settings.path_points,
                 settings.line_width, serialized=True))
+        self._goals.on_shape(params, result, tensions, directions, settings.tendon_names)
         self._counts['published'] += 1
         self._window['output'].add(time.perf_counter() - solved)
 
@@ -467,7 +471,7 @@ class ShapeNode(Node):
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
         msg.status = [self._solver_status(), self._input_status(now.nanoseconds, elapsed),
-                      self._model_status(), self._qos_status()]
+                      self._model_status(), self._qos_status(), *self._goals.statuses()]
         self._diag_pub.publish(msg)
         self._window_start = time.monotonic()
         self._window_counts = dict(self._counts, rejected=sum(self._rejected.values()))
