@@ -230,3 +230,26 @@ def shoot_tangent(t1, t2, k, ei_c, ae_c, nodes, tol, max_iter, m_guess, curve, d
         return
     eliminate(curve, dcurve, dres, nodes, total)
     tip_outputs(curve, total, nodes, tip, jac)
+
+
+@numba.njit(cache=True)
+def tip_sensitivity(m0, t1, t2, k, ei_c, ae_c, nodes, passes, jac):
+    """
+    Fill ``jac`` (TIP_ROWS, P_M0) with d(x, y, phi)_tip / dTi at the solved M(0) = m0.
+
+    ``passes`` (P_M0) is d T_arm / d T_measured per tendon (the tension_offset clamp).
+    Returns False if the integration is non-physical.
+    """
+    curve = np.empty((nodes, N_STATE))
+    dcurve = np.empty((nodes, N_STATE, N_PARAM))
+    dres = np.empty(N_PARAM)
+    if math.isnan(integrate_tangent(m0, t1, t2, k, ei_c, ae_c, nodes, curve, dcurve, dres)):
+        return False
+    total = np.empty((1, N_STATE, P_M0))
+    eliminate(curve[nodes - 1:], dcurve[nodes - 1:], dres, 1, total)
+    tip = np.empty(TIP_ROWS)
+    tip_outputs(curve[nodes - 1:], total, 1, tip, jac)
+    for p in range(P_M0):
+        for r in range(TIP_ROWS):
+            jac[r, p] *= passes[p]
+    return True

@@ -92,6 +92,12 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
     # tension_offset: the arm gets max(T - bias, 0), so dT_arm/dT is 1 or 0 (right-sided).
     passes = (measured - params.tension_bias >= 0.0).astype(float)
     nodes = params.nodes
+    if not arc.size:        # the tip only: one compiled call
+        matrix = np.empty((rows, n))
+        _sensitivity.tip_sensitivity(float(result.m0), arm[0], arm[1], k, ei_c, ae_c, nodes,
+                                     passes, matrix)
+        return TipJacobian(PLANAR_ROWS, np.asarray(result.tip, dtype=float), matrix, arc,
+                           np.empty((0, 2)), np.empty((0, 2, n)), result)
     curve = np.empty((nodes, _kernel.N_STATE))
     dcurve = np.empty((nodes, _kernel.N_STATE, _sensitivity.N_PARAM))
     dres = np.empty(_sensitivity.N_PARAM)

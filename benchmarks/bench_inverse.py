@@ -1,0 +1,117 @@
+"""
+Benchmark the Jacobian and the inverse against scipy least_squares over solve, in one run.
+
+Prints median times of: a solve alone; the Jacobian with its solve (``jacobian``) and the
+fused Newton-with-tangents call the inverse uses (``PoseModel``); one inverse cold and
+warm-started from the previous goal of a slow tip trajectory; and, measured the same way,
+``scipy.optimize.least_squares`` (trf, bounds, finite-difference Jacobian) over ``solve``.
+Every answer's round-trip error ``|solve(T) - target|`` is printed beside it. Run:
+
+    .venv/bin/python benchmarks/bench_inverse.py
+"""
+import argparse
+import statistics
+import time
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from softarm_model.model import ArmParams, solve
+from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
+from softarm_model.model.jacobian import jacobian, PoseModel
+
+
+def timed(fn, items):
+    """Return (median seconds per call, list of results) of ``fn(item)`` over ``items``."""
+    times, out = [], []
+    for item in items:
+        start = time.perf_counter()
+        out.append(fn(item))
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), out
+
+
+def main():
+    """Run the benchmark and print a table."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--goals', type=int, default=200, help='goals per case')
+    args = parser.parse_args()
+
+    params = ArmParams(mu=0.05)
+    bounds = TensionBounds.for_params(params, 0.2, 10.0)
+    lo, hi = bounds.lower, bounds.upper
+    rng = np.random.default_rng(0)
+    cold_tensions = np.column_stack([rng.uniform(0.2, 10.0, args.goals),
+                                     np.full(args.goals, 0.2)])
+    swap = rng.random(args.goals) < 0.5
+    cold_tensions[swap] = cold_tensions[swap][:, ::-1]
+    cold_targets = solve(params, cold_tensions).tip[:, :2]
+    # A slow sweep (200 Hz control: 5 ms apart), tendon 1 from 2 N to 8 N and back.
+    s = np.linspace(0.0, 2 * np.pi, args.goals)
+    sweep = np.column_stack([5.0 + 3.0 * np.sin(s), 0.2 + 0.8 * (1 - np.cos(s))])
+    warm_targets = solve(params, sweep).tip[:, :2]
+    # Compile everything (numba caches on disk).
+    jacobian(params, [3.0, 1.0])
+    inverse(params, cold_targets[0], bounds=bounds)
+    model = PoseModel(params)
+    model(np.array([3.0, 1.0]))
+
+    rows = []
+    t_solve, _ = timed(lambda t: solve(params, t), cold_tensions)
+    rows.append(('solve (cold)', t_solve, '1.00x', ''))
+    t_jac, _ = timed(lambda t: jacobian(params, t), cold_tensions)
+    rows.append(('jacobian incl. its solve', t_jac, f'{t_jac / t_solve:.2f}x', ''))
+
+    def fused(t):
+        model.m0 = float('nan')
+        return model(t)
+    t_fused, _ = timed(fused, cold_tensions)
+    rows.append(('PoseModel: Newton + tangents', t_fused, f'{t_fused / t_solve:.2f}x', ''))
+
+    def error(targets, tensions):
+        tips = solve(params, np.asarray(tensions)).tip[:, :2]
+        return float(np.max(np.hypot(*(tips - targets).T)))
+
+    t_cold, answers = timed(lambda q: inverse(params, q, bounds=bounds), cold_targets)
+    reached = sum(a.status == InverseStatus.REACHED for a in answers)
+    rows.append(('inverse cold', t_cold, f'{t_cold / t_solve:.1f}x',
+                 f'{reached}/{len(answers)} REACHED, max err '
+                 f'{error(cold_targets, [a.tensions for a in answers]):.1e} m'))
+    state = {'previous': inverse(params, warm_targets[0], bounds=bounds)}
+
+    def warm(q):
+        state['previous'] = inverse(params, q, bounds=bounds, initial=state['previous'])
+        return state['previous']
+    t_warm, answers = timed(warm, warm_targets[1:])
+    reached = sum(a.status == InverseStatus.REACHED for a in answers)
+    rows.append(('inverse warm (previous goal)', t_warm, f'{t_warm / t_solve:.1f}x',
+                 f'{reached}/{len(answers)} REACHED, max err '
+                 f'{error(warm_targets[1:], [a.tensions for a in answers]):.1e} m'))
+
+    def residual(t, q):
+        return solve(params, t).tip[:2] - q
+
+    def scipy_inverse(q, x0):
+        return least_squares(residual, x0, bounds=(lo, hi), args=(q,), xtol=1e-12,
+                             ftol=1e-12, gtol=1e-12).x
+    t_sp_cold, answers = timed(lambda q: scipy_inverse(q, 0.5 * (lo + hi)), cold_targets)
+    rows.append(('scipy least_squares cold', t_sp_cold, f'{t_sp_cold / t_solve:.1f}x',
+                 f'max err {error(cold_targets, answers):.1e} m'))
+    state['x'] = sweep[0]
+
+    def sp_warm(q):
+        state['x'] = scipy_inverse(q, np.clip(state['x'], lo, hi))
+        return state['x']
+    t_sp_warm, answers = timed(sp_warm, warm_targets[1:])
+    rows.append(('scipy least_squares warm', t_sp_warm, f'{t_sp_warm / t_solve:.1f}x',
+                 f'max err {error(warm_targets[1:], answers):.1e} m'))
+
+    print(f'{"case":32s} {"median":>10s} {"vs solve":>9s}  answers')
+    for name, seconds, ratio, note in rows:
+        print(f'{name:32s} {seconds * 1e3:8.3f} ms {ratio:>9s}  {note}')
+    print(f'inverse speed-up over scipy: cold {t_sp_cold / t_cold:.1f}x, '
+          f'warm {t_sp_warm / t_warm:.1f}x; 200 Hz budget 5 ms per goal')
+
+
+if __name__ == '__main__':
+    main()
