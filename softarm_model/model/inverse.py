@@ -279,6 +279,8 @@ def _starts(problem, lo, hi, directions, per_tendon=9, nearest=3):
     for k in np.argsort(cost)[:nearest]:
         if np.isfinite(cost[k]):
             yield grid[k]
+
+
 def _null_descent(Jr, r, T, free, at_lo, at_hi):
     """Direction lowering the total tension without moving the tip (first order), or 0."""
     free = free.copy()
