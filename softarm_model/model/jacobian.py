@@ -24,6 +24,13 @@ def tendon_count(params):
     return len(angles) if angles is not None else N_TENDONS
 
 
+def _planar_only(params):
+    n = tendon_count(params)
+    if n != N_TENDONS or getattr(params, 'tendon_angles', None) is not None:
+        raise ValueError(f'the Jacobian kernel is planar ({N_TENDONS} tendons); a {n}-tendon '
+                         f'spatial arm needs the spatial sensitivity kernel (not written yet)')
+
+
 @dataclass(frozen=True)
 class TipJacobian:
     """
@@ -70,6 +77,7 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
     and directions, is used instead of solving again. Raises ValueError for bad input.
     """
     measured = _check_single(params, tensions)
+    _planar_only(params)
     dirs = _directions(directions, measured.shape)
     arc = np.atleast_1d(np.asarray(markers, dtype=float))
     if arc.ndim != 1 or not np.isfinite(arc).all() or (arc < 0).any() or \
@@ -159,6 +167,7 @@ class PoseModel:
 
     def __init__(self, params, directions=None):
         """Compile the kernel inputs of ``params`` (``directions``: +1/-1 per tendon)."""
+        _planar_only(params)
         self.params = params
         self.tendons = tendon_count(params)
         self.rows = PLANAR_ROWS
