@@ -10,15 +10,23 @@ Every answer's round-trip error ``|solve(T) - target|`` is printed beside it. Ru
     .venv/bin/python benchmarks/bench_inverse.py
 """
 import argparse
+import os
 import statistics
 import time
 
+from geometry_msgs.msg import PoseStamped
 import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 from scipy.optimize import least_squares
-
+from sensor_msgs.msg import JointState
 from softarm_model.model import ArmParams, solve
 from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
 from softarm_model.model.jacobian import jacobian, PoseModel
+from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.node import ShapeNode
 
 
 def timed(fn, items):
@@ -35,6 +43,8 @@ def main():
     """Run the benchmark and print a table."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--goals', type=int, default=200, help='goals per case')
+    parser.add_argument('--node-seconds', type=float, default=5.0,
+                        help='seconds of 200 Hz goals to an in-process node (0: skip)')
     args = parser.parse_args()
 
     params = ArmParams(mu=0.05)
@@ -111,6 +121,56 @@ def main():
         print(f'{name:32s} {seconds * 1e3:8.3f} ms {ratio:>9s}  {note}')
     print(f'inverse speed-up over scipy: cold {t_sp_cold / t_cold:.1f}x, '
           f'warm {t_sp_warm / t_warm:.1f}x; 200 Hz budget 5 ms per goal')
+    if args.node_seconds > 0:
+        node_goals(params, warm_targets, args.node_seconds)
+
+
+def node_goals(params, targets, seconds, rate=200.0):
+    """Drive an in-process shape_node with tip goals at ``rate`` Hz; print answers/latency."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=80 + os.getpid() % 20)
+    ns = f'/bench{os.getpid()}'
+    node = ShapeNode(namespace=ns, context=context,
+                     parameter_overrides=[Parameter('goals.enabled', value=True),
+                                          Parameter('mu', value=params.mu)])
+    probe = Node('probe', namespace=ns, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    sent, latency = {}, []
+    probe.create_subscription(
+        JointState, 'tension_setpoint',
+        lambda m: latency.append(time.perf_counter() - sent[ros_convert.stamp_to_ns(
+            m.header.stamp)]), 100)
+    pub = probe.create_publisher(PoseStamped, 'tip_goal', 100)
+    while pub.get_subscription_count() == 0:
+        executor.spin_once(timeout_sec=0.05)
+    state = {'i': 0}
+
+    def tick():
+        q = targets[state['i'] % len(targets)]
+        state['i'] += 1
+        stamp = node.get_clock().now().nanoseconds
+        sent[stamp] = time.perf_counter()
+        pub.publish(ros_convert.pose_stamped_message(q[0], q[1], 0.0, stamp,
+                                                     'softarm_base'))
+    probe.create_timer(1.0 / rate, tick)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    for _ in range(50):
+        executor.spin_once(timeout_sec=0.01)
+    lat = np.sort(np.array(latency)) * 1e3
+    counts = node._goals.counts
+    print(f'node tip_goal at {rate:g} Hz for {seconds:g} s: {len(latency)}/{state["i"]} '
+          f'answered ({counts["skipped"]} superseded by a newer goal), goal-to-setpoint p50 {np.percentile(lat, 50):.2f} ms, '
+          f'p99 {np.percentile(lat, 99):.2f} ms, max {lat[-1]:.2f} ms '
+          f'(one thread runs both the node and the probe)')
+    executor.shutdown()
+    probe.destroy_node()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
 
 
 if __name__ == '__main__':

@@ -24,6 +24,18 @@ def tendon_count(params):
     return len(angles) if angles is not None else N_TENDONS
 
 
+_LAST = [(None, None)]        # (params, kernel inputs): hashing ArmParams costs ~5 us
+
+
+def _inputs(params):
+    """Return the solver's compiled kernel inputs of ``params``, remembering the last one."""
+    entry = _LAST[0]
+    if entry[0] is not params:
+        entry = (params, _compiled(params))
+        _LAST[0] = entry
+    return entry[1]
+
+
 def _planar_only(params):
     n = tendon_count(params)
     if n != N_TENDONS or getattr(params, 'tendon_angles', None) is not None:
@@ -80,8 +92,8 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
     _planar_only(params)
     dirs = _directions(directions, measured.shape)
     arc = np.atleast_1d(np.asarray(markers, dtype=float))
-    if arc.ndim != 1 or not np.isfinite(arc).all() or (arc < 0).any() or \
-            (arc > params.length).any():
+    if arc.size and (arc.ndim != 1 or not np.isfinite(arc).all() or (arc < 0).any() or
+                     (arc > params.length).any()):
         raise ValueError(f'markers must be arc lengths in [0, {params.length}] m')
     if result is None:
         result = solve(params, measured, directions=dirs, initial=initial)
@@ -93,7 +105,7 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
         return TipJacobian(PLANAR_ROWS, np.full(rows, np.nan), nan, arc,
                            np.full((arc.size, 2), np.nan), np.full((arc.size, 2, n), np.nan),
                            result)
-    row, ei_c, ae_c, X = _compiled(params)
+    row, ei_c, ae_c, X = _inputs(params)
     k = row.copy()
     k[_kernel.C_S1], k[_kernel.C_S2] = dirs
     arm = np.maximum(measured - params.tension_bias, 0.0)
