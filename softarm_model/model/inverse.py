@@ -15,7 +15,6 @@ import numpy as np
 
 from softarm_model.model.jacobian import PoseModel, tendon_count
 from softarm_model.model.params import ArmParams
-from softarm_model.model.solver import solve
 
 DEFAULT_MAX_TENSION = 20.0      # N, per tendon, when no law gives a calibrated range
 STALL = 4                       # accepted iterations over which a stalled distance is judged
@@ -251,7 +250,7 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
         return answer
     # Outside, or a local minimum: the distance is not convex in the tensions (the map folds),
     # so also start from the grid tensions whose tips come closest; keep the closest.
-    for corner in _starts(problem, lo, hi, directions):
+    for corner in _starts(problem, lo, hi):
         model.m0 = math.nan
         other = _iterate(problem, corner, lo, hi, tolerance, max_iterations)
         if other.status == InverseStatus.REACHED:
@@ -264,18 +263,19 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
     return answer
 
 
-def _starts(problem, lo, hi, directions, per_tendon=9, nearest=3):
+def _starts(problem, lo, hi, per_tendon=9, nearest=3):
     """Yield the grid tensions (corners included) whose poses come nearest the target."""
     n = lo.size
     axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
     grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
-    dirs = np.ones_like(grid) if directions is None else \
-        np.broadcast_to(np.asarray(directions, dtype=float), grid.shape)
-    poses = solve(problem.model.params, grid, directions=dirs).tip
-    values = np.stack([poses[:, i] if i >= 0 else np.zeros(len(grid)) for i in problem.index],
-                      axis=-1)
-    cost = np.sum((problem.weights * (values - problem.target)) ** 2, axis=-1)
-    cost[~np.isfinite(cost)] = np.inf
+    # One compiled call per grid point, each warm from the last (faster than a batch solve
+    # this small, which pays for its thread pool).
+    cost = np.full(len(grid), np.inf)
+    problem.model.m0 = math.nan
+    for k, tensions in enumerate(grid):
+        ok, _, _, r, _ = problem(tensions)
+        if ok:
+            cost[k] = float(r @ r)
     for k in np.argsort(cost)[:nearest]:
         if np.isfinite(cost[k]):
             yield grid[k]
@@ -296,6 +296,37 @@ def _null_descent(Jr, r, T, free, at_lo, at_hi):
     return np.zeros_like(T)
 
 
+def _secant_update(S, s, y):
+    """
+    Symmetric rank-one update of the residual-curvature term S = sum r_i Hess(r_i).
+
+    Secant condition S s = y with y = (J_new - J_old)^T r_new (the NL2SOL choice): it gives
+    Gauss-Newton the curvature it lacks where the residual is large, e.g. at a fold.
+    """
+    v = y - S @ s
+    denom = float(v @ s)
+    if abs(denom) > 1e-8 * float(np.linalg.norm(v) * np.linalg.norm(s)) and denom != 0.0:
+        S = S + np.outer(v, v) / denom
+    return S
+
+
+def _structured_step(J, r, S, free, fallback):
+    """Newton step on the free tensions with J^T J + S; ``fallback`` if not positive."""
+    idx = np.flatnonzero(free)
+    if idx.size == 0 or not S.any():
+        return fallback
+    Jf = J[:, idx]
+    H = Jf.T @ Jf + S[np.ix_(idx, idx)]
+    try:
+        chol = np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:
+        return fallback
+    g = Jf.T @ r
+    step = np.zeros(J.shape[1])
+    step[idx] = -np.linalg.solve(chol.T, np.linalg.solve(chol, g))
+    return step
+
+
 def _iterate(problem, T, lo, hi, tol, max_iterations):
     model = problem.model
     length = model.params.length
@@ -304,6 +335,7 @@ def _iterate(problem, T, lo, hi, tol, max_iterations):
     step = None
     null_move = False
     costs = []
+    curvature = np.zeros((T.size, T.size))     # secant model of sum r_i Hess(r_i)
     it = 0
     while it < max_iterations:
         it += 1
@@ -323,6 +355,8 @@ def _iterate(problem, T, lo, hi, tol, max_iterations):
                                'the solve fails at the start tensions')
             break
         costs.append(cost)
+        if best is not None and not null_move:
+            curvature = _secant_update(curvature, T - best[0], (Jr - best[6]).T @ r)
         best = (T, pose, jac, r, cost, model.m0, Jr)
         at_lo, at_hi = T <= lo + 1e-12 * span, T >= hi - 1e-12 * span
         # Damping shrinks with the residual: none at a zero-residual solution (quadratic).
@@ -330,8 +364,11 @@ def _iterate(problem, T, lo, hi, tol, max_iterations):
         # Active set: a tension at a bound stays there while the Gauss-Newton step of the
         # tensions still free pushes it out of the box.
         free = np.ones(T.size, dtype=bool)
+        large = math.sqrt(cost) > 10.0 * tol
         for _ in range(T.size + 1):
             d, null = _free_step(Jr, r, free, damping)
+            if large:
+                d = _structured_step(Jr, r, curvature, free, d)
             out = free & ((at_lo & (d < 0)) | (at_hi & (d > 0)))
             if not out.any():
                 break
