@@ -120,6 +120,14 @@ def test_outside_inward_gives_nearest_at_the_fold(paper_workspace):
     assert answer.status == InverseStatus.NEAREST
     assert answer.distance == pytest.approx(paper_workspace.distance([0.14, 0.0]), abs=1e-5)
     assert answer.tensions[0] == pytest.approx(answer.tensions[1], abs=1e-6)
+    # Toward the base from the inner side: the nearest poses lie on the fold (det J = 0).
+    for target in ([0.141451, 0.033815], [0.143674, -0.007697], [0.136747, -0.038965]):
+        answer = inverse(PAPER, target)
+        assert answer.status == InverseStatus.NEAREST, answer.message
+        assert answer.distance == pytest.approx(paper_workspace.distance(target), abs=1e-5)
+        assert paper_workspace.distance(answer.pose[:2]) <= 1e-5
+        assert abs(np.linalg.det(answer.jacobian[:2])) <= 1e-3 * np.abs(
+            answer.jacobian[:2]).max() ** 2
 
 
 def test_bounds_are_respected_for_an_unreachable_pull():
