@@ -36,6 +36,14 @@ softarm_shape:
     stamp_reset_count: 50                     # backwards stamps in a row -> new time line
     stamp_future_tolerance: 1.0               # s: stamps further ahead of the clock rejected
     stamp_jump: 1.0                           # s: a stamp this far back -> new time line
+    jacobian:
+      enabled: true                           # publish tip_jacobian with each shape
+    goals:                                    # tip_goal -> tension_setpoint (docs/control.md)
+      enabled: false                          # read at startup
+      max_age: 0.5                            # s: goals stamped longer ago are rejected
+      use_orientation: false                  # also reach the goal's tip angle
+      min_tension: 0.0                        # N, every tendon
+      max_tension: 0.0                        # N (0: upper end of the AE calibrated range)
     qos:                                      # read at startup
       input:
         reliability: best_effort

@@ -14,11 +14,11 @@ def _interrupted(signum, frame):
 signal.signal(signal.SIGINT, _interrupted)
 
 from softarm_model.commands import (  # noqa: E402
-    calibrate, discover, play, replay, simulate, solve)
+    calibrate, discover, inverse, play, replay, simulate, solve, workspace)
 from softarm_model.commands.common import CommandError, Progress  # noqa: E402
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
-SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, play)
+SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, inverse, workspace, play)
 OWN_PROGRESS = ('replay',)      # draws its own progress bar (tqdm); the others get Progress
 
 
