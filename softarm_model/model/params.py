@@ -1,8 +1,11 @@
 """Model parameters: one frozen, validated dataclass, and its ROS params YAML form."""
 from dataclasses import dataclass, replace
+import difflib
 import math
+import re
 
 import numpy as np
+from softarm_model.model.arm import Body, check_arm, Marker, Tendon
 import yaml
 
 NODE_NAME = 'softarm_shape'
@@ -39,6 +42,25 @@ class StiffnessLaw:
     def linear(cls, slope, intercept, calibrated_range=(0.0, math.inf)):
         """Return k(T) = slope * T + intercept."""
         return cls((slope, intercept), calibrated_range)
+
+    def nonpositive_at(self):
+        """Return a tension in the calibrated range where the law is <= 0, or None."""
+        lo, hi = self.calibrated_range
+        coeffs = np.trim_zeros(np.asarray(self.coefficients), 'f')
+        if coeffs.size == 0:
+            return lo
+        candidates = [lo]
+        if math.isfinite(hi):
+            candidates += list(np.linspace(lo, hi, 65))
+        elif coeffs.size > 1 and coeffs[0] < 0:
+            return math.inf
+        roots = np.roots(coeffs) if coeffs.size > 1 else np.array([])
+        candidates += [r.real for r in roots
+                       if abs(r.imag) <= 1e-9 * max(1.0, abs(r)) and lo <= r.real <= hi]
+        for t in candidates:
+            if not np.polyval(coeffs, t) > 0:
+                return float(t)
+        return None
 
     def __call__(self, tension):
         """Evaluate the law at ``tension`` [N]."""
@@ -79,21 +101,24 @@ PARAMETERS = {
                      (-100.0, 100.0)),
     'direction_threshold': ('tension reversal [N] that flips a tendon direction (friction '
                             'sign); noise below it never flips', (0.0, 100.0)),
-    'gravity': ('gravity vector (gx, gy) in softarm_base [m/s^2]', None),
+    'gj_ratio': ('torsional over bending stiffness GJ / EI of a law-described arm '
+                 '(circular section: 1 / (1 + nu)); 3-D model only', (0.0, 100.0)),
+    'gravity': ('gravity vector (gx, gy) or (gx, gy, gz) in softarm_base [m/s^2]', None),
     'ei.coefficients': ('EI(|T1 - T2|) [N m^2] polynomial, highest power first, eq. (35)',
                         None),
     'ei.calibrated_range': ('tension range [N] the EI law was fitted on (lo, hi)', None),
     'ae.coefficients': ('AE(T1 + T2) [N] polynomial, highest power first, eq. (36)', None),
     'ae.calibrated_range': ('tension range [N] the AE law was fitted on (lo, hi)', None),
 }
-OPEN_BELOW = ('length', 'tendon_offset', 'tolerance', 'ei_scale')   # lower end excluded
+# lower end excluded
+OPEN_BELOW = ('length', 'tendon_offset', 'tolerance', 'ei_scale', 'gj_ratio')
 INTEGER_PARAMETERS = ('nodes', 'max_iterations')
 
 
 # Flat ROS parameter names <-> ArmParams. Laws become two parameters each.
 _SCALARS = ('length', 'tendon_offset', 'mass', 'nodes', 'tolerance', 'max_iterations', 'mu',
             'payload_mass', 'base_tilt', 'ei_scale', 'sensor_offset', 'time_offset',
-            'tension_bias', 'direction_threshold')
+            'tension_bias', 'direction_threshold', 'gj_ratio')
 
 
 def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
@@ -104,21 +129,32 @@ def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
         raise ValueError(f'{name} must lie in {bracket}{low}, {high}], got {value!r}')
 
 
+def _tuple_of(name, value, kind):
+    if isinstance(value, (str, bytes, dict)) or value is None or np.ndim(value) != 1 or \
+            not all(isinstance(v, kind) for v in value):
+        raise ValueError(f'{name} must be a list of {kind.__name__}, got {value!r}')
+    return tuple(value)
+
+
 @dataclass(frozen=True)
 class ArmParams:
     """
     Everything the solver needs, in SI units. Defaults: the seed paper's I-Support module.
 
-    The last six fields are the effects of CONTRACT.md (see ``effects.EFFECTS``); each is
-    neutral at its default.
+    The six effect fields are the effects of CONTRACT.md (see ``effects.EFFECTS``); each is
+    neutral at its default. ``tendons``, ``body`` and ``markers`` describe a spatial arm
+    (``model.arm``, docs/model3d.md): without ``tendons`` the arm has the planar pair
+    (tendon_1 at angle 0, on +y; tendon_2 at angle pi, on -y; both at ``tendon_offset`` and
+    anchored at the tip); with a ``body`` its profiles replace the laws ``ei``, ``ae`` and the
+    uniform ``mass``.
     """
 
     length: float = 0.15            # L [m]
     tendon_offset: float = 0.03     # Rc [m], moment arm of each tendon
     mass: float = 0.14              # arm mass [kg]; rho0 = mass / L (eq. 16)
-    gravity: tuple = (9.81, 0.0)    # gravity vector in softarm_base [m/s^2]
-    ei: StiffnessLaw = PAPER_EI     # EI(|T1 - T2|) [N m^2], eq. (35)
-    ae: StiffnessLaw = PAPER_AE     # AE(T1 + T2) [N], eq. (36)
+    gravity: tuple = (9.81, 0.0)    # gravity vector in softarm_base [m/s^2], 2 or 3 entries
+    ei: StiffnessLaw = PAPER_EI     # EI(bending drive) [N m^2], eq. (35)
+    ae: StiffnessLaw = PAPER_AE     # AE(axial drive) [N], eq. (36)
     nodes: int = 16                 # integration nodes along X (nodes - 1 RK4 steps)
     tolerance: float = 1e-10        # tip moment residual [N m] for convergence
     max_iterations: int = 30
@@ -130,6 +166,10 @@ class ArmParams:
     time_offset: float = 0.0        # tracker stamp minus the tension stamp it shows [s]
     tension_bias: float = 0.0       # measured minus actual tension [N]
     direction_threshold: float = 0.3  # tension reversal [N] that flips a tendon's direction
+    gj_ratio: float = 2.0 / 3.0     # GJ / EI for a law-described arm (nu = 0.5)
+    tendons: tuple = ()             # model.arm.Tendon, in the file's order (3-D)
+    body: Body = None               # model.arm.Body: section properties along s (3-D)
+    markers: tuple = ()             # model.arm.Marker, in the file's order
 
     def __post_init__(self):
         for name in _SCALARS:
@@ -142,28 +182,84 @@ class ArmParams:
                                      f'got {value!r}')
             else:
                 _check(name, value, low, high, low_open=name in OPEN_BELOW)
-        g = tuple(float(v) for v in np.atleast_1d(self.gravity))
-        if len(g) != 2 or not all(math.isfinite(v) for v in g):
-            raise ValueError(f'gravity must be two finite numbers (gx, gy), got {self.gravity!r}')
-        object.__setattr__(self, 'gravity', g)
+        g = self.gravity
+        if isinstance(g, (str, bytes, dict)) or g is None or np.ndim(g) != 1 or \
+                len(g) not in (2, 3) or not all(isinstance(v, (int, float)) and
+                                                not isinstance(v, bool) and math.isfinite(v)
+                                                for v in g):
+            raise ValueError(f'gravity must be a list of two or three finite numbers '
+                             f'(gx, gy[, gz]) [m/s^2], got {g!r}')
+        object.__setattr__(self, 'gravity', tuple(float(v) for v in g))
         for name in ('ei', 'ae'):
-            if not isinstance(getattr(self, name), StiffnessLaw):
+            law = getattr(self, name)
+            if not isinstance(law, StiffnessLaw):
                 raise ValueError(f'{name} must be a StiffnessLaw')
-        if self.ei(0.0) <= 0 and len(self.ei.coefficients) == 1:
-            raise ValueError('ei must be positive')
-        if self.ae(0.0) <= 0 and len(self.ae.coefficients) == 1:
-            raise ValueError('ae must be positive')
+            bad = law.nonpositive_at()
+            if bad is not None:
+                raise ValueError(f'{name}.coefficients: the law is not positive at T = {bad:g} N '
+                                 f'inside {name}.calibrated_range {list(law.calibrated_range)}')
+        object.__setattr__(self, 'tendons', _tuple_of('tendons', self.tendons, Tendon))
+        object.__setattr__(self, 'markers', _tuple_of('marker_points', self.markers, Marker))
+        if self.body is not None:
+            if not isinstance(self.body, Body):
+                raise ValueError('body must be a model.arm.Body')
+            for name, default in (('ei', PAPER_EI), ('ae', PAPER_AE), ('mass', 0.14)):
+                if getattr(self, name) != default:
+                    raise ValueError(f'{name} is given by body (its profiles along s): '
+                                     f'set one of the two')
+        if self.tendons and self.tendon_offset != 0.03:
+            raise ValueError('tendon_offset is given per tendon (tendons.<name>.offset) '
+                             'when tendons are listed: set one of the two')
+        check_arm(self.length, self.tendons, self.body, self.markers)
 
     def replace(self, **changes):
         """Return a validated copy with ``changes`` applied."""
         return replace(self, **changes)
 
     @property
+    def spatial(self):
+        """Return True when the arm needs the 3-D model (tendon list, body, markers or gz != 0)."""
+        return bool(self.tendons or self.body is not None or self.markers or
+                    (len(self.gravity) == 3 and self.gravity[2] != 0.0))
+
+    @property
+    def arm_tendons(self):
+        """Return the tendons the solver uses: the list, or the planar pair (angles 0 and pi)."""
+        if self.tendons:
+            return self.tendons
+        return (Tendon('tendon_1', 0.0, self.tendon_offset, self.length),
+                Tendon('tendon_2', math.pi, self.tendon_offset, self.length))
+
+    @property
+    def tendon_names(self):
+        """Tendon names in the order ``solve`` takes tensions."""
+        return tuple(t.name for t in self.arm_tendons)
+
+    @property
+    def total_mass(self):
+        """Arm mass [kg] (the body's, when it has one)."""
+        if self.body is not None:
+            return self.body.mass_between(0.0, self.length)
+        return self.mass
+
+    @property
     def gravity_vector(self):
-        """Gravity in softarm_base after the base tilt (rotation about z toward +y)."""
+        """Gravity (gx, gy) in softarm_base after the base tilt (rotation about z toward +y)."""
+        return self.gravity_vector3[:2]
+
+    @property
+    def gravity_vector3(self):
+        """Gravity (gx, gy, gz) in softarm_base after the base tilt."""
         c, s = math.cos(self.base_tilt), math.sin(self.base_tilt)
-        gx, gy = self.gravity
-        return (c * gx - s * gy, s * gx + c * gy)
+        gx, gy = self.gravity[:2]
+        gz = self.gravity[2] if len(self.gravity) == 3 else 0.0
+        return (c * gx - s * gy, s * gx + c * gy, gz)
+
+
+_TENDON_KEYS = ('angle', 'offset', 'offset_slope', 'anchor')
+_BODY_KEYS = ('stations', 'radius', 'youngs_modulus', 'density', 'poisson_ratio', 'ei', 'ae',
+              'gj', 'mass_per_length')
+_MARKER_KEYS = ('s', 'offset')
 
 
 def to_ros_parameters(params):
@@ -174,41 +270,154 @@ def to_ros_parameters(params):
         law = getattr(params, name)
         out[f'{name}.coefficients'] = list(law.coefficients)
         out[f'{name}.calibrated_range'] = list(law.calibrated_range)
+    if params.tendons:
+        out['tendons.names'] = [t.name for t in params.tendons]
+        for t in params.tendons:
+            for key in _TENDON_KEYS:
+                out[f'tendons.{t.name}.{key}'] = getattr(t, key)
+    if params.body is not None:
+        body = params.body
+        keys = ('stations', 'radius', 'youngs_modulus', 'density', 'poisson_ratio') \
+            if body.kind == 'radius' else ('stations', 'ei', 'ae', 'gj', 'mass_per_length')
+        for key in keys:
+            value = getattr(body, key)
+            out[f'body.{key}'] = list(value) if isinstance(value, tuple) else value
+    if params.markers:
+        out['marker_points.names'] = [m.name for m in params.markers]
+        for m in params.markers:
+            out[f'marker_points.{m.name}.s'] = m.s
+            out[f'marker_points.{m.name}.offset'] = list(m.offset)
     return out
 
 
 MODEL_PARAMETER_NAMES = tuple(to_ros_parameters(ArmParams()))
+
+# Keys only shape_node reads (docs/node.md); the params file may carry them for every tool.
+NODE_KEYS = ('frame_id', 'tendon_names', 'tendon_topics', 'path_points', 'markers.enabled',
+             'markers.max_rate', 'markers.line_width', 'diagnostics_period', 'input_timeout',
+             'negative_tolerance', 'stamp_reset_count', 'qos.input.reliability',
+             'qos.input.history', 'qos.input.depth', 'qos.output.reliability',
+             'qos.output.history', 'qos.output.depth', 'qos.output.durability',
+             'use_sim_time')
+_SPATIAL_KEY = re.compile(r'^(tendons\.names|marker_points\.names|body\.[^.]+|'
+                          r'tendons\.[^.]+\.[^.]+|marker_points\.[^.]+\.[^.]+)$')
+# YAML 1.1 (PyYAML, rclpy) reads 1e-10 as a string; YAML 1.2 and rcl read it as a float.
+_FLOAT_TEXT = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$')
+
+
+def _number(name, value, integer=False):
+    if isinstance(value, str) and not integer and _FLOAT_TEXT.match(value.strip()):
+        value = float(value)
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f'{name} must be an integer, got {value!r}')
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'{name} must be a finite number, got {value!r}')
+    return float(value)
+
+
+def _numbers(name, value):
+    if isinstance(value, (str, bytes, dict)) or value is None or np.ndim(value) != 1:
+        raise ValueError(f'{name} must be a list of numbers, got {value!r}')
+    return tuple(_number(f'{name}[{i}]', v) for i, v in enumerate(value))
+
+
+def _names(name, value):
+    if isinstance(value, (str, bytes, dict)) or value is None or np.ndim(value) != 1 or \
+            not all(isinstance(v, str) and v for v in value):
+        raise ValueError(f'{name} must be a list of names, got {value!r}')
+    return tuple(value)
+
+
+def _spatial_from(values, length):
+    """Tendons, body and markers from flat parameters (None where not given)."""
+    tendons = body = markers = None
+    if 'tendons.names' in values:
+        tendons = []
+        for n in _names('tendons.names', values['tendons.names']):
+            field = f'tendons.{n}'
+            for key in ('angle', 'offset'):
+                if f'{field}.{key}' not in values:
+                    raise ValueError(f'{field}.{key} is missing')
+            tendons.append(Tendon(
+                n, _number(f'{field}.angle', values[f'{field}.angle']),
+                _number(f'{field}.offset', values[f'{field}.offset']),
+                _number(f'{field}.anchor', values.get(f'{field}.anchor', length)),
+                _number(f'{field}.offset_slope', values.get(f'{field}.offset_slope', 0.0))))
+        tendons = tuple(tendons)
+    if any(k.startswith('body.') for k in values):
+        if 'body.stations' not in values:
+            raise ValueError('body.stations is missing')
+        kw = {'stations': _numbers('body.stations', values['body.stations'])}
+        radius = 'body.radius' in values
+        kw['kind'] = 'radius' if radius else 'profiles'
+        keys = (('radius', True), ('youngs_modulus', True), ('density', True),
+                ('poisson_ratio', False)) if radius else \
+            (('ei', True), ('ae', True), ('gj', True), ('mass_per_length', True))
+        for key, required in keys:
+            name = f'body.{key}'
+            if name not in values:
+                if required:
+                    raise ValueError(f'{name} is missing')
+                continue
+            profile = key in ('radius', 'ei', 'ae', 'gj', 'mass_per_length')
+            kw[key] = _numbers(name, values[name]) if profile else _number(name, values[name])
+        body = Body(**kw)
+    if 'marker_points.names' in values:
+        markers = []
+        for n in _names('marker_points.names', values['marker_points.names']):
+            field = f'marker_points.{n}'
+            if f'{field}.s' not in values:
+                raise ValueError(f'{field}.s is missing')
+            markers.append(Marker(n, _number(f'{field}.s', values[f'{field}.s']),
+                                  _numbers(f'{field}.offset',
+                                           values.get(f'{field}.offset', [0.0, 0.0, 0.0]))))
+        markers = tuple(markers)
+    return tendons, body, markers
 
 
 def from_ros_parameters(values, base=None):
     """
     Return ``base`` (default: paper values) updated from flat ROS parameters.
 
-    Keys that are not model parameters are ignored (the node keeps its own there).
-    Raises ValueError naming the field for a bad value.
+    Keys that are not model parameters are ignored (the node keeps its own there; files
+    are checked for unknown keys by ``read_ros_parameters``). Raises ValueError naming the
+    field for a bad value.
     """
     base = base or ArmParams()
     changes = {}
     for name in _SCALARS:
         if name in values:
-            value = values[name]
-            if name in INTEGER_PARAMETERS:
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise ValueError(f'{name} must be an integer, got {value!r}')
-            elif isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            changes[name] = value
+            changes[name] = _number(name, values[name], name in INTEGER_PARAMETERS)
     if 'gravity' in values:
-        changes['gravity'] = tuple(values['gravity'])
+        changes['gravity'] = _numbers('gravity', values['gravity'])
     for name in ('ei', 'ae'):
         law = getattr(base, name)
         coeffs = values.get(f'{name}.coefficients', law.coefficients)
         rng = values.get(f'{name}.calibrated_range', law.calibrated_range)
+        coeffs = _numbers(f'{name}.coefficients', coeffs)
+        rng = _numbers(f'{name}.calibrated_range', rng)
+        if len(rng) != 2:
+            raise ValueError(f'{name}.calibrated_range must be two numbers [lo, hi], got '
+                             f'{list(rng)}')
         try:
-            changes[name] = StiffnessLaw(tuple(coeffs), tuple(rng))
-        except (TypeError, ValueError) as err:
+            changes[name] = StiffnessLaw(coeffs, rng)
+        except ValueError as err:
             raise ValueError(f'{name}: {err}') from None
+    length = changes.get('length', base.length)
+    tendons, body, markers = _spatial_from(values, length)
+    if tendons is not None:
+        changes['tendons'] = tendons
+    if body is not None:
+        changes['body'] = body
+    if markers is not None:
+        changes['markers'] = markers
     return base.replace(**changes)
+
+
+# Keys that must hold a mapping in the file (their leaves are listed in the schema).
+_MAPPINGS = ('ei', 'ae', 'tendons', 'body', 'marker_points', 'markers', 'qos')
 
 
 def _flatten(tree, prefix=''):
@@ -222,24 +431,84 @@ def _flatten(tree, prefix=''):
     return flat
 
 
+def check_keys(flat):
+    """
+    Refuse keys the schema does not know, with a "did you mean" suggestion.
+
+    The schema: the model parameters, ``NODE_KEYS``, and the 3-D keys ``tendons.names``,
+    ``tendons.<name>.{angle,offset,offset_slope,anchor}``, ``body.<key>`` and
+    ``marker_points.names``, ``marker_points.<name>.{s,offset}``. Raises ValueError.
+    """
+    known = set(MODEL_PARAMETER_NAMES) | set(NODE_KEYS)
+    groups = {'tendons': _TENDON_KEYS, 'marker_points': _MARKER_KEYS}
+    listed = {g: flat.get(f'{g}.names') for g in groups}
+    candidates = set(known) | {'tendons.names', 'marker_points.names'} | \
+        {f'body.{k}' for k in _BODY_KEYS}
+    for group, keys in groups.items():
+        names = listed[group] if isinstance(listed[group], list) else []
+        candidates |= {f'{group}.{n}.{k}' for n in names if isinstance(n, str) for k in keys}
+    for key in flat:
+        if key in known:
+            continue
+        head = key.split('.')[0]
+        if key in candidates:
+            if head in groups and key != f'{head}.names':
+                n = key.split('.')[1]
+                if not isinstance(listed[head], list) or n not in listed[head]:
+                    raise ValueError(f'{key}: "{n}" is not in {head}.names')
+            continue
+        if head in _MAPPINGS and key == head:
+            raise ValueError(f'{key} must be a mapping (see docs/model3d.md), got '
+                             f'{flat[key]!r}')
+        if head in known or head in ('gravity',):
+            raise ValueError(f'{head} must be a value, not a mapping')
+        if _SPATIAL_KEY.match(key) and head in groups:
+            n = key.split('.')[1]
+            if not isinstance(listed[head], list) or n not in listed[head]:
+                raise ValueError(f'{key}: "{n}" is not in {head}.names')
+        close = difflib.get_close_matches(key, sorted(candidates), n=1, cutoff=0.6)
+        hint = f' (did you mean {close[0]}?)' if close else ''
+        raise ValueError(f'unknown parameter {key}{hint}')
+    if 'tendons.names' in flat and 'tendon_offset' in flat:
+        raise ValueError('tendon_offset is given per tendon (tendons.<name>.offset) when '
+                         'tendons are listed: drop tendon_offset')
+    if any(k.startswith('body.') for k in flat):
+        for key in ('mass', 'ei.coefficients', 'ae.coefficients'):
+            if key in flat:
+                raise ValueError(f'{key} is given by body (its profiles along s): drop '
+                                 f'{key.split(".")[0]} or body')
+
+
 def read_ros_parameters(path, node_name=NODE_NAME):
-    """Return the flat ROS parameters for ``node_name`` from a params YAML file."""
+    """
+    Return the flat ROS parameters for ``node_name`` from a params YAML file.
+
+    The file is checked against the one schema (``check_keys``): unknown keys, mappings
+    where values belong and conflicting keys are a ValueError, as are an empty file and
+    one without a section for ``node_name``.
+    """
     try:
         with open(path, encoding='utf-8') as stream:
-            doc = yaml.safe_load(stream) or {}
+            doc = yaml.safe_load(stream)
     except OSError as err:
         raise ValueError(f'cannot read params file {path}: {err.strerror}') from None
     except yaml.YAMLError as err:
-        raise ValueError(f'params file {path} is not valid YAML: {err}') from None
+        line = str(err).replace('\n', ' ')
+        raise ValueError(f'params file {path} is not valid YAML: {line}') from None
+    if doc is None:
+        raise ValueError(f'params file {path} is empty')
     if not isinstance(doc, dict):
         raise ValueError(f'params file {path} must map node names to ros__parameters')
     flat = {}
+    found = False
     for key in ('/**', f'/**/{node_name}', node_name, f'/{node_name}'):
         section = doc.get(key)
         if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            found = True
             flat.update(_flatten(section['ros__parameters']))
-    if not flat:
+    if not found or not flat:
         raise ValueError(f'params file {path} has no "{node_name}: ros__parameters:" section')
+    check_keys(flat)
     return flat
 
 
@@ -254,7 +523,14 @@ def load_params(path):
 def save_params(params, path, extra=None):
     """Write ``params`` (and optional extra node parameters) as a ROS 2 params YAML file."""
     tree = {}
-    for name, value in {**(extra or {}), **to_ros_parameters(params)}.items():
+    values = {**(extra or {}), **to_ros_parameters(params)}
+    if params.tendons:
+        values.pop('tendon_offset')
+    if params.body is not None:
+        for key in ('mass', 'ei.coefficients', 'ei.calibrated_range', 'ae.coefficients',
+                    'ae.calibrated_range'):
+            values.pop(key)
+    for name, value in values.items():
         node = tree
         *parents, leaf = name.split('.')
         for part in parents:

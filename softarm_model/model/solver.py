@@ -8,7 +8,7 @@ import numba
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from softarm_model.model import _kernel
+from softarm_model.model import _kernel, _kernel3d
 from softarm_model.model.params import ArmParams
 
 
@@ -21,15 +21,21 @@ class Status(enum.IntEnum):
 
 
 METHODS = ('shooting', 'functional')
+MODELS = ('planar', 'spatial')
 
 
 @dataclass(frozen=True)
 class SolveResult:
     """
-    Centroidal curve and tip for one tension pair, or for a batch (leading axis).
+    Centroidal curve and tip for one tension sample, or for a batch (leading axis).
 
     Curve arrays have shape ``batch + (nodes,)``; ``X`` is the undeformed arc length.
-    Samples whose ``status`` is not OK hold NaN, never a shape.
+    Samples whose ``status`` is not OK hold NaN, never a shape. ``model`` says which solver
+    produced it: 'planar' results carry x, y, phi, T1, T2, M, Q (MODEL.md); 'spatial'
+    results carry x, y, z, ``quaternion`` (w, x, y, z) and ``rotation`` of the cross-section
+    frame, ``T`` (nodes, tendons), M as the backbone moment in the section frame (3), m0 the
+    base section moment (3) and ``jacobian`` (warm-start data); their phi, T1, T2, Q and
+    slope are None.
     """
 
     X: np.ndarray
@@ -48,8 +54,16 @@ class SolveResult:
     m0: np.ndarray            # base moment M(0) [N m], eq. (30)
     slope: np.ndarray         # d residual / d M(0) at the solution (warm-start data)
     out_of_range: np.ndarray  # a stiffness law left its calibrated tension range
-    sensor: np.ndarray = None  # tracker sensor (x, y): tip + sensor_offset along the tangent
+    sensor: np.ndarray = None  # tracker sensor (x, y[, z]): tip + sensor_offset along tangent
     method: str = 'shooting'
+    model: str = 'planar'
+    z: np.ndarray = None
+    quaternion: np.ndarray = None   # batch + (nodes, 4), (w, x, y, z)
+    rotation: np.ndarray = None     # batch + (nodes, 3, 3), columns: section axes x, y, z
+    T: np.ndarray = None            # batch + (nodes, tendons), the params' tendon order
+    jacobian: np.ndarray = None     # batch + (3, 3), d m(L) / d m(0) (warm-start data)
+    markers: np.ndarray = None      # batch + (markers, 3), params' marker_points order
+    tendon_names: tuple = ()
 
     @property
     def ok(self):
@@ -57,9 +71,25 @@ class SolveResult:
         return self.status == _kernel.OK     # a plain int: comparing with the enum is slow
 
     @property
+    def spatial(self):
+        """Return True for a result of the 3-D model."""
+        return self.model == 'spatial'
+
+    @property
     def tip(self):
-        """Tip pose (x, y, phi), shape ``batch + (3,)``."""
+        """Tip pose: planar (x, y, phi), batch + (3,); 3-D (x, y, z, qw, qx, qy, qz)."""
+        if self.spatial:
+            return np.concatenate([np.stack([self.x[..., -1], self.y[..., -1],
+                                             self.z[..., -1]], axis=-1),
+                                   self.quaternion[..., -1, :]], axis=-1)
         return np.stack([self.x[..., -1], self.y[..., -1], self.phi[..., -1]], axis=-1)
+
+    @property
+    def tendon_tensions(self):
+        """Tensions along the arm, ``batch + (nodes, tendons)``, in the params' order."""
+        if self.spatial:
+            return self.T
+        return np.stack([self.T1, self.T2], axis=-1)
 
     @property
     def warnings(self):
@@ -82,10 +112,11 @@ class SolveResult:
 
     def points_at(self, arc):
         """
-        Return centroid positions (batch..., len(arc), 2) at undeformed arc lengths ``arc``.
+        Return centroid positions (batch..., len(arc), 2 or 3) at undeformed arc lengths.
 
         Cubic Hermite between nodes with the exact tangents r' = lambda (cos phi, sin phi)
-        of eq. (14)-(15), so interpolation adds an O(h^4) error, like the integrator.
+        of eq. (14)-(15) (3-D: lambda R e_x), so interpolation adds an O(h^4) error, like
+        the integrator. Planar results give (x, y), 3-D ones (x, y, z).
         """
         arc = np.asarray(arc, dtype=float)
         X = self.X
@@ -95,8 +126,13 @@ class SolveResult:
         h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, (u ** 3 - 2 * u ** 2 + u) * h
         h01, h11 = -2 * u ** 3 + 3 * u ** 2, (u ** 3 - u ** 2) * h
         out = []
-        for value, slope in ((self.x, self.lam * np.cos(self.phi)),
-                             (self.y, self.lam * np.sin(self.phi))):
+        if self.spatial:
+            pairs = [(value, self.lam * self.rotation[..., axis, 0])
+                     for axis, value in enumerate((self.x, self.y, self.z))]
+        else:
+            pairs = ((self.x, self.lam * np.cos(self.phi)),
+                     (self.y, self.lam * np.sin(self.phi)))
+        for value, slope in pairs:
             out.append(h00 * value[..., i] + h10 * slope[..., i] +
                        h01 * value[..., i + 1] + h11 * slope[..., i + 1])
         return np.stack(out, axis=-1)
@@ -106,10 +142,13 @@ class SolveResult:
         return int(np.size(self.status))
 
 
-def _tensions(tensions):
+def _tensions(tensions, count=2):
     arr = np.asarray(tensions, dtype=float)
-    if arr.ndim == 0 or arr.shape[-1] != 2 or arr.ndim > 2:
-        raise ValueError(f'tensions must have shape (2,) or (n, 2), got {arr.shape}')
+    if arr.ndim == 0 or arr.shape[-1] != count or arr.ndim > 2:
+        raise ValueError(f'tensions must have shape ({count},) or (n, {count}) (one per '
+                         f"tendon, in the params' order), got {arr.shape}")
+    if arr.size == 0:
+        raise ValueError('tensions must not be empty')
     lowest = arr.min()
     if not math.isfinite(lowest) or not math.isfinite(arr.max()):
         raise ValueError('tensions must be finite')
@@ -145,15 +184,19 @@ def _compiled(params):
     return row, ei_c, ae_c, X
 
 
-def solve(params, tensions, *, directions=None, initial=None, method='shooting'):
+def solve(params, tensions, *, directions=None, initial=None, method='shooting',
+          model=None):
     """
-    Solve the static shape for measured base tensions (T1, T2) [N].
+    Solve the static shape for measured base tensions [N], one per tendon.
 
-    ``tensions`` has shape (2,) or (n, 2); ``directions`` (+1 pulling, -1 releasing, per
-    tendon, same shape) sets the sign of friction, eq. (1); ``initial`` is a previous result
-    of the same batch shape (or a single one) used as a warm start. ``method`` is
-    ``'shooting'`` (fast, compiled) or ``'functional'`` (the paper's iteration on l, Fig. 5,
-    with scipy's adaptive integrator; the reference).
+    ``tensions`` has shape (tendons,) or (n, tendons), in ``params.tendon_names`` order
+    (planar: T1, T2); ``directions`` (+1 pulling, -1 releasing, per tendon, same shape)
+    sets the sign of friction, eq. (1); ``initial`` is a previous result of the same batch
+    shape (or a single one) used as a warm start. ``method`` is ``'shooting'`` (fast,
+    compiled) or ``'functional'`` (planar only: the paper's iteration on l, Fig. 5, with
+    scipy's adaptive integrator; the reference). ``model`` is ``'planar'`` or ``'spatial'``;
+    by default planar params take the planar fast path and the others the 3-D rod
+    (docs/model3d.md), which also solves planar params (to the same curve).
 
     Raises ValueError for bad input; a solve that fails returns a non-OK status.
     """
@@ -161,6 +204,18 @@ def solve(params, tensions, *, directions=None, initial=None, method='shooting')
         raise ValueError('params must be an ArmParams')
     if method not in METHODS:
         raise ValueError(f'method must be one of {METHODS}, got {method!r}')
+    if model is None:
+        model = 'spatial' if params.spatial else 'planar'
+    if model not in MODELS:
+        raise ValueError(f'model must be one of {MODELS}, got {model!r}')
+    if model == 'planar' and params.spatial:
+        raise ValueError('these params describe a 3-D arm (tendons, body, markers or gz): '
+                         'use model="spatial"')
+    if model == 'spatial':
+        if method != 'shooting':
+            raise ValueError('the 3-D model solves by shooting only (reference: '
+                             'model.reference3d)')
+        return _solve3d(params, tensions, directions, initial)
     measured = _tensions(tensions)
     dirs = _directions(directions, measured.shape)
     single = measured.ndim == 1
@@ -178,6 +233,8 @@ def solve(params, tensions, *, directions=None, initial=None, method='shooting')
             info[i] = functional_iteration(params, arm[i], dirs[i], curves[i])
             _kernel.finish(curves[i], k, ae_c, params.nodes, info[i])
     else:
+        if initial is not None and initial.spatial:
+            initial = None
         _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info)
     if single:
         curves, info = curves[0], info[0]
@@ -296,3 +353,125 @@ def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, at
     curve[:, _kernel.K_Q] = w * (c * gy - s * gx)
     curve[:, _kernel.K_LAM] = np.sqrt(1.0 + 2.0 * n / params.ae(ta + tb))
     return info
+
+
+@functools.lru_cache(maxsize=32)
+def compiled3d(params):
+    """
+    Grid and sample data of the 3-D kernel for ``params``, derived once.
+
+    The grid has ``params.nodes`` nodes, more where needed so that every tendon anchor,
+    body station and marker lies on a node (the loads jump or kink there). Returns a dict.
+    """
+    length = params.length
+    tendons = params.arm_tendons
+    body = params.body
+    breaks = {0.0, length}
+    breaks.update(t.anchor for t in tendons)
+    breaks.update(m.s for m in params.markers)
+    if body is not None:
+        breaks.update(body.stations)
+    breaks = sorted(breaks)
+    cuts = [breaks[0]] + [b for a, b in zip(breaks, breaks[1:]) if b - a > 1e-12 * length]
+    cuts[-1] = length
+    steps = params.nodes - 1
+    if len(cuts) == 2:
+        X = np.linspace(0.0, length, params.nodes)
+    else:
+        pieces = [np.linspace(a, b, max(1, round(steps * (b - a) / length)) + 1)[:-1]
+                  for a, b in zip(cuts, cuts[1:])]
+        X = np.concatenate(pieces + [[length]])
+    half = np.empty(2 * X.size - 1)
+    half[0::2] = X
+    half[1::2] = X[:-1] + 0.5 * np.diff(X)
+    if body is None:
+        rho0 = params.mass / length
+        w = rho0 * (length - half) + params.payload_mass
+        fei = np.ones_like(half)
+        fae = np.ones_like(half)
+        fgj = np.full_like(half, params.gj_ratio)
+        ei_c = np.asarray(params.ei.coefficients, dtype=float)
+        ae_c = np.asarray(params.ae.coefficients, dtype=float)
+        ranges = (*params.ei.calibrated_range, *params.ae.calibrated_range)
+    else:
+        w = np.array([body.mass_between(s, length) for s in half]) + params.payload_mass
+        fei, fae, fgj, _ = (np.asarray(v, dtype=float) for v in body.section(half))
+        ei_c = ae_c = np.ones(1)
+        ranges = (0.0, math.inf, 0.0, math.inf)
+    angles = np.array([t.angle for t in tendons])
+    d = np.array([t.offset_at(half) for t in tendons]).reshape(len(tendons), half.size)
+    act = np.array([[1.0 if t.anchor >= b - 1e-12 * length else 0.0 for b in X[1:]]
+                    for t in tendons]).reshape(len(tendons), X.size - 1)
+    kc = np.array([*params.gravity_vector3, params.mu, params.ei_scale, params.sensor_offset,
+                   *ranges])
+    marker_index = np.array([int(np.argmin(np.abs(X - m.s))) for m in params.markers],
+                            dtype=int)
+    marker_offset = np.array([m.offset for m in params.markers]).reshape(-1, 3)
+    out = {'X': X, 'kc': kc, 'w': w, 'fae': fae, 'fei': fei, 'fgj': fgj, 'd': d, 'act': act,
+           'cth': np.cos(angles), 'sth': np.sin(angles), 'ei_c': ei_c, 'ae_c': ae_c,
+           'marker_index': marker_index, 'marker_offset': marker_offset}
+    for array in out.values():
+        array.setflags(write=False)
+    return out
+
+
+def _kernel_args(c):
+    return (c['X'], c['kc'], c['w'], c['fae'], c['fei'], c['fgj'], c['d'], c['act'], c['cth'],
+            c['sth'], c['ei_c'], c['ae_c'])
+
+
+def _solve3d(params, tensions, directions, initial):
+    nt = len(params.arm_tendons)
+    measured = _tensions(tensions, nt)
+    dirs = _directions(directions, measured.shape)
+    single = measured.ndim == 1
+    arm = np.maximum(np.atleast_2d(measured) - params.tension_bias, 0.0)
+    dirs = np.ascontiguousarray(np.atleast_2d(dirs))
+    n = arm.shape[0]
+    c = compiled3d(params)
+    args = _kernel_args(c)
+    ncurve = _kernel3d.S_T + nt + _kernel3d.N_EXTRA
+    curves = np.empty((n, c['X'].size, ncurve))
+    info = np.empty((n, _kernel3d.N_INFO))
+    guess = np.full((n, 3), np.nan)
+    jac = np.full((n, 9), np.nan)
+    if initial is not None and initial.spatial and initial.m0.shape[-1:] == (3,):
+        ok = np.broadcast_to(np.asarray(initial.status) == _kernel3d.OK, (n,))
+        guess[ok] = np.broadcast_to(initial.m0.reshape(-1, 3), (n, 3))[ok]
+        jac[ok] = np.broadcast_to(initial.jacobian.reshape(-1, 9), (n, 9))[ok]
+    if n == 1:
+        _kernel3d.shoot(arm[0], dirs[0], *args, params.tolerance, params.max_iterations,
+                        guess[0], jac[0], curves[0], info[0])
+    else:
+        order = np.lexsort(arm.T[::-1]).astype(np.int64)
+        chunks = min(numba.get_num_threads(), max(1, n // 64))
+        _kernel3d.shoot_batch(arm, dirs, *args, params.tolerance, params.max_iterations,
+                              guess, jac, order, chunks, curves, info)
+    if single:
+        curves, info = curves[0], info[0]
+    return _result3d(params, c, curves, info, nt)
+
+
+def _result3d(params, c, curves, info, nt):
+    ns = _kernel3d.S_T + nt
+    rotation = curves[..., _kernel3d.S_R:_kernel3d.S_R + 9]
+    rotation = rotation.reshape(rotation.shape[:-1] + (3, 3))
+    markers = None
+    if params.markers:
+        idx = c['marker_index']
+        markers = curves[..., idx, :3] + np.einsum('...kab,kb->...ka', rotation[..., idx, :, :],
+                                                   c['marker_offset'])
+    return SolveResult(
+        X=c['X'], x=curves[..., 0], y=curves[..., 1], phi=None, T1=None, T2=None,
+        M=curves[..., ns + _kernel3d.E_MB:ns + _kernel3d.E_MB + 3],
+        N=curves[..., ns + _kernel3d.E_N], Q=None, lam=curves[..., ns + _kernel3d.E_LAM],
+        status=info[..., _kernel3d.I_STATUS].astype(np.int8),
+        iterations=info[..., _kernel3d.I_ITER].astype(int),
+        residual=info[..., _kernel3d.I_RESIDUAL],
+        m0=info[..., _kernel3d.I_M0:_kernel3d.I_M0 + 3], slope=None,
+        out_of_range=info[..., _kernel3d.I_OUT_OF_RANGE] > 0,
+        sensor=info[..., _kernel3d.I_SENSOR:_kernel3d.I_SENSOR + 3], model='spatial',
+        z=curves[..., 2], quaternion=curves[..., ns:ns + 4], rotation=rotation,
+        T=curves[..., _kernel3d.S_T:ns],
+        jacobian=info[..., _kernel3d.I_JAC:_kernel3d.I_JAC + 9].reshape(info.shape[:-1] + (3, 3)),
+        markers=markers, tendon_names=params.tendon_names)

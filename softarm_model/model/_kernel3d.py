@@ -1,0 +1,418 @@
+"""
+Compiled spatial shooting solver: fixed-grid RK4 along X, Broyden on the base moment.
+
+State along X (docs/model3d.md): position p (3), rotation R of the cross-section frame
+(3 x 3, row-major, integrated as a matrix so that RK4 of a planar bend is exactly the planar
+kernel's RK4 of (cos phi, sin phi)), total section moment m about the centroid in the base
+frame (3; backbone plus tendons, the distal part acting on the proximal one) and the tendon
+tensions (n). The total section force is the distal weight, a closed form, so the only base
+unknowns are m(0); the tip condition is m(L) = 0. Sample-point data (section factors,
+distal mass, tendon offsets) come precomputed on the grid and its midpoints.
+"""
+import math
+
+import numba
+import numpy as np
+
+FAST = {'contract', 'arcp', 'nsz', 'reassoc', 'afn'}
+
+OK = 0
+NOT_CONVERGED = 1
+NONPHYSICAL = 2
+
+# Constants vector.
+C_GX, C_GY, C_GZ, C_MU, C_EIS, C_SENSOR, C_EI_LO, C_EI_HI, C_AE_LO, C_AE_HI = range(10)
+N_CONST = 10
+# States.
+S_P = 0
+S_R = 3
+S_M = 12
+S_T = 15
+# Extra curve columns after the states (offsets from 15 + tendons).
+E_QW, E_QX, E_QY, E_QZ, E_N, E_LAM, E_MB = 0, 1, 2, 3, 4, 5, 6
+N_EXTRA = 9
+# Info row.
+I_STATUS, I_ITER, I_RESIDUAL = 0, 1, 2
+I_M0 = 3          # 3 entries
+I_JAC = 6         # 9 entries, row-major
+I_OUT_OF_RANGE = 15
+I_SENSOR = 16     # 3 entries
+N_INFO = 19
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _horner(coeffs, t):
+    acc = 0.0
+    for c in coeffs:
+        acc = acc * t + c
+    return acc
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c):
+    """Return (N, lambda, EI, GJ, tendon moment y, z, axial drive, bending drive) at j."""
+    nt = cth.shape[0]
+    total = 0.0
+    my = 0.0
+    mz = 0.0
+    dsum = 0.0
+    count = 0
+    for k in range(nt):
+        if act[k, i] > 0.0:
+            tk = z[S_T + k]
+            dk = d[k, j]
+            total += tk
+            my += tk * dk * sth[k]           # d e_r x e_x = d (0, sin, -cos) per tendon
+            mz -= tk * dk * cth[k]
+            dsum += dk
+            count += 1
+    drive = 0.0
+    if count > 0:
+        drive = math.sqrt(my * my + mz * mz) / (dsum / count)    # |moment| / offset
+    return total, my, mz, drive
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out):
+    """Write dz/dX into ``out``; return lambda, or -1 where non-physical."""
+    gx = w[j] * kc[C_GX]                      # distal weight G(X) (eq. 16 generalised)
+    gy = w[j] * kc[C_GY]
+    gz = w[j] * kc[C_GZ]
+    t0 = z[S_R]
+    t1 = z[S_R + 3]
+    t2 = z[S_R + 6]
+    total, my, mz, drive = _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c)
+    n = gx * t0 + gy * t1 + gz * t2 - total   # N = G.t - sum T (eq. 32 generalised)
+    ae = fae[j] * _horner(ae_c, total)        # eq. (36) on the axial drive
+    law = _horner(ei_c, drive)                # eq. (35) on the bending drive
+    ei = kc[C_EIS] * fei[j] * law
+    gj = fgj[j] * law
+    if ae <= 0.0 or ei <= 0.0 or gj <= 0.0:
+        return -1.0
+    lam2 = 1.0 + 2.0 * n / ae                 # eq. (23)-(24), Green-Lagrange
+    if lam2 <= 0.0:
+        return -1.0
+    lam = math.sqrt(lam2)
+    m0 = z[S_M]
+    m1 = z[S_M + 1]
+    m2 = z[S_M + 2]
+    # Backbone moment in the section frame: R^T m minus the tendons' moment about the axis.
+    b0 = z[S_R] * m0 + z[S_R + 3] * m1 + z[S_R + 6] * m2
+    b1 = z[S_R + 1] * m0 + z[S_R + 4] * m1 + z[S_R + 7] * m2 - my
+    b2 = z[S_R + 2] * m0 + z[S_R + 5] * m1 + z[S_R + 8] * m2 - mz
+    u0 = b0 / (gj * lam)                      # m = K lambda u (eq. 26 in 3-D)
+    u1 = b1 / (ei * lam)
+    u2 = b2 / (ei * lam)
+    px = lam * t0                             # p' = lambda R e_x (eq. 14-15)
+    py = lam * t1
+    pz = lam * t2
+    out[S_P] = px
+    out[S_P + 1] = py
+    out[S_P + 2] = pz
+    for a in range(3):                        # R' = R u^
+        r0 = z[S_R + 3 * a]
+        r1 = z[S_R + 3 * a + 1]
+        r2 = z[S_R + 3 * a + 2]
+        out[S_R + 3 * a] = r1 * u2 - r2 * u1
+        out[S_R + 3 * a + 1] = r2 * u0 - r0 * u2
+        out[S_R + 3 * a + 2] = r0 * u1 - r1 * u0
+    out[S_M] = -(py * gz - pz * gy)           # m' = -p' x G (eq. 19 in 3-D)
+    out[S_M + 1] = -(pz * gx - px * gz)
+    out[S_M + 2] = -(px * gy - py * gx)
+    bend = math.sqrt(u1 * u1 + u2 * u2)
+    for k in range(cth.shape[0]):             # eq. (1), each tendon its own direction
+        out[S_T + k] = -dirs[k] * kc[C_MU] * z[S_T + k] * bend * act[k, i]
+    return lam
+
+
+@numba.njit(cache=True, fastmath=FAST)
+def integrate(m_base, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+              curve, res):
+    """Integrate from the base with m(0) = ``m_base``; write m(L) into ``res``; False if bad."""
+    ns = S_T + cth.shape[0]
+    z = np.empty(ns)
+    tmp = np.empty(ns)
+    k1 = np.empty(ns)
+    k2 = np.empty(ns)
+    k3 = np.empty(ns)
+    k4 = np.empty(ns)
+    for c in range(S_T):
+        z[c] = 0.0
+    z[S_R] = 1.0
+    z[S_R + 4] = 1.0
+    z[S_R + 8] = 1.0
+    for c in range(3):
+        z[S_M + c] = m_base[c]
+    for k in range(cth.shape[0]):
+        z[S_T + k] = tensions[k]
+    nodes = X.shape[0]
+    for i in range(nodes - 1):
+        h = X[i + 1] - X[i]
+        for c in range(ns):
+            curve[i, c] = z[c]
+        if _rhs(2 * i, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+                k1) < 0:
+            return False
+        for c in range(ns):
+            tmp[c] = z[c] + 0.5 * h * k1[c]
+        if _rhs(2 * i + 1, i, tmp, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+                k2) < 0:
+            return False
+        for c in range(ns):
+            tmp[c] = z[c] + 0.5 * h * k2[c]
+        if _rhs(2 * i + 1, i, tmp, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+                k3) < 0:
+            return False
+        for c in range(ns):
+            tmp[c] = z[c] + h * k3[c]
+        if _rhs(2 * i + 2, i, tmp, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+                k4) < 0:
+            return False
+        for c in range(ns):
+            z[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
+    for c in range(ns):
+        curve[nodes - 1, c] = z[c]
+    for c in range(3):
+        res[c] = z[S_M + c]
+    return True
+
+
+@numba.njit(cache=True)
+def _solve3(a, b, out):
+    """Solve the 3 x 3 system a x = b (a row-major, 9); False if singular."""
+    c00 = a[4] * a[8] - a[5] * a[7]
+    c01 = a[5] * a[6] - a[3] * a[8]
+    c02 = a[3] * a[7] - a[4] * a[6]
+    det = a[0] * c00 + a[1] * c01 + a[2] * c02
+    if not abs(det) > 1e-300:
+        return False
+    inv = 1.0 / det
+    out[0] = inv * (c00 * b[0] + (a[2] * a[7] - a[1] * a[8]) * b[1] +
+                    (a[1] * a[5] - a[2] * a[4]) * b[2])
+    out[1] = inv * (c01 * b[0] + (a[0] * a[8] - a[2] * a[6]) * b[1] +
+                    (a[2] * a[3] - a[0] * a[5]) * b[2])
+    out[2] = inv * (c02 * b[0] + (a[1] * a[6] - a[0] * a[7]) * b[1] +
+                    (a[0] * a[4] - a[1] * a[3]) * b[2])
+    return True
+
+
+@numba.njit(cache=True)
+def _norm_inf(v):
+    return max(abs(v[0]), abs(v[1]), abs(v[2]))
+
+
+@numba.njit(cache=True)
+def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
+          max_iter, guess, jac_guess, curve, info):
+    """
+    Find m(0) with m(L) = 0: Broyden steps, a finite-difference Jacobian when they stall.
+
+    ``guess`` NaN asks for a cold start (straight arm: m(0) = 0); ``jac_guess`` NaN for the
+    cantilever estimate. ``info`` receives the I_* columns; ``finish`` completes ``curve``.
+    """
+    x = np.empty(3)
+    f = np.empty(3)
+    f_new = np.empty(3)
+    dx = np.empty(3)
+    jac = np.empty(9)
+    if math.isnan(guess[0]):
+        x[:] = 0.0
+    else:
+        x[:] = guess
+    if math.isnan(jac_guess[0]):
+        _, _, _, drive = _loads(0, 0, np.concatenate((np.zeros(S_T), tensions)), kc, fae,
+                                fei, fgj, d, act, cth, sth, ei_c, ae_c)
+        ei0 = kc[C_EIS] * fei[0] * _horner(ei_c, drive)
+        g = math.sqrt(kc[C_GX] ** 2 + kc[C_GY] ** 2 + kc[C_GZ] ** 2)
+        length = X[X.shape[0] - 1]
+        c = w[0] * g * length ** 2 / (3.0 * max(ei0, 1e-12))
+        jac[:] = 0.0
+        jac[0] = 1.0
+        jac[4] = 1.0 + c
+        jac[8] = 1.0 + c
+    else:
+        jac[:] = jac_guess
+    status = NOT_CONVERGED
+    it = 1
+    if not integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
+                     ae_c, curve, f):
+        status = NONPHYSICAL
+    elif _norm_inf(f) <= tol:
+        status = OK
+    scratch = np.empty((1, 1))
+    f_fd = np.empty(3)
+    x_fd = np.empty(3)
+    while status == NOT_CONVERGED and it < max_iter:
+        for c in range(3):
+            f_new[c] = -f[c]
+        if not _solve3(jac, f_new, dx):
+            status = NOT_CONVERGED
+            break
+        for c in range(3):
+            x[c] += dx[c]
+        it += 1
+        if not integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
+                         ae_c, curve, f_new):
+            status = NONPHYSICAL
+            break
+        if _norm_inf(f_new) <= tol:
+            for c in range(3):
+                f[c] = f_new[c]
+            status = OK
+            break
+        if _norm_inf(f_new) > 0.5 * _norm_inf(f) and it + 3 < max_iter:
+            # Broyden stalled: rebuild the Jacobian by forward differences at x.
+            if scratch.shape[0] != curve.shape[0]:
+                scratch = np.empty(curve.shape)
+            step = 1e-7 * max(1e-3, _norm_inf(x))
+            for col in range(3):
+                for c in range(3):
+                    x_fd[c] = x[c]
+                x_fd[col] += step
+                it += 1
+                if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                 dirs, ei_c, ae_c, scratch, f_fd):
+                    x_fd[col] -= 2 * step
+                    if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth,
+                                     sth, dirs, ei_c, ae_c, scratch, f_fd):
+                        status = NONPHYSICAL
+                        break
+                    for r in range(3):
+                        jac[3 * r + col] = (f_new[r] - f_fd[r]) / step
+                else:
+                    for r in range(3):
+                        jac[3 * r + col] = (f_fd[r] - f_new[r]) / step
+            if status == NONPHYSICAL:
+                # the accepted curve (at x) is intact; keep iterating only from a valid J
+                status = NOT_CONVERGED
+                break
+        else:
+            # Good Broyden update: J += (df - J dx) dx^T / (dx . dx).
+            dd = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]
+            if dd > 0.0:
+                for r in range(3):
+                    jdx = jac[3 * r] * dx[0] + jac[3 * r + 1] * dx[1] + jac[3 * r + 2] * dx[2]
+                    corr = (f_new[r] - f[r] - jdx) / dd
+                    for c in range(3):
+                        jac[3 * r + c] += corr * dx[c]
+        for c in range(3):
+            f[c] = f_new[c]
+    info[I_STATUS] = status
+    info[I_ITER] = it
+    info[I_RESIDUAL] = _norm_inf(f)
+    for c in range(3):
+        info[I_M0 + c] = x[c]
+    for c in range(9):
+        info[I_JAC + c] = jac[c]
+    finish(curve, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, info)
+
+
+@numba.njit(cache=True)
+def finish(curve, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, info):
+    """
+    Complete a solved curve (or NaN it if the solve failed).
+
+    Orthonormalises R (Gram-Schmidt from the tangent, as the planar kernel normalises
+    (cos, sin)), adds the quaternion, N, lambda and the backbone moment in the section frame,
+    the tracker sensor position, and flags the laws' drives outside their ranges.
+    """
+    nt = cth.shape[0]
+    ns = S_T + nt
+    if info[I_STATUS] != OK:
+        curve[:, :] = np.nan
+        info[I_OUT_OF_RANGE] = 0.0
+        for c in range(3):
+            info[I_SENSOR + c] = np.nan
+        return
+    nodes = X.shape[0]
+    out = 0.0
+    slack = 1e-9
+    for i in range(nodes):
+        row = curve[i]
+        a = np.array([row[S_R], row[S_R + 3], row[S_R + 6]])
+        b = np.array([row[S_R + 1], row[S_R + 4], row[S_R + 7]])
+        a /= math.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
+        b -= (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * a
+        b /= math.sqrt(b[0] ** 2 + b[1] ** 2 + b[2] ** 2)
+        c = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                      a[0] * b[1] - a[1] * b[0]])
+        for r in range(3):
+            row[S_R + 3 * r] = a[r]
+            row[S_R + 3 * r + 1] = b[r]
+            row[S_R + 3 * r + 2] = c[r]
+        # Quaternion (w, x, y, z) of R, Shepperd's branch choice.
+        r00, r11, r22 = a[0], b[1], c[2]
+        trace = r00 + r11 + r22
+        if trace > 0.0:
+            q = 2.0 * math.sqrt(1.0 + trace)
+            qw, qx, qy, qz = 0.25 * q, (b[2] - c[1]) / q, (c[0] - a[2]) / q, \
+                (a[1] - b[0]) / q
+        elif r00 > r11 and r00 > r22:
+            q = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+            qw, qx, qy, qz = (b[2] - c[1]) / q, 0.25 * q, (b[0] + a[1]) / q, \
+                (c[0] + a[2]) / q
+        elif r11 > r22:
+            q = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+            qw, qx, qy, qz = (c[0] - a[2]) / q, (b[0] + a[1]) / q, 0.25 * q, \
+                (c[1] + b[2]) / q
+        else:
+            q = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+            qw, qx, qy, qz = (a[1] - b[0]) / q, (c[0] + a[2]) / q, (c[1] + b[2]) / q, \
+                0.25 * q
+        if qw < 0.0:
+            qw, qx, qy, qz = -qw, -qx, -qy, -qz
+        row[ns + E_QW] = qw
+        row[ns + E_QX] = qx
+        row[ns + E_QY] = qy
+        row[ns + E_QZ] = qz
+        # Loads at the node, proximal side of an anchor (the tendon still attached).
+        step = max(i - 1, 0)
+        j = 2 * i
+        total, my, mz, drive = _loads(j, step, row, kc, fae, fei, fgj, d, act, cth, sth, ei_c,
+                                      ae_c)
+        n = w[j] * (kc[C_GX] * a[0] + kc[C_GY] * a[1] + kc[C_GZ] * a[2]) - total
+        row[ns + E_N] = n
+        row[ns + E_LAM] = math.sqrt(1.0 + 2.0 * n / (fae[j] * _horner(ae_c, total)))
+        m0, m1, m2 = row[S_M], row[S_M + 1], row[S_M + 2]
+        row[ns + E_MB] = a[0] * m0 + a[1] * m1 + a[2] * m2
+        row[ns + E_MB + 1] = b[0] * m0 + b[1] * m1 + b[2] * m2 - my
+        row[ns + E_MB + 2] = c[0] * m0 + c[1] * m1 + c[2] * m2 - mz
+        if (drive < kc[C_EI_LO] - slack or drive > kc[C_EI_HI] + slack or
+                total < kc[C_AE_LO] - slack or total > kc[C_AE_HI] + slack):
+            out = 1.0
+    tip = curve[nodes - 1]
+    info[I_OUT_OF_RANGE] = out
+    for r in range(3):
+        info[I_SENSOR + r] = tip[S_P + r] + kc[C_SENSOR] * tip[S_R + 3 * r]
+
+
+@numba.njit(cache=True, parallel=True)
+def shoot_batch(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
+                max_iter, guess, jac_guess, order, chunks, curves, info):
+    """
+    Run ``shoot`` for every sample in ``order``, split into ``chunks`` parallel runs.
+
+    A sample without its own warm start (NaN guess) continues from the previous converged
+    sample of its run: ``order`` puts neighbours next to each other.
+    """
+    n = tensions.shape[0]
+    for ch in numba.prange(chunks):
+        start = ch * n // chunks
+        stop = (ch + 1) * n // chunks
+        prev_x = np.full(3, np.nan)
+        prev_j = np.full(9, np.nan)
+        for jj in range(start, stop):
+            i = order[jj]
+            g = guess[i]
+            jg = jac_guess[i]
+            if math.isnan(g[0]):
+                g = prev_x
+                jg = prev_j
+            shoot(tensions[i], dirs[i], X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
+                  tol, max_iter, g, jg, curves[i], info[i])
+            if info[i, I_STATUS] == OK:
+                prev_x = info[i, I_M0:I_M0 + 3].copy()
+                prev_j = info[i, I_JAC:I_JAC + 9].copy()
+            else:
+                prev_x = np.full(3, np.nan)
+                prev_j = np.full(9, np.nan)

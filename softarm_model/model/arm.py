@@ -1,0 +1,224 @@
+"""
+Spatial arm description: tendons, body profiles along s, markers (frozen, validated).
+
+Frames (CONTRACT.md, docs/model3d.md): base at the origin, undeformed axis +x, tendon angles
+in the cross-section's y-z plane from +y toward +z. A tendon at angle theta sits at
+d(s) (0, cos theta, sin theta) in the cross-section frame and, pulled alone, bends the arm
+toward the azimuth theta. Every error names its field as it appears in the params file.
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+# Gauss-Legendre nodes on [0, 1] (3 points, exact to degree 5: r(s)^2 of a linear taper).
+_GL_X = np.array([0.5 - math.sqrt(0.15), 0.5, 0.5 + math.sqrt(0.15)])
+_GL_W = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+def _finite(field, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or \
+            not math.isfinite(value):
+        raise ValueError(f'{field} must be a finite number, got {value!r}')
+    return float(value)
+
+
+def _vector(field, value, size=None):
+    if isinstance(value, (str, bytes, dict)) or value is None or np.ndim(value) != 1:
+        raise ValueError(f'{field} must be a list of numbers, got {value!r}')
+    out = tuple(_finite(f'{field}[{i}]', v) for i, v in enumerate(value))
+    if size is not None and len(out) != size:
+        raise ValueError(f'{field} must have {size} entries, got {len(out)}')
+    return out
+
+
+@dataclass(frozen=True)
+class Tendon:
+    """One tendon: name, angle [rad], offset d(s) = offset + offset_slope s [m], anchor [m]."""
+
+    name: str
+    angle: float
+    offset: float
+    anchor: float
+    offset_slope: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name or '.' in self.name:
+            raise ValueError(f'tendons: a name must be a non-empty string without dots, '
+                             f'got {self.name!r}')
+        field = f'tendons.{self.name}'
+        for key in ('angle', 'offset', 'anchor', 'offset_slope'):
+            object.__setattr__(self, key, _finite(f'{field}.{key}', getattr(self, key)))
+        if self.anchor <= 0:
+            raise ValueError(f'{field}.anchor must be > 0, got {self.anchor!r}')
+        low = min(self.offset_at(0.0), self.offset_at(self.anchor))
+        if low <= 0:
+            raise ValueError(f'{field}.offset must stay > 0 up to the anchor, '
+                             f'got {low:g} m')
+
+    def offset_at(self, s):
+        """Offset d(s) [m] from the axis (a linear profile along s)."""
+        return self.offset + self.offset_slope * np.asarray(s, dtype=float)
+
+    @property
+    def direction(self):
+        """Return the unit vector (y, z) of the tendon in the cross-section plane."""
+        return (math.cos(self.angle), math.sin(self.angle))
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A tracked point: arc length s [m] and a rigid offset (x, y, z) in the section frame."""
+
+    name: str
+    s: float
+    offset: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name or '.' in self.name:
+            raise ValueError(f'marker_points: a name must be a non-empty string without '
+                             f'dots, got {self.name!r}')
+        field = f'marker_points.{self.name}'
+        object.__setattr__(self, 's', _finite(f'{field}.s', self.s))
+        if self.s < 0:
+            raise ValueError(f'{field}.s must be >= 0, got {self.s!r}')
+        object.__setattr__(self, 'offset', _vector(f'{field}.offset', self.offset, 3))
+
+
+BODY_KINDS = ('radius', 'profiles')
+
+
+@dataclass(frozen=True)
+class Body:
+    """
+    Section properties along s, piecewise over ``stations`` (0 ... L).
+
+    ``kind='radius'``: a circular section with a radius linear between stations and the
+    material (E, density, Poisson ratio): EI = E pi r^4 / 4, AE = E pi r^2,
+    GJ = E / (2 (1 + nu)) pi r^4 / 2, mass per length rho pi r^2.
+    ``kind='profiles'``: EI, AE, GJ and mass per length given at the stations, linear between.
+    """
+
+    stations: tuple
+    kind: str = 'radius'
+    radius: tuple = ()
+    youngs_modulus: float = 0.0
+    density: float = 0.0
+    poisson_ratio: float = 0.5
+    ei: tuple = ()
+    ae: tuple = ()
+    gj: tuple = ()
+    mass_per_length: tuple = ()
+
+    def __post_init__(self):
+        st = _vector('body.stations', self.stations)
+        object.__setattr__(self, 'stations', st)
+        if len(st) < 2 or st[0] != 0.0 or any(b <= a for a, b in zip(st, st[1:])):
+            raise ValueError(f'body.stations must rise from 0 with at least two entries, '
+                             f'got {list(st)}')
+        if self.kind not in BODY_KINDS:
+            raise ValueError(f'body: give radius (with youngs_modulus, density) or the '
+                             f'profiles ei, ae, gj, mass_per_length, got kind {self.kind!r}')
+        names = ('radius',) if self.kind == 'radius' else \
+            ('ei', 'ae', 'gj', 'mass_per_length')
+        for name in names:
+            values = _vector(f'body.{name}', getattr(self, name), len(st))
+            object.__setattr__(self, name, values)
+            for s, v in zip(st, values):
+                if v <= 0:
+                    raise ValueError(f'body.{name} must be > 0 everywhere along s, got {v:g} '
+                                     f'at s = {s:g} m')
+        if self.kind == 'radius':
+            for name, low in (('youngs_modulus', 0.0), ('density', 0.0)):
+                value = _finite(f'body.{name}', getattr(self, name))
+                if value <= low:
+                    raise ValueError(f'body.{name} must be > 0, got {value:g}')
+                object.__setattr__(self, name, value)
+            nu = _finite('body.poisson_ratio', self.poisson_ratio)
+            if not -1.0 < nu <= 0.5:
+                raise ValueError(f'body.poisson_ratio must lie in (-1, 0.5], got {nu:g}')
+            object.__setattr__(self, 'poisson_ratio', nu)
+
+    @property
+    def length(self):
+        """Arc length covered [m]."""
+        return self.stations[-1]
+
+    def _linear(self, values, s):
+        return np.interp(np.asarray(s, dtype=float), self.stations, values)
+
+    def radius_at(self, s):
+        """Section radius [m] (NaN for a body given by profiles)."""
+        if self.kind != 'radius':
+            return np.full(np.shape(s), np.nan)
+        return self._linear(self.radius, s)
+
+    def section(self, s):
+        """Return EI [N m^2], AE [N], GJ [N m^2] and mass per length [kg/m] at ``s``."""
+        if self.kind == 'radius':
+            r = self.radius_at(s)
+            e, nu = self.youngs_modulus, self.poisson_ratio
+            inertia = math.pi * r ** 4 / 4.0
+            area = math.pi * r ** 2
+            return (e * inertia, e * area, e / (2.0 * (1.0 + nu)) * 2.0 * inertia,
+                    self.density * area)
+        return tuple(self._linear(getattr(self, name), s)
+                     for name in ('ei', 'ae', 'gj', 'mass_per_length'))
+
+    def mass_between(self, a, b):
+        """Mass [kg] between arc lengths a <= b (exact for both kinds)."""
+        cuts = [a] + [s for s in self.stations if a < s < b] + [b]
+        total = 0.0
+        for lo, hi in zip(cuts, cuts[1:]):
+            pts = lo + (hi - lo) * _GL_X
+            total += (hi - lo) * float(np.dot(_GL_W, self.section(pts)[3]))
+        return total
+
+
+def tendon_table(tendons):
+    """Arrays (angles, offsets at s=0, offset slopes, anchors) of a tendon tuple."""
+    return (np.array([t.angle for t in tendons]), np.array([t.offset for t in tendons]),
+            np.array([t.offset_slope for t in tendons]),
+            np.array([t.anchor for t in tendons]))
+
+
+def check_arm(length, tendons, body, markers):
+    """Cross-field checks: anchors on the arm, offsets inside the body, unique names."""
+    names = [t.name for t in tendons]
+    if len(set(names)) != len(names):
+        raise ValueError(f'tendons.names must be distinct, got {names}')
+    for t in tendons:
+        if t.anchor > length * (1 + 1e-12):
+            raise ValueError(f'tendons.{t.name}.anchor = {t.anchor:g} m lies beyond the arm '
+                             f'(length {length:g} m)')
+    if body is not None:
+        if abs(body.length - length) > 1e-12 * max(1.0, length):
+            raise ValueError(f'body.stations must end at length = {length:g} m, got '
+                             f'{body.length:g}')
+        if body.kind == 'radius':
+            for t in tendons:
+                inner = [x for x in body.stations if x < t.anchor]
+                s = np.unique(np.concatenate([[0.0, t.anchor], inner]))
+                excess = t.offset_at(s) - body.radius_at(s)
+                k = int(np.argmax(excess))
+                if excess[k] > 0:
+                    raise ValueError(f'tendons.{t.name}.offset: {float(t.offset_at(s[k])):g} m '
+                                     f'at s = {s[k]:g} m is larger than the body radius '
+                                     f'{float(body.radius_at(s[k])):g} m')
+    names = [m.name for m in markers]
+    if len(set(names)) != len(names):
+        raise ValueError(f'marker_points.names must be distinct, got {names}')
+    for m in markers:
+        if m.s > length * (1 + 1e-12):
+            raise ValueError(f'marker_points.{m.name}.s = {m.s:g} m lies beyond the arm '
+                             f'(length {length:g} m)')
+
+
+def check_tendon_names(params, names):
+    """Raise ValueError unless ``names`` (e.g. JointState names) are the params' tendons."""
+    expected = list(params.tendon_names)
+    got = list(names)
+    if sorted(got) != sorted(expected) or len(set(got)) != len(got):
+        raise ValueError(f"tendons: the input names {got} do not match the params file's "
+                         f'tendons {expected}')
+    return [got.index(name) for name in expected]
