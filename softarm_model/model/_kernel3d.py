@@ -202,101 +202,180 @@ def _norm_inf(v):
 
 
 @numba.njit(cache=True)
+def _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+                 scratch, jac):
+    """Forward-difference d m(L) / d m(0) at ``x`` (residual ``f``); False if not possible."""
+    x_fd = np.empty(3)
+    f_fd = np.empty(3)
+    step = 1e-7 * max(1e-3, _norm_inf(x))
+    for col in range(3):
+        for c in range(3):
+            x_fd[c] = x[c]
+        x_fd[col] += step
+        sign = 1.0
+        if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                         ei_c, ae_c, scratch, f_fd):
+            x_fd[col] -= 2.0 * step
+            sign = -1.0
+            if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                             ei_c, ae_c, scratch, f_fd):
+                return False
+        for r in range(3):
+            jac[3 * r + col] = sign * (f_fd[r] - f[r]) / step
+    return True
+
+
+@numba.njit(cache=True)
+def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
+            max_iter, x, jac, curve, scratch, f):
+    """
+    Damped Broyden iteration on m(0) from ``x`` (in place); return (status, iterations).
+
+    Each step halves until the residual falls; a poor step or a failed line search
+    rebuilds the Jacobian by finite differences. ``curve`` ends at the accepted ``x``.
+    """
+    ft = np.empty(3)
+    xt = np.empty(3)
+    dx = np.empty(3)
+    rhs = np.empty(3)
+    it = 1
+    if not integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
+                     ae_c, curve, f):
+        return NONPHYSICAL, it
+    if _norm_inf(f) <= tol:
+        return OK, it
+    fresh = False           # jac was just rebuilt at x
+    at_x = True             # curve holds the integration at x
+    while it < max_iter:
+        for c in range(3):
+            rhs[c] = -f[c]
+        if not _solve3(jac, rhs, dx):
+            if fresh:
+                break
+            it += 3
+            if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                dirs, ei_c, ae_c, scratch, jac):
+                break
+            fresh = True
+            continue
+        alpha = 1.0
+        accepted = False
+        for _ in range(8):
+            for c in range(3):
+                xt[c] = x[c] + alpha * dx[c]
+            it += 1
+            good = integrate(xt, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                             ei_c, ae_c, curve, ft)
+            at_x = False
+            if good and _norm_inf(ft) < _norm_inf(f):
+                accepted = True
+                break
+            if it >= max_iter:
+                break
+            alpha *= 0.5
+        if accepted:
+            at_x = True
+            poor = _norm_inf(ft) > 0.5 * _norm_inf(f)
+            # Good Broyden update with the step taken: J += (df - J s) s^T / (s . s).
+            ss = 0.0
+            for c in range(3):
+                ss += (xt[c] - x[c]) ** 2
+            if ss > 0.0:
+                for r in range(3):
+                    js = 0.0
+                    for c in range(3):
+                        js += jac[3 * r + c] * (xt[c] - x[c])
+                    corr = (ft[r] - f[r] - js) / ss
+                    for c in range(3):
+                        jac[3 * r + c] += corr * (xt[c] - x[c])
+            for c in range(3):
+                x[c] = xt[c]
+                f[c] = ft[c]
+            fresh = False
+            if _norm_inf(f) <= tol:
+                return OK, it
+            if poor and it + 3 < max_iter:
+                it += 3
+                if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                dirs, ei_c, ae_c, scratch, jac):
+                    fresh = True
+        else:
+            if fresh or it + 3 >= max_iter:
+                break
+            it += 3
+            if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                dirs, ei_c, ae_c, scratch, jac):
+                break
+            fresh = True
+    if not at_x:
+        integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
+                  curve, f)
+    return NOT_CONVERGED, it
+
+
+@numba.njit(cache=True)
+def _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac):
+    """Cantilever estimate: 1 in torsion, 1 + W L^2 / (3 EI) in bending."""
+    z = np.zeros(S_T + cth.shape[0])
+    z[S_T:] = tensions
+    _, _, _, drive = _loads(0, 0, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c)
+    ei0 = kc[C_EIS] * fei[0] * _horner(ei_c, drive)
+    g = math.sqrt(kc[C_GX] ** 2 + kc[C_GY] ** 2 + kc[C_GZ] ** 2)
+    length = X[X.shape[0] - 1]
+    c = w[0] * g * length ** 2 / (3.0 * max(ei0, 1e-12))
+    jac[:] = 0.0
+    jac[0] = 1.0
+    jac[4] = 1.0 + c
+    jac[8] = 1.0 + c
+
+
+@numba.njit(cache=True)
 def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
           max_iter, guess, jac_guess, curve, info):
     """
-    Find m(0) with m(L) = 0: Broyden steps, a finite-difference Jacobian when they stall.
+    Find m(0) with m(L) = 0 (``_newton``); ``info`` receives the I_* columns.
 
-    ``guess`` NaN asks for a cold start (straight arm: m(0) = 0); ``jac_guess`` NaN for the
-    cantilever estimate. ``info`` receives the I_* columns; ``finish`` completes ``curve``.
+    ``guess`` NaN asks for a cold start from the straight arm (m(0) = 0) and ``jac_guess``
+    NaN for the cantilever estimate. A warm start that fails is retried cold; a cold start
+    that fails is retried by continuation in the tensions (1/4, 1/2, 3/4, 1 of them), each
+    stage warm-starting the next.
     """
     x = np.empty(3)
     f = np.empty(3)
-    f_new = np.empty(3)
-    dx = np.empty(3)
     jac = np.empty(9)
-    if math.isnan(guess[0]):
+    scratch = np.empty(curve.shape)
+    cold = math.isnan(guess[0])
+    if cold:
         x[:] = 0.0
     else:
         x[:] = guess
     if math.isnan(jac_guess[0]):
-        _, _, _, drive = _loads(0, 0, np.concatenate((np.zeros(S_T), tensions)), kc, fae,
-                                fei, fgj, d, act, cth, sth, ei_c, ae_c)
-        ei0 = kc[C_EIS] * fei[0] * _horner(ei_c, drive)
-        g = math.sqrt(kc[C_GX] ** 2 + kc[C_GY] ** 2 + kc[C_GZ] ** 2)
-        length = X[X.shape[0] - 1]
-        c = w[0] * g * length ** 2 / (3.0 * max(ei0, 1e-12))
-        jac[:] = 0.0
-        jac[0] = 1.0
-        jac[4] = 1.0 + c
-        jac[8] = 1.0 + c
+        _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
     else:
         jac[:] = jac_guess
-    status = NOT_CONVERGED
-    it = 1
-    if not integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
-                     ae_c, curve, f):
-        status = NONPHYSICAL
-    elif _norm_inf(f) <= tol:
-        status = OK
-    scratch = np.empty((1, 1))
-    f_fd = np.empty(3)
-    x_fd = np.empty(3)
-    while status == NOT_CONVERGED and it < max_iter:
-        for c in range(3):
-            f_new[c] = -f[c]
-        if not _solve3(jac, f_new, dx):
-            status = NOT_CONVERGED
-            break
-        for c in range(3):
-            x[c] += dx[c]
-        it += 1
-        if not integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
-                         ae_c, curve, f_new):
-            status = NONPHYSICAL
-            break
-        if _norm_inf(f_new) <= tol:
-            for c in range(3):
-                f[c] = f_new[c]
-            status = OK
-            break
-        if _norm_inf(f_new) > 0.5 * _norm_inf(f) and it + 3 < max_iter:
-            # Broyden stalled: rebuild the Jacobian by forward differences at x.
-            if scratch.shape[0] != curve.shape[0]:
-                scratch = np.empty(curve.shape)
-            step = 1e-7 * max(1e-3, _norm_inf(x))
-            for col in range(3):
-                for c in range(3):
-                    x_fd[c] = x[c]
-                x_fd[col] += step
-                it += 1
-                if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                 dirs, ei_c, ae_c, scratch, f_fd):
-                    x_fd[col] -= 2 * step
-                    if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth,
-                                     sth, dirs, ei_c, ae_c, scratch, f_fd):
-                        status = NONPHYSICAL
-                        break
-                    for r in range(3):
-                        jac[3 * r + col] = (f_new[r] - f_fd[r]) / step
-                else:
-                    for r in range(3):
-                        jac[3 * r + col] = (f_fd[r] - f_new[r]) / step
-            if status == NONPHYSICAL:
-                # the accepted curve (at x) is intact; keep iterating only from a valid J
-                status = NOT_CONVERGED
+    status, it = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
+                         ae_c, tol, max_iter, x, jac, curve, scratch, f)
+    if status != OK and not cold:
+        # A warm start too far away: start again from the straight arm.
+        x[:] = 0.0
+        _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
+        status, used = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
+                               ae_c, tol, max_iter, x, jac, curve, scratch, f)
+        it += used
+    if status != OK:
+        x[:] = 0.0
+        stage = np.empty(tensions.shape[0])
+        for k in range(1, 5):
+            for j in range(tensions.shape[0]):
+                stage[j] = tensions[j] * k / 4.0
+            if k == 1:
+                _cold_jacobian(stage, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
+                               jac)
+            status, used = _newton(stage, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                   ei_c, ae_c, tol, max_iter, x, jac, curve, scratch, f)
+            it += used
+            if status != OK:
                 break
-        else:
-            # Good Broyden update: J += (df - J dx) dx^T / (dx . dx).
-            dd = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]
-            if dd > 0.0:
-                for r in range(3):
-                    jdx = jac[3 * r] * dx[0] + jac[3 * r + 1] * dx[1] + jac[3 * r + 2] * dx[2]
-                    corr = (f_new[r] - f[r] - jdx) / dd
-                    for c in range(3):
-                        jac[3 * r + c] += corr * dx[c]
-        for c in range(3):
-            f[c] = f_new[c]
     info[I_STATUS] = status
     info[I_ITER] = it
     info[I_RESIDUAL] = _norm_inf(f)
