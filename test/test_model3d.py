@@ -19,7 +19,7 @@ SOROMOX_CSV = '/work/shared/data/soromox/identification.csv'
 
 
 def positions(result):
-    """Return centroid positions (..., nodes, 3) of a result, planar (z = 0) or 3-D."""
+    """Stack x, y and z (0 for a planar result) into (..., nodes, 3)."""
     z = result.z if result.spatial else np.zeros_like(result.x)
     return np.stack([result.x, result.y, z], axis=-1)
 
