@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from softarm_model.model import ArmParams, solve
@@ -65,3 +66,56 @@ def test_out_of_range_warns_on_stderr():
     """Laws used outside their calibrated range warn."""
     out = run('solve', '--t1', '30', '--t2', '10')
     assert out.returncode == 0 and 'calibrated' in out.stderr
+
+
+def test_tensions_option_in_file_order_3d_json():
+    """--tensions a,b,c on a 3-D file: tip with z and the quaternion, equal to the core."""
+    from softarm_model.model import load_params
+    path = os.path.join(ROOT, 'config', 'i_support_3t.yaml')
+    out = run('solve', '--tensions', '3,6,1', '--params', path, '--json')
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert set(doc['tip']) == {'x', 'y', 'z', 'qw', 'qx', 'qy', 'qz'}
+    core = solve(load_params(path), [3, 6, 1])
+    assert np.abs(np.array([doc['tip'][k] for k in ('x', 'y', 'z', 'qw', 'qx', 'qy', 'qz')]) -
+                  core.tip).max() < 1e-12
+    assert list(doc['curve']['T']) == ['tendon_1', 'tendon_2', 'tendon_3']
+    assert doc['curve']['T']['tendon_2'][0] == 6.0
+
+
+def test_tensions_option_on_the_planar_file_equals_t1_t2():
+    """--tensions 8,2 on the planar file prints what --t1 8 --t2 2 prints (phi kept)."""
+    a = run('solve', '--tensions', '8,2', '--json')
+    b = run('solve', '--t1', '8', '--t2', '2', '--json')
+    assert a.returncode == 0 and a.stdout == b.stdout
+    assert 'phi' in json.loads(a.stdout)['tip']
+
+
+def test_tentacle_markers_in_json():
+    """The soromox file gives its four markers, M4 being the tip tracker."""
+    out = run('solve', '--tensions', '3.076923,0', '--params',
+              os.path.join(ROOT, 'config', 'soromox.yaml'), '--json')
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert [m['name'] for m in doc['markers']] == ['M1', 'M2', 'M3', 'M4']
+    # m1_u01 measured M4 (identification.csv): within 15 mm
+    m4 = np.array([doc['markers'][3][k] for k in 'xyz'])
+    assert np.linalg.norm(m4 - [0.317484, 0.053447, -0.113818]) < 0.015
+
+
+@pytest.mark.parametrize('args,fragment', [
+    (('--tensions', '1,2'), None),
+    (('--tensions', '1,2', '--params', 'config/i_support_3t.yaml'), 'needs 3 values'),
+    (('--tensions', '1,x,2', '--params', 'config/i_support_3t.yaml'), 'numbers separated'),
+    (('--tensions', '1,2', '--t1', '3'), 'not both'),
+    (('--params', 'config/i_support_3t.yaml'), 'give the tensions'),
+    (('--tensions', '1,2,3', '--params', 'config/i_support_3t.yaml', '--releasing', 'tx'),
+     "unknown tendon 'tx'"),
+])
+def test_tensions_errors(args, fragment):
+    """Wrong counts or names: one line, no traceback."""
+    out = run('solve', *args)
+    if fragment is None:
+        assert out.returncode == 0, out.stderr
+        return
+    assert out.returncode == 1 and fragment in out.stderr and 'Traceback' not in out.stderr
