@@ -127,15 +127,19 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
 
 @numba.njit(cache=True, fastmath=FAST)
 def integrate(m_base, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
-              curve, res):
-    """Integrate from the base with m(0) = ``m_base``; write m(L) into ``res``; False if bad."""
+              curve, res, work):
+    """
+    Integrate from the base with m(0) = ``m_base``; write m(L) into ``res``; False if bad.
+
+    ``work`` is scratch of shape (6, states).
+    """
     ns = S_T + cth.shape[0]
-    z = np.empty(ns)
-    tmp = np.empty(ns)
-    k1 = np.empty(ns)
-    k2 = np.empty(ns)
-    k3 = np.empty(ns)
-    k4 = np.empty(ns)
+    z = work[0]
+    tmp = work[1]
+    k1 = work[2]
+    k2 = work[3]
+    k3 = work[4]
+    k4 = work[5]
     for c in range(S_T):
         z[c] = 0.0
     z[S_R] = 1.0
@@ -203,7 +207,7 @@ def _norm_inf(v):
 
 @numba.njit(cache=True)
 def _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
-                 scratch, jac):
+                 scratch, jac, work):
     """Forward-difference d m(L) / d m(0) at ``x`` (residual ``f``); False if not possible."""
     x_fd = np.empty(3)
     f_fd = np.empty(3)
@@ -214,11 +218,11 @@ def _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs
         x_fd[col] += step
         sign = 1.0
         if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                         ei_c, ae_c, scratch, f_fd):
+                         ei_c, ae_c, scratch, f_fd, work):
             x_fd[col] -= 2.0 * step
             sign = -1.0
             if not integrate(x_fd, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                             ei_c, ae_c, scratch, f_fd):
+                             ei_c, ae_c, scratch, f_fd, work):
                 return False
         for r in range(3):
             jac[3 * r + col] = sign * (f_fd[r] - f[r]) / step
@@ -227,7 +231,7 @@ def _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs
 
 @numba.njit(cache=True)
 def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
-            max_iter, x, jac, curve, scratch, f):
+            max_iter, x, jac, curve, scratch, f, work):
     """
     Damped Broyden iteration on m(0) from ``x`` (in place); return (status, iterations).
 
@@ -240,7 +244,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
     rhs = np.empty(3)
     it = 1
     if not integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
-                     ae_c, curve, f):
+                     ae_c, curve, f, work):
         return NONPHYSICAL, it
     if _norm_inf(f) <= tol:
         return OK, it
@@ -254,7 +258,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                 break
             it += 3
             if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac):
+                                dirs, ei_c, ae_c, scratch, jac, work):
                 break
             fresh = True
             continue
@@ -265,7 +269,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                 xt[c] = x[c] + alpha * dx[c]
             it += 1
             good = integrate(xt, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                             ei_c, ae_c, curve, ft)
+                             ei_c, ae_c, curve, ft, work)
             at_x = False
             if good and _norm_inf(ft) < _norm_inf(f):
                 accepted = True
@@ -297,19 +301,19 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
             if poor and it + 3 < max_iter:
                 it += 3
                 if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac):
+                                dirs, ei_c, ae_c, scratch, jac, work):
                     fresh = True
         else:
             if fresh or it + 3 >= max_iter:
                 break
             it += 3
             if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac):
+                                dirs, ei_c, ae_c, scratch, jac, work):
                 break
             fresh = True
     if not at_x:
         integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
-                  curve, f)
+                  curve, f, work)
     return NOT_CONVERGED, it
 
 
@@ -344,6 +348,7 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
     f = np.empty(3)
     jac = np.empty(9)
     scratch = np.empty(curve.shape)
+    work = np.empty((6, S_T + cth.shape[0]))
     cold = math.isnan(guess[0])
     if cold:
         x[:] = 0.0
@@ -354,13 +359,13 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
     else:
         jac[:] = jac_guess
     status, it = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
-                         ae_c, tol, max_iter, x, jac, curve, scratch, f)
+                         ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
     if status != OK and not cold:
         # A warm start too far away: start again from the straight arm.
         x[:] = 0.0
         _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
         status, used = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
-                               ae_c, tol, max_iter, x, jac, curve, scratch, f)
+                               ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
         it += used
     if status != OK:
         x[:] = 0.0
@@ -372,7 +377,7 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
                 _cold_jacobian(stage, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
                                jac)
             status, used = _newton(stage, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                   ei_c, ae_c, tol, max_iter, x, jac, curve, scratch, f)
+                                   ei_c, ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
             it += used
             if status != OK:
                 break
@@ -475,23 +480,51 @@ def shoot_batch(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
     sample of its run: ``order`` puts neighbours next to each other.
     """
     n = tensions.shape[0]
+    nt = tensions.shape[1]
     for ch in numba.prange(chunks):
         start = ch * n // chunks
         stop = (ch + 1) * n // chunks
+        # Predictor along the run: x(T) ~ x_prev + B (T - T_prev), with B = dx/dT learnt
+        # by rank-one (Broyden) updates from consecutive converged samples.
         prev_x = np.full(3, np.nan)
         prev_j = np.full(9, np.nan)
+        prev_t = np.zeros(nt)
+        slope = np.zeros((3, nt))
+        g = np.empty(3)
         for jj in range(start, stop):
             i = order[jj]
-            g = guess[i]
             jg = jac_guess[i]
-            if math.isnan(g[0]):
-                g = prev_x
+            if math.isnan(guess[i, 0]):
+                for r in range(3):
+                    acc = prev_x[r]
+                    for k in range(nt):
+                        acc += slope[r, k] * (tensions[i, k] - prev_t[k])
+                    g[r] = acc
                 jg = prev_j
+            else:
+                g[:] = guess[i]
             shoot(tensions[i], dirs[i], X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
                   tol, max_iter, g, jg, curves[i], info[i])
             if info[i, I_STATUS] == OK:
-                prev_x = info[i, I_M0:I_M0 + 3].copy()
-                prev_j = info[i, I_JAC:I_JAC + 9].copy()
+                if not math.isnan(prev_x[0]):
+                    dt2 = 0.0
+                    for k in range(nt):
+                        dt2 += (tensions[i, k] - prev_t[k]) ** 2
+                    if dt2 > 0.0:
+                        for r in range(3):
+                            pred = 0.0
+                            for k in range(nt):
+                                pred += slope[r, k] * (tensions[i, k] - prev_t[k])
+                            corr = (info[i, I_M0 + r] - prev_x[r] - pred) / dt2
+                            for k in range(nt):
+                                slope[r, k] += corr * (tensions[i, k] - prev_t[k])
+                for r in range(3):
+                    prev_x[r] = info[i, I_M0 + r]
+                for c in range(9):
+                    prev_j[c] = info[i, I_JAC + c]
+                for k in range(nt):
+                    prev_t[k] = tensions[i, k]
             else:
-                prev_x = np.full(3, np.nan)
-                prev_j = np.full(9, np.nan)
+                prev_x[:] = np.nan
+                prev_j[:] = np.nan
+                slope[:, :] = 0.0

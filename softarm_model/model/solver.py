@@ -412,6 +412,7 @@ def compiled3d(params):
            'marker_index': marker_index, 'marker_offset': marker_offset}
     for array in out.values():
         array.setflags(write=False)
+    out['args'] = _kernel_args(out)
     return out
 
 
@@ -421,35 +422,63 @@ def _kernel_args(c):
 
 
 def _solve3d(params, tensions, directions, initial):
-    nt = len(params.arm_tendons)
-    measured = _tensions(tensions, nt)
-    dirs = _directions(directions, measured.shape)
-    single = measured.ndim == 1
-    arm = np.maximum(np.atleast_2d(measured) - params.tension_bias, 0.0)
-    dirs = np.ascontiguousarray(np.atleast_2d(dirs))
-    n = arm.shape[0]
     c = compiled3d(params)
-    args = _kernel_args(c)
-    ncurve = _kernel3d.S_T + nt + _kernel3d.N_EXTRA
-    curves = np.empty((n, c['X'].size, ncurve))
+    nt = c['cth'].size
+    measured = _tensions(tensions, nt)
+    single = measured.ndim == 1
+    n = 1 if single else measured.shape[0]
+    dirs = np.ones((n, nt)) if directions is None else \
+        np.ascontiguousarray(np.atleast_2d(_directions(directions, measured.shape)))
+    arm = np.maximum(measured.reshape(n, nt) - params.tension_bias, 0.0)
+    args = c['args']
+    curves = np.empty((n, c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
     info = np.empty((n, _kernel3d.N_INFO))
     guess = np.full((n, 3), np.nan)
     jac = np.full((n, 9), np.nan)
-    if initial is not None and initial.spatial and initial.m0.shape[-1:] == (3,):
-        ok = np.broadcast_to(np.asarray(initial.status) == _kernel3d.OK, (n,))
-        guess[ok] = np.broadcast_to(initial.m0.reshape(-1, 3), (n, 3))[ok]
-        jac[ok] = np.broadcast_to(initial.jacobian.reshape(-1, 9), (n, 9))[ok]
+    if initial is not None and initial.spatial:
+        status = np.ravel(initial.status)
+        if status.size == 1:
+            if status[0] == _kernel3d.OK:
+                guess[:] = initial.m0.reshape(3)
+                jac[:] = initial.jacobian.reshape(9)
+        elif status.size == n:
+            ok = status == _kernel3d.OK
+            guess[ok] = initial.m0.reshape(n, 3)[ok]
+            jac[ok] = initial.jacobian.reshape(n, 9)[ok]
     if n == 1:
         _kernel3d.shoot(arm[0], dirs[0], *args, params.tolerance, params.max_iterations,
                         guess[0], jac[0], curves[0], info[0])
     else:
-        order = np.lexsort(arm.T[::-1]).astype(np.int64)
+        order = _neighbour_order(arm, dirs)
         chunks = min(numba.get_num_threads(), max(1, n // 64))
         _kernel3d.shoot_batch(arm, dirs, *args, params.tolerance, params.max_iterations,
                               guess, jac, order, chunks, curves, info)
     if single:
         curves, info = curves[0], info[0]
     return _result3d(params, c, curves, info, nt)
+
+
+def _neighbour_order(arm, dirs):
+    """
+    Order samples so that neighbours are close: Z-order (Morton) of the quantised tensions.
+
+    Consecutive samples already close (a time series) keep their order; each sample
+    warm-starts from the one before it in its run.
+    """
+    steps = np.abs(np.diff(arm, axis=0)).max(axis=1) if arm.shape[0] > 1 else np.zeros(0)
+    span = np.ptp(arm, axis=0).max()
+    if steps.size and span > 0 and np.median(steps) < 0.01 * span:
+        return np.arange(arm.shape[0], dtype=np.int64)
+    bits = max(1, min(16, 60 // arm.shape[1]))
+    lo = arm.min(axis=0)
+    scale = (2 ** bits - 1) / np.maximum(np.ptp(arm, axis=0), 1e-300)
+    q = ((arm - lo) * scale).astype(np.uint64)
+    code = np.zeros(arm.shape[0], dtype=np.uint64)
+    for b in range(bits):
+        for k in range(arm.shape[1]):
+            code |= ((q[:, k] >> np.uint64(b)) & np.uint64(1)) << np.uint64(b * arm.shape[1] + k)
+    keys = [code] + [dirs[:, k] for k in range(dirs.shape[1])]
+    return np.lexsort(keys).astype(np.int64)
 
 
 def _result3d(params, c, curves, info, nt):
