@@ -33,8 +33,8 @@ def calibrated(tmp_path_factory):
     root = tmp_path_factory.mktemp('calibrate')
     bag = write_bag(root / 'bag', markers=4)
     given = root / 'given.yaml'
-    save_params(ArmParams(), given, extra={'topics.tensions': 'tendon_tensions',
-                                           'publish_shape': True})
+    save_params(ArmParams(), given, extra={'markers.max_rate': 12.5,
+                                           'frame_id': 'arm_base'})
     out = root / 'params.yaml'
     code = main(['calibrate', bag, '--params', str(given), '--out', str(out), '--ae-law', '2'])
     assert code == 0
@@ -55,7 +55,7 @@ def test_params_file_carries_the_laws_and_keeps_other_keys(calibrated):
         text = stream.read()
     assert text.startswith('# Stiffness laws calibrated') and 'SYNTHETIC' in text
     node = yaml.safe_load(text)['softarm_shape']['ros__parameters']
-    assert node['topics'] == {'tensions': 'tendon_tensions'} and node['publish_shape'] is True
+    assert node['markers'] == {'max_rate': 12.5} and node['frame_id'] == 'arm_base'
     assert report['synthetic'] is True and report['method'] == 'two-stage'
     assert os.path.getsize(root / 'calibration.png') > 10000
     with open(root / 'calibration.md', encoding='utf-8') as stream:

@@ -102,7 +102,7 @@ PARAMETERS = {
     'direction_threshold': ('tension reversal [N] that flips a tendon direction (friction '
                             'sign); noise below it never flips', (0.0, 100.0)),
     'gj_ratio': ('torsional over bending stiffness GJ / EI of a law-described arm '
-                 '(circular section: 1 / (1 + nu)); 3-D model only', (0.0, 100.0)),
+                 '(circular section: 1 / (1 + nu)); 3-D model only', (0.001, 100.0)),
     'gravity': ('gravity vector (gx, gy) or (gx, gy, gz) in softarm_base [m/s^2]', None),
     'ei.coefficients': ('EI(|T1 - T2|) [N m^2] polynomial, highest power first, eq. (35)',
                         None),
@@ -111,7 +111,7 @@ PARAMETERS = {
     'ae.calibrated_range': ('tension range [N] the AE law was fitted on (lo, hi)', None),
 }
 # lower end excluded
-OPEN_BELOW = ('length', 'tendon_offset', 'tolerance', 'ei_scale', 'gj_ratio')
+OPEN_BELOW = ('length', 'tendon_offset', 'tolerance', 'ei_scale')
 INTEGER_PARAMETERS = ('nodes', 'max_iterations')
 
 

@@ -27,8 +27,8 @@ def plot_shapes3d(results, labels, path, params, title='Predicted shapes (3-D)')
     for result, label in zip(results, labels):
         line, = ax.plot(result.y, result.z, -result.x, lw=2.5, label=label)
         for tendon in tendon_paths(result, params):
-            ax.plot(tendon[:, 1], tendon[:, 2], -tendon[:, 0], lw=0.7, color=line.get_color(),
-                    alpha=0.7)
+            ax.plot(tendon[:, 1], tendon[:, 2], -tendon[:, 0], lw=0.5, color=line.get_color(),
+                    alpha=0.35)
         ax.plot([result.y[-1]], [result.z[-1]], [-result.x[-1]], 'o', ms=3,
                 color=line.get_color())
     reach = params.length
