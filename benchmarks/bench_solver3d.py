@@ -33,6 +33,16 @@ def median_seconds(fn, repeats):
     return statistics.median(times)
 
 
+def cpu_seconds(fn, repeats):
+    """Return the median process CPU time of ``fn()`` (all threads) over ``repeats`` calls."""
+    times = []
+    for _ in range(repeats):
+        start = time.process_time()
+        fn()
+        times.append(time.process_time() - start)
+    return statistics.median(times)
+
+
 def main():
     """Run the benchmark and print a table."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
@@ -82,6 +92,8 @@ def main():
     warm_error = float(np.linalg.norm(tips(warm_result) - tips(warm_ref)))
     batch_random = median_seconds(lambda: solve(params, tensions, directions=directions), 3)
     batch_walk = median_seconds(lambda: solve(params, walk), 3)
+    batch_cpu = cpu_seconds(lambda: solve(params, tensions, directions=directions), 3)
+    walk_cpu = cpu_seconds(lambda: solve(params, walk), 3)
     batch = solve(params, tensions, directions=directions)
     batch_error = tip_error(tips(batch)[:args.probes])
 
@@ -101,6 +113,12 @@ def main():
     print(f'| batch, smooth series | {args.batch / batch_walk:,.0f} solves/s | '
           f'{1.0 / scipy_single:,.0f} solves/s | |')
     print()
+    print(f'CPU time per batch solve (all threads; the wall-clock figure on idle cores is '
+          f'about {threads} / this): random {batch_cpu / args.batch * 1e6:.1f} us, smooth '
+          f'{walk_cpu / args.batch * 1e6:.1f} us, i.e. '
+          f'{threads * args.batch / batch_cpu:,.0f} and {threads * args.batch / walk_cpu:,.0f} '
+          f'solves/s on {threads} idle cores; load average '
+          f'{os.getloadavg()[0]:.1f} during this run')
     print(f'converged: batch {int(batch.ok.sum())}/{args.batch}; median iterations cold '
           f'{int(np.median(batch.iterations))}, warm {int(warm_result.iterations)}; '
           f'speed-up over scipy, cold: {scipy_single / cold:,.0f}x')
