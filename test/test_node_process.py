@@ -101,6 +101,8 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
     (['-p', 'nodes:=7.0'], 'nodes'),                             # a double for an int
     (['-p', 'ei.calibrated_range:=[3.0, 1.0]'], 'calibrated_range'),
     (['-p', 'qos.input.reliability:=sometimes'], 'reliability'),
+    (['--params-file', os.path.join(os.path.dirname(CONFIG), 'i_support_3t.yaml')],
+     'planar arms only'),                                        # 3-D: not yet, never silently
 ])
 def test_bad_configuration_exits_1_with_a_reason_and_no_traceback(extra, reason):
     proc = subprocess.run(_command(unique_namespace(), *extra), env=ros_env(),

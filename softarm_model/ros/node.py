@@ -187,6 +187,7 @@ class ShapeNode(Node):
         self._values = self._declare_parameters()
         self._params = from_ros_parameters(self._values)
         self._settings = Settings.from_values(self._values)
+        self._refuse_spatial()
         self._tracker = DirectionTracker(self._params.direction_threshold)
         self._previous = None           # last OK SolveResult (warm start)
         self._pending = None            # newest valid input not solved yet
@@ -261,6 +262,21 @@ class ShapeNode(Node):
             self._types[name] = default if isinstance(default, Parameter.Type) else \
                 Parameter.Type.from_parameter_value(default)
         return values
+
+    def _refuse_spatial(self):
+        # The 3-D model (docs/model3d.md) is not wired into the node yet: a 3-D params file
+        # is refused at startup instead of being run as the planar arm.
+        for name, kind in (('tendons.names', Parameter.Type.STRING_ARRAY),
+                           ('body.stations', Parameter.Type.DOUBLE_ARRAY),
+                           ('marker_points.names', Parameter.Type.STRING_ARRAY)):
+            descriptor = ParameterDescriptor(description='3-D arm (not supported by the '
+                                                         'node yet)', read_only=True)
+            if self.declare_parameter(name, kind, descriptor).value:
+                raise ValueError(f'{name}: shape_node solves planar arms only so far; this '
+                                 f'params file describes a 3-D arm (use softarm solve)')
+        if self._params.spatial:
+            raise ValueError('shape_node solves planar arms only so far (gravity z, '
+                             'tendons, body or markers given)')
 
     def _coerce_parameters(self, parameters):
         # Lossless fixes before validation: an integer for a double (`ros2 param set mu 0`),
