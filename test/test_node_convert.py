@@ -166,3 +166,9 @@ def test_shipped_params_file_lists_every_node_parameter_at_its_default():
             assert name not in shipped                     # unset: JointState input
         else:
             assert shipped[name] == default, name
+
+
+def test_params_file_schema_knows_every_node_parameter():
+    """The CLI's params schema (model.NODE_KEYS) and the node's declarations name the same keys."""
+    from softarm_model.model.params import NODE_KEYS
+    assert set(NODE_KEYS) - {'use_sim_time'} == set(NODE_PARAMETERS)
