@@ -190,3 +190,94 @@ def out_of_plane(recording, fraction):
                      recording.synthetic,
                      f'{recording.description}; out-of-plane deflection z = {fraction:g} y',
                      dict(recording.metadata, out_of_plane_fraction=fraction))
+
+
+def antagonistic_profile(high=8.0, pretension=1.0, steps=4, hold_s=3.0, ramp_s=1.0,
+                         rate_hz=200.0):
+    """
+    Staircases bending both ways with both tendons under ``pretension`` [N].
+
+    tendon_1 climbs from the pretension to ``high`` in ``steps`` levels and back (bending to
+    one side), then tendon_2 does the same (the other side). Returns (stamps, tensions).
+    """
+    up = np.linspace(pretension, high, steps + 1)
+    side = np.concatenate([up, up[-2::-1]])
+    rest = np.full(side.size - 1, pretension)
+    one = np.concatenate([side, rest])
+    two = np.concatenate([np.full(side.size, pretension), side[1:]])
+    return hold_profile(one, hold_s=hold_s, ramp_s=ramp_s, rate_hz=rate_hz, second=two)
+
+
+def controller_profile(duration_s=120.0, low=1.0, high=8.0, band_hz=(0.05, 0.25), seed=0,
+                       rate_hz=200.0):
+    """
+    Smooth band-limited tensions as a controller tracking a moving target makes: no holds.
+
+    Each tendon independently follows a random sum of sines with frequencies in ``band_hz``,
+    scaled to [``low``, ``high``] N, so both are active (``low`` is the pretension) and each
+    reverses its direction of motion every few seconds. Returns (stamps, tensions).
+    """
+    rng = np.random.default_rng(seed)
+    stamps = np.arange(0.0, duration_s + 0.5 / rate_hz, 1.0 / rate_hz)
+    tensions = np.empty((stamps.size, 2))
+    for j in range(2):
+        freqs = rng.uniform(band_hz[0], band_hz[1], 8)
+        phases = rng.uniform(0.0, 2 * np.pi, 8)
+        amps = rng.uniform(0.5, 1.0, 8)
+        wave = np.sum(amps[:, None] * np.sin(2 * np.pi * freqs[:, None] * stamps[None, :] +
+                                             phases[:, None]), axis=0)
+        wave = (wave - wave.min()) / max(np.ptp(wave), 1e-12)
+        tensions[:, j] = low + (high - low) * wave
+    return stamps, tensions
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Tracker faults: spikes on a fraction of samples, dropouts, duplicated messages."""
+
+    outliers: float = 0.0          # fraction of tracker samples with a spike
+    spike_m: tuple = (0.005, 0.03)  # spike size range [m]
+    dropout_s: float = 0.0         # length of each dropout [s]
+    dropout_every_s: float = 40.0  # one dropout per this much recording (at least one)
+    duplicates: float = 0.0        # fraction of tracker messages sent twice
+
+
+def add_faults(recording, faults, seed=0):
+    """
+    Return ``recording`` with tracker ``faults`` (SYNTHETIC, as a magnetic tracker near metal).
+
+    Spikes move a sample by 5-30 mm in a random direction; a dropout removes every sample
+    in a window; a duplicate repeats a message with the same stamp and content. The
+    metadata records what was done (``faults``).
+    """
+    rng = np.random.default_rng(seed + 7919)
+    stamps, tip, phi = recording.tracker_stamps, recording.tip.copy(), recording.tip_phi.copy()
+    n = stamps.size
+    info = {'outliers': 0, 'dropouts': [], 'duplicates': 0}
+    if faults.outliers > 0:
+        hit = np.flatnonzero(rng.random(n) < faults.outliers)
+        size = rng.uniform(*faults.spike_m, hit.size)
+        direction = rng.normal(size=(hit.size, 3))
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        tip[hit] += size[:, None] * direction
+        info['outliers'] = int(hit.size)
+    keep = np.ones(n, bool)
+    if faults.dropout_s > 0 and n:
+        span = stamps[-1] - stamps[0]
+        count = max(1, int(round(span / faults.dropout_every_s)))
+        for k in range(count):
+            lo = stamps[0] + span * (k + rng.uniform(0.2, 0.8)) / count
+            lo = min(lo, stamps[-1] - faults.dropout_s)
+            gone = (stamps >= lo) & (stamps < lo + faults.dropout_s)
+            keep &= ~gone
+            info['dropouts'].append([float(lo - stamps[0]), float(faults.dropout_s)])
+    index = np.flatnonzero(keep)
+    if faults.duplicates > 0:
+        twice = index[rng.random(index.size) < faults.duplicates]
+        index = np.sort(np.concatenate([index, twice]), kind='stable')
+        info['duplicates'] = int(twice.size)
+    info['removed_by_dropouts'] = int(n - np.count_nonzero(keep))
+    return Recording(recording.tension_stamps, recording.tensions, stamps[index], tip[index],
+                     phi[index], recording.marker_stamps, recording.markers,
+                     recording.synthetic, recording.description,
+                     dict(recording.metadata, faults=dict(vars(faults), **info)))

@@ -4,7 +4,8 @@ import os
 
 import numpy as np
 
-from softarm_model.analysis.simulate import hold_profile, Noise, simulate, sweep_levels
+from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
+    controller_profile, Faults, hold_profile, Noise, simulate, sweep_levels
 from softarm_model.bag import write_recording
 from softarm_model.commands.common import add_params_argument, params_from
 from softarm_model.model import EFFECTS
@@ -39,9 +40,16 @@ def add_arguments(parser):
                         help='bag directory to write (default: out/simulated)')
     add_params_argument(parser)
     profile = parser.add_argument_group('tension profile (tendon_1)')
-    profile.add_argument('--profile', choices=('sweep', 'steps', 'ramp'), default='sweep',
+    profile.add_argument('--profile',
+                         choices=('sweep', 'steps', 'ramp', 'antagonistic', 'controller'),
+                         default='sweep',
                          help='sweep: holds up from --low to --high and back down; steps: '
-                              'holds at --levels; ramp: continuous up and down (no holds)')
+                              'holds at --levels; ramp: continuous up and down (no holds); '
+                              'antagonistic: staircases bending both ways over --pretension; '
+                              'controller: smooth band-limited tensions on both tendons, no '
+                              'holds (--duration, default 120 s)')
+    profile.add_argument('--pretension', type=float, default=1.0,
+                         help='antagonistic/controller: lowest tension of both tendons [N]')
     profile.add_argument('--low', type=float, default=0.5, help='lowest tension [N]')
     profile.add_argument('--high', type=float, default=10.0, help='highest tension [N]')
     profile.add_argument('--steps', type=int, default=8, help='sweep levels from low to high')
@@ -77,6 +85,13 @@ def add_arguments(parser):
     truth.add_argument('--markers', type=int, default=0,
                        help='also record N positions along the arm (/tracker/markers)')
     truth.add_argument('--seed', type=int, default=0, help='random seed')
+    faults = parser.add_argument_group('tracker faults')
+    faults.add_argument('--outliers', type=float, default=0.0, metavar='FRACTION',
+                        help='fraction of tracker samples with a 5-30 mm spike')
+    faults.add_argument('--dropout', type=float, default=0.0, metavar='SECONDS',
+                        help='tracker dropouts of this length, one per 40 s (at least one)')
+    faults.add_argument('--duplicates', type=float, default=0.0, metavar='FRACTION',
+                        help='fraction of tracker messages sent twice (same stamp, content)')
     parser.add_argument('--start-time', type=float, default=START_TIME,
                         help='stamp of the first sample [s since the epoch]')
     parser.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='zstd',
@@ -86,6 +101,22 @@ def add_arguments(parser):
 
 def profile_from(args):
     """Return the true tension profile (stamps, tensions (m, 2)) the options describe."""
+    if args.profile in ('antagonistic', 'controller'):
+        if not 0 <= args.pretension < args.high:
+            raise ValueError('--pretension must be >= 0 N and below --high')
+        if args.profile == 'controller':
+            duration = args.duration or 120.0
+            if duration < 5:
+                raise ValueError('--duration must be >= 5 s for the controller profile')
+            profile = controller_profile(duration, args.pretension, args.high, seed=args.seed)
+            return profile, np.zeros(0)
+        hold, ramp = args.hold, args.ramp
+        if args.duration:
+            levels = 4 * args.steps - 3
+            scale = args.duration / (hold * levels + ramp * (levels - 1))
+            hold, ramp = hold * scale, ramp * scale
+        profile = antagonistic_profile(args.high, args.pretension, args.steps - 1, hold, ramp)
+        return profile, np.zeros(0)
     if args.profile == 'steps':
         if not args.levels:
             raise ValueError('--profile steps needs --levels')
@@ -115,9 +146,19 @@ def describe(args, levels, effects):
     shape = {'sweep': f'sweep {args.low:g}-{args.high:g} N in {args.steps} levels up and '
                       f'down x{args.cycles}',
              'steps': f'holds at {", ".join(f"{v:g}" for v in levels)} N',
-             'ramp': f'ramps {args.low:g}-{args.high:g} N x{args.cycles}'}[args.profile]
+             'ramp': f'ramps {args.low:g}-{args.high:g} N x{args.cycles}',
+             'antagonistic': f'staircases {args.pretension:g}-{args.high:g} N bending both ways',
+             'controller': f'controller-like smooth tensions {args.pretension:g}-{args.high:g} '
+                           'N, no holds'}[args.profile]
     second = {'slack': 'tendon_2 slack', 'constant': f'tendon_2 at {args.t2:g} N',
               'mirror': 'tendon_2 mirrored'}[args.second]
+    if args.profile in ('antagonistic', 'controller'):
+        second = 'both tendons active'
+    faults = [f'{label} {value:g}' for label, value in (
+        ('outliers', args.outliers), ('dropouts s', args.dropout),
+        ('duplicates', args.duplicates)) if value]
+    if faults:
+        second += '; tracker faults: ' + ', '.join(faults)
     truth = ', '.join(f'{k}={v:g}' for k, v in effects.items()) or 'no effect'
     text = (f'SYNTHETIC (softarm simulate): {shape}, {second}; true arm: {truth}; tracker '
             f'noise {args.tracker_noise * 1e3:g} mm, tension noise {args.tension_noise:g} N, '
@@ -138,14 +179,21 @@ def run(args):
     noise = Noise(tension_n=args.tension_noise, tracker_m=args.tracker_noise,
                   tracker_rad=args.tracker_angle_noise, jitter_s=args.jitter,
                   tension_rate_hz=args.tension_rate, tracker_rate_hz=args.tracker_rate)
+    if not (0 <= args.outliers <= 1 and 0 <= args.duplicates <= 1 and args.dropout >= 0):
+        raise ValueError('--outliers and --duplicates must lie in [0, 1], --dropout >= 0')
     description = describe(args, levels, effects)
     recording = simulate(truth, stamps, tensions, noise=noise, seed=args.seed,
                          start_time=args.start_time, description=description,
                          markers=args.markers)
+    if args.outliers or args.dropout or args.duplicates:
+        recording = add_faults(recording, Faults(outliers=args.outliers,
+                                                 dropout_s=args.dropout,
+                                                 duplicates=args.duplicates), seed=args.seed)
     recording.metadata['truth_effects'] = {
         EFFECTS[name].name: {EFFECTS[name].parameter: value} for name, value in effects.items()}
     recording.metadata['profile'] = {'kind': args.profile, 'levels_n': levels.tolist(),
-                                     'second': args.second, 't2_n': args.t2}
+                                     'second': args.second, 't2_n': args.t2,
+                                     'pretension_n': args.pretension}
     compression = None if args.compression == 'none' else args.compression
     path = write_recording(recording, args.out, compression=compression)
     print(f'wrote {path}: {recording.tension_stamps.size} tension samples, '
