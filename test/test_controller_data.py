@@ -1,7 +1,12 @@
 """Controller data (issue 13): two active tendons, smooth trajectories, tracker faults."""
+import functools
+import json
+
 import numpy as np
 import pytest
 
+from softarm_model.analysis import residuals as res, robust
+from softarm_model.analysis.discover import discover
 from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
     controller_profile, Faults, Noise, simulate
 from softarm_model.bag import read_recording
@@ -60,3 +65,138 @@ def test_faults_are_what_was_asked():
     assert spikes.min() >= 0.005 and spikes.max() <= 0.03
     assert np.unique(rec.tracker_stamps[moved > 0]).size == \
         pytest.approx(0.02 * clean.tracker_stamps.size, rel=0.3)
+
+
+PAPER = ArmParams()
+# Not the simulator defaults: a noisier tracker at 40 Hz, noisier load cells at 120 Hz.
+CONTROLLER_NOISE = Noise(tracker_m=0.0007, tracker_rate_hz=40.0, tension_n=0.04,
+                         tension_rate_hz=120.0, jitter_s=0.001)
+FAULTS = Faults(outliers=0.01, dropout_s=2.0, duplicates=0.01)
+
+
+@functools.lru_cache(maxsize=None)
+def controller_run(mu, faults):
+    """Discover on a 60 s SYNTHETIC controller recording (two tendons, no holds)."""
+    stamps, tensions = controller_profile(60.0, low=1.0, high=9.0, seed=6)
+    rec = simulate(PAPER.replace(mu=mu), stamps, tensions, noise=CONTROLLER_NOISE, seed=6)
+    if faults:
+        rec = add_faults(rec, FAULTS, seed=6)
+    return rec, discover(rec, PAPER).report
+
+
+def test_friction_with_two_active_tendons_on_a_smooth_trajectory():
+    """mu = 0.1 on smooth two-tendon data without holds: found alone, within 10 %."""
+    _, report = controller_run(0.1, False)
+    assert report['holds'] == 0
+    assert report['noise']['method'].startswith('high-frequency')
+    assert [e['name'] for e in report['selected_effects']] == ['tendon_friction']
+    mu = report['selected_effects'][0]['parameters']['mu']
+    lo, hi = report['selected_effects'][0]['ci95']['mu']
+    assert mu == pytest.approx(0.1, rel=0.10) and lo <= 0.1 <= hi
+    assert report['after']['heldout_rmse_m'] <= 1.1 * report['noise_floor_m']
+    assert report['explained'] is True
+
+
+def test_tracker_faults_are_rejected_and_do_not_change_the_result():
+    """1 % spikes, a dropout and duplicates: rejected, the floor and mu as without them."""
+    rec, faulty = controller_run(0.1, True)
+    _, clean = controller_run(0.1, False)
+    injected = rec.metadata['faults']
+    faults = faulty['tracker_faults']
+    assert faults['duplicates'] == pytest.approx(injected['duplicates'], abs=2)  # ends cut
+    # Every spike big enough to tell from noise is caught; (almost) nothing else is.
+    assert injected['outliers'] - 2 <= faults['outliers'] <= injected['outliers'] + 2
+    assert len(faults['dropouts']) == 1 and faults['dropouts'][0]['length_s'] == \
+        pytest.approx(2.0, abs=0.1)
+    assert faulty['noise_floor_m'] == pytest.approx(clean['noise_floor_m'], rel=0.03)
+    assert faulty['noise_floor_m'] == pytest.approx(np.sqrt(3) * 0.0007, rel=0.1)
+    assert [e['name'] for e in faulty['selected_effects']] == ['tendon_friction']
+    assert faulty['selected_effects'][0]['parameters']['mu'] == pytest.approx(0.1, rel=0.1)
+    assert faulty['explained'] is True
+
+
+def test_clean_controller_recording_with_faults_claims_nothing():
+    """No effect in the arm, tracker faults in the data: nothing claimed, explained."""
+    _, report = controller_run(0.0, True)
+    assert report['selected_effects'] == [] and report['explained'] is True
+    assert report['tracker_faults']['outliers'] > 0
+
+
+def test_noise_floor_from_high_frequency_agrees_with_holds():
+    """On a staircase both exist: the second-difference floor matches the within-hold one."""
+    stamps, tensions = antagonistic_profile(high=7.0, pretension=1.0, steps=3)
+    for seed, noise in ((1, Noise(tracker_m=0.0004, tracker_rate_hz=60.0)),
+                        (2, Noise(tracker_m=0.0012, tracker_rate_hz=25.0, tension_n=0.05))):
+        rec = simulate(PAPER.replace(mu=0.05), stamps, tensions, noise=noise, seed=seed)
+        result = discover(rec, PAPER, max_effects=0)
+        report = result.report
+        assert report['noise']['method'] == 'within-hold scatter'
+        residual = result.measured - result.baseline
+        hf = res.high_frequency_noise(residual, result.samples)
+        assert hf['floor_m'] == pytest.approx(report['noise_floor_m'], rel=0.06)
+        assert hf['floor_m'] == pytest.approx(np.sqrt(3) * noise.tracker_m, rel=0.08)
+
+
+def test_robust_rule_errors():
+    """Too few usable samples, too many outliers: clear errors; the account adds up."""
+    stamps = np.arange(0.0, 4.0, 0.02)
+    tip = np.zeros((stamps.size, 3))
+    rng = np.random.default_rng(0)
+    residual = rng.normal(0.0, 5e-4, tip.shape)
+    residual[::4] += 0.02
+    with pytest.raises(robust.TrackerFaultError, match=r'2[56] % of the tracker samples.*'
+                                                       r'tracker frame'):
+        robust.screen(stamps, tip, np.zeros(stamps.size), residual)
+    with pytest.raises(robust.TrackerFaultError, match='only 40 usable tracker samples'):
+        robust.screen(stamps[:40], tip[:40], np.zeros(40), residual[:40] * 0)
+    # Sparse static trials (one pose per point, Table I) are not screened.
+    sparse = robust.screen(np.arange(8.0) * 10, tip[:8], np.zeros(8), residual[:8])
+    assert not sparse.screened and not sparse.outlier.any()
+    account = {'read': 10, 'used': 8, 'rejected': {'unstamped': 2},
+               'topics': {'/t': {'read': 10, 'used': 8, 'rejected': {'unstamped': 2}}}}
+    out = robust.add_to_account(account, '/t', {'outlier': 3, 'duplicate': 1})
+    for part in (out, out['topics']['/t']):
+        assert part['used'] == 4 and part['used'] + sum(part['rejected'].values()) == 10
+
+
+def _account_adds_up(account):
+    for part in [account] + list(account['topics'].values()):
+        assert part['used'] + sum(part['rejected'].values()) == part['read']
+
+
+def test_cli_end_to_end_with_faults(tmp_path, capsys):
+    """simulate -> discover and replay: outliers in the account, which adds up."""
+    bag = _simulate(tmp_path, 'faulty', '--profile', 'controller', '--duration', '40',
+                    '--effect', 'tendon_friction=0.1', '--outliers', '0.02', '--dropout', '2',
+                    '--duplicates', '0.01', '--tracker-noise', '0.0006', '--seed', '2')
+    out = tmp_path / 'disc'
+    assert main(['discover', bag, '--out', str(out), '--no-plots']) == 0
+    text = capsys.readouterr().out
+    assert 'SYNTHETIC' in text and 'outlier' in text
+    report = json.loads((out / 'report.json').read_text())
+    messages = report['messages']
+    _account_adds_up(messages)
+    tracker = messages['topics']['/tracker/tip_pose']
+    assert tracker['rejected']['outlier'] == report['tracker_faults']['outliers'] > 10
+    assert tracker['rejected']['duplicate_stamp'] > 0      # the reader drops repeats
+    assert [e['name'] for e in report['selected_effects']] == ['tendon_friction']
+    replay_out = tmp_path / 'replay'
+    assert main(['replay', bag, '--params', str(out / 'params_updated.yaml'), '--out',
+                 str(replay_out), '--no-plots']) == 0
+    replayed = json.loads((replay_out / 'replay.json').read_text())
+    _account_adds_up(replayed['messages'])
+    assert replayed['messages']['rejected']['outlier'] == \
+        pytest.approx(report['tracker_faults']['outliers'], abs=3)
+    # Spikes excluded: the replay error is the noise (and the node's direction lag), not 2 mm.
+    assert replayed['tip_error_m']['rms'] < 1.6e-3
+
+
+def test_cli_too_many_outliers_is_a_clear_error(tmp_path, capsys):
+    """A third of the samples spiked: one line naming the fraction and the tracker frame."""
+    bag = _simulate(tmp_path, 'bad', '--profile', 'controller', '--duration', '20',
+                    '--outliers', '0.3')
+    capsys.readouterr()
+    assert main(['discover', bag, '--out', str(tmp_path / 'd'), '--no-plots']) == 1
+    err = capsys.readouterr().err
+    assert '% of the tracker samples are outliers' in err and 'tracker frame' in err
+    assert 'Traceback' not in err

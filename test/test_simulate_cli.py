@@ -21,7 +21,7 @@ def _simulate(tmp_path, name, *args):
 def test_simulate_writes_a_labelled_bag_of_the_true_arm(tmp_path):
     """Effects switched on in the truth: the bag says SYNTHETIC and what the truth was."""
     bag = _simulate(tmp_path, 'sim', '--effect', 'tendon_friction=0.1', '--effect',
-                    'tip_payload=0.03', '--duration', '12', '--markers', '3', '--seed', '3',
+                    'tip_payload=0.03', '--duration', '24', '--markers', '3', '--seed', '3',
                     '--tracker-noise', '0.0002')
     recording, account = read_recording(bag)
     assert recording.synthetic and 'SYNTHETIC' in recording.description
@@ -32,16 +32,18 @@ def test_simulate_writes_a_labelled_bag_of_the_true_arm(tmp_path):
                                                    'tip_payload': {'mass_kg': 0.03}}
     with Reader(bag) as reader:       # what another tool sees
         assert reader.storage.metadata.custom['softarm.synthetic'] == 'true'
-    # Rates and duration as asked: 100 Hz tensions, 50 Hz tracker, 12 s.
+    # Rates and duration as asked: 100 Hz tensions, 50 Hz tracker, 24 s.
     assert np.median(np.diff(recording.tension_stamps)) == pytest.approx(0.01, abs=1e-3)
     assert np.median(np.diff(recording.tracker_stamps)) == pytest.approx(0.02, abs=1e-3)
     assert recording.tension_stamps[-1] - recording.tension_stamps[0] == \
-        pytest.approx(12.0, abs=0.05)
+        pytest.approx(24.0, abs=0.05)
     assert recording.markers.shape == (recording.tracker_stamps.size, 3, 3)
-    # The tracker shows the true arm: predicting with the truth leaves only the noise.
+    # The tracker shows the true arm: predicting with the truth leaves only the noise (the
+    # true arm's friction flips at the turning points, as offline predictions date them).
     truth = ArmParams(mu=0.1, payload_mass=0.03)
     for params, low, high in ((truth, 0.5, 1.6), (ArmParams(), 3.0, np.inf)):
-        error = np.linalg.norm(predict(params, recording).sensor - recording.tip, axis=1)
+        error = np.linalg.norm(predict(params, recording, lag_free=True).sensor -
+                               recording.tip, axis=1)
         rms = np.sqrt(np.nanmean(error ** 2)) / (np.sqrt(3) * 0.0002)
         assert low < rms < high
 

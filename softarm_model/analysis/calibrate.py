@@ -17,7 +17,7 @@ from numpy.polynomial import polynomial as poly
 from scipy.interpolate import CubicHermiteSpline
 from scipy.optimize import brentq, least_squares
 
-from softarm_model.analysis import replay as replay_stats
+from softarm_model.analysis import replay as replay_stats, robust
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import directions_at, predict
 from softarm_model.analysis.replay import marker_arc_positions
@@ -104,14 +104,14 @@ def _robust_summary(samples, outlier_sigma):
     """
     Mean, scatter and inlier mask of ``samples`` (n, d), rejecting > outlier_sigma MADs.
 
+    The rule of ``analysis.robust`` with the hold's median pose as the smooth reference.
     Fewer than ROBUST_MIN samples cannot tell an outlier from the rest: all are kept.
     """
     inlier = np.ones(samples.shape[0], bool)
     if samples.shape[0] >= ROBUST_MIN:
-        median = np.median(samples, axis=0)
-        scale = np.maximum(1.4826 * np.median(np.abs(samples - median), axis=0),
-                           MIN_SCATTER_M)
-        inlier = np.all(np.abs(samples - median) <= outlier_sigma * scale, axis=1)
+        deviation = samples - np.median(samples, axis=0)
+        inlier = ~robust.outlier_mask(deviation, robust.robust_scale(deviation, MIN_SCATTER_M),
+                                      outlier_sigma)
     kept = samples[inlier]
     scatter = kept.std(axis=0, ddof=1) if kept.shape[0] > 1 else np.zeros(samples.shape[1])
     return kept.mean(axis=0), scatter, inlier
@@ -139,7 +139,8 @@ def _markers_in(rec, hold, time_offset, min_samples, outlier_sigma):
     return mean.reshape(-1, 2), spread.reshape(-1, 2), int(np.count_nonzero(kept))
 
 
-def trials_from_recordings(recordings, params, hold_options=None, outlier_sigma=5.0,
+def trials_from_recordings(recordings, params, hold_options=None,
+                           outlier_sigma=robust.OUTLIER_K,
                            min_samples=1, marker_arc=None, tracker_sigma=None, names=None):
     """
     Detect the holds of every recording and summarise each as a Trial.
@@ -168,9 +169,12 @@ def trials_from_recordings(recordings, params, hold_options=None, outlier_sigma=
         arm_stamps = rec.tracker_stamps - params.time_offset
         middles = np.array([0.5 * (h.start + h.end) for h in holds])
         directions = directions_at(rec, middles, params.direction_threshold)
+        # Repeated messages (same stamp and content) count once (analysis.robust).
+        unique = ~robust.duplicate_mask(rec.tracker_stamps, rec.tip, rec.tip_phi)
         mine = []
         for hold, direction in zip(holds, directions):
-            index = np.flatnonzero((arm_stamps >= hold.start) & (arm_stamps <= hold.end))
+            index = np.flatnonzero((arm_stamps >= hold.start) & (arm_stamps <= hold.end) &
+                                   unique)
             if index.size < min_samples:
                 skipped.append({'recording': number, 'start': hold.start, 'end': hold.end,
                                 'reason': f'{index.size} tracker samples '
@@ -192,6 +196,13 @@ def trials_from_recordings(recordings, params, hold_options=None, outlier_sigma=
                 'markers': markers, 'marker_noise': m_scatter, 'marker_samples': m_count})
         if not mine:
             continue
+        screened = sum(t['tracker_index'].size + t['outliers'] for t in mine
+                       if t['tracker_index'].size + t['outliers'] >= ROBUST_MIN)
+        if screened >= robust.MIN_SAMPLES:
+            try:
+                robust.check_usable(screened, sum(t['outliers'] for t in mine))
+            except robust.TrackerFaultError as err:
+                raise CalibrationError(f'{name}: {err}') from None
         with_markers = [t for t in mine if t['markers'] is not None]
         if len({t['markers'].shape for t in with_markers}) > 1:
             raise CalibrationError(f'{name}: the number of markers changes between holds')
@@ -822,7 +833,8 @@ def _heldout(recordings, base, trials, trial_fits, ei_degree, ae_degree, method)
 
 
 def calibrate(recordings, params, ei_law='linear', ae_law=5, method='two-stage',
-              hold_options=None, marker_arc=None, outlier_sigma=5.0, tracker_sigma=None,
+              hold_options=None, marker_arc=None, outlier_sigma=robust.OUTLIER_K,
+              tracker_sigma=None,
               tension_sigma=0.0, poor_rel=0.15, names=None):
     """
     Calibrate the EI and AE laws from the static holds of ``recordings``.

@@ -30,7 +30,7 @@ import time
 import numpy as np
 from scipy import optimize, stats
 
-from softarm_model.analysis import replay, residuals as res
+from softarm_model.analysis import replay, residuals as res, robust
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import predict
 from softarm_model.model import ArmParams, EFFECTS
@@ -143,7 +143,8 @@ class _Predictor:
         # (A one-sample batch is not warm-started: solve's single path expects a scalar.)
         if initial is not None and (len(initial) != stamps.size or stamps.size == 1):
             initial = None
-        prediction = predict(params, self.recording, stamps=stamps, initial=initial)
+        prediction = predict(params, self.recording, stamps=stamps, initial=initial,
+                             lag_free=True)
         self.evaluations += 1
         if key is not None and prediction.result is not None and \
                 len(prediction.result) == stamps.size:
@@ -533,12 +534,13 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
         raise ValueError(f'max_effects must be an integer >= 0, got {max_effects!r}')
     job = _Discoverer(recording, params, tracker_noise)
 
-    # 1. Baseline and the samples' context.
+    # 1. Baseline and the samples' context; tracker faults out (analysis.robust).
     base_resid, base_phi, base_pred = job.model.run(params)
+    screen = robust.screen(job.model.stamps, job.model.measured, job.model.phi, base_resid)
     valid = np.isfinite(base_resid).all(axis=1)
-    dropped = int(np.count_nonzero(~valid))
-    if dropped:
-        job.set_index(job.index[valid])
+    dropped = int(np.count_nonzero(~valid & screen.keep))
+    if not np.all(valid & screen.keep):
+        job.set_index(job.index[valid & screen.keep])
         base_resid, base_phi, base_pred = job.model.run(params)
     if job.model.size < 3:
         raise ValueError(f'the recording has {job.model.size} usable tracker poses inside '
@@ -625,6 +627,8 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
                      after_heldout, base_diag, after_diag, stages, chosen, verdict, job)
     report['markers'] = _markers(job.denoised, params, updated)
     report['replay'] = _replay(job, params, updated, dropped)
+    report['tracker_faults'] = screen.summary()
+    report['rejected'] = robust.account_rejections(screen)
     report['seconds'] = time.perf_counter() - started
     return Discovery(report=report, params=updated, stamps=job.model.stamps,
                      measured=job.model.measured,

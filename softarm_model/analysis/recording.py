@@ -5,12 +5,17 @@ Bag readers produce a ``Recording``; replay, discovery, calibration and the simu
 predict through ``predict`` so that every tool applies the model and its effects the same
 way.
 """
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from softarm_model.model import solve
 from softarm_model.model.directions import infer_directions
+
+PLATEAU_S = 0.2     # shortest plateau: a tension held flat within its noise band [s]
+BAND_FLOOR_N = 0.03  # the narrowest noise band of a plateau [N]
+TURN_SMOOTH_S = 0.3  # turning points are the peaks of tensions smoothed over this [s]
 
 
 @dataclass(frozen=True)
@@ -62,12 +67,123 @@ def tensions_at(recording, stamps):
     return out, inside
 
 
-def directions_at(recording, stamps, threshold):
-    """Tendon directions in force at ``stamps``: those of the last tension sample before."""
-    series = infer_directions(recording.tensions, threshold)
+def turning_directions(tensions, threshold, plateau=50, band=None, smooth=1):
+    """
+    Directions (n, tendons) that flip at the turning points, not ``threshold`` later.
+
+    Offline, a reversal confirmed by ``infer_directions`` (the tension moved back by more
+    than ``threshold``, so noise does not flip it) is dated back to the extreme it turned
+    at: the physical arm's friction (eq. 1) follows the direction of motion, which changed
+    there. The extreme is the peak of the tension smoothed over ``smooth`` samples (a
+    centred mean, which does not move a peak); if its running median stays within ``band``
+    of its extreme (default: 6x the sample noise, at least ``BAND_FLOOR_N``) for
+    ``plateau`` samples or more, it was
+    held there and turned at the end of the plateau. The node, causal, cannot look ahead
+    and flips at the confirmation.
+    """
+    tensions = np.asarray(tensions, dtype=float)
+    out = infer_directions(tensions, threshold)
+    n = tensions.shape[0]
+    for j in range(out.shape[1]):
+        x = tensions[:, j]
+        # Sample noise from second differences (motion does not inflate them).
+        noise = 1.4826 * np.median(np.abs(np.diff(x, 2))) / np.sqrt(6) if n > 3 else 0.0
+        smoothed = level = x
+        if smooth > 1 and n > smooth:
+            half = smooth // 2
+            padded = np.pad(x, half, mode='edge')
+            smoothed = np.convolve(padded, np.ones(2 * half + 1) / (2 * half + 1), 'valid')
+            # A running median keeps a plateau's corners and ignores single noisy samples.
+            level = np.median(np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1),
+                              axis=1)
+        tol = band if band is not None else max(6.0 * noise, BAND_FLOOR_N)
+        flips = np.flatnonzero(np.diff(out[:, j])) + 1
+        previous = 0
+        for i in flips:
+            # Pulling turned to releasing at a maximum, releasing to pulling at a minimum.
+            sign = -1.0 if out[i, j] < 0 else 1.0
+            segment = -sign * level[previous:i]
+            near = segment >= segment.max() - tol
+            last = int(np.flatnonzero(near)[-1])
+            first = last
+            while first > 0 and near[first - 1]:
+                first -= 1
+            if (tol == 0 and last > first) or \
+                    _flat(smoothed[previous + first:previous + last + 1], plateau, tol):
+                turn = last
+            else:
+                turn = int(np.argmax(-sign * smoothed[previous:i]))
+            out[previous + turn + 1:i, j] = out[i, j]
+            previous = i
+    return out
+
+
+_TURNING = {}
+
+
+def _flat(run, shortest, band):
+    """
+    Tell a plateau from a smooth extreme, both within ``band`` of the extreme over ``run``.
+
+    A smooth extreme is parabolic: its first and last quarters sit about 0.5 ``band``
+    below the run's median; a held tension's quarters sit at its median.
+    """
+    n = run.size
+    if n < max(shortest, 8):
+        return False
+    quarter = n // 4
+    middle = np.median(run)
+    return bool(abs(np.median(run[:quarter]) - middle) < band / 3 and
+                abs(np.median(run[-quarter:]) - middle) < band / 3)
+
+
+def directions_at(recording, stamps, threshold, lag_free=False):
+    """
+    Tendon directions in force at ``stamps``: those of the last tension sample before.
+
+    ``lag_free`` dates each reversal back to its turning point (``turning_directions``).
+    """
+    if lag_free:
+        # Analyses predict one recording many times: keep the last series (same arrays).
+        key = (recording.tensions, recording.tension_stamps, float(threshold))
+        cached = _TURNING.get('key')
+        if cached is not None and cached[0] is key[0] and cached[1] is key[1] and \
+                cached[2] == key[2]:
+            series = _TURNING['series']
+        else:
+            ts = recording.tension_stamps
+            dt = float(np.median(np.diff(ts))) if ts.size > 1 else 1.0
+            series = turning_directions(recording.tensions, threshold,
+                                        plateau=max(3, int(round(PLATEAU_S / dt))),
+                                        smooth=max(1, int(round(TURN_SMOOTH_S / dt))))
+            _TURNING.update(key=key, series=series)
+    else:
+        series = infer_directions(recording.tensions, threshold)
     index = np.clip(np.searchsorted(recording.tension_stamps, stamps, side='right') - 1,
                     0, max(series.shape[0] - 1, 0))
     return series[index]
+
+
+def solve_batch(params, tensions, directions, initial=None):
+    """
+    ``solve`` a batch; a sample whose warm-started solve fails is solved again cold.
+
+    A warm start from a neighbour can, rarely, land on a non-physical branch where a cold
+    start converges; a failure left after the retry is real.
+    """
+    result = solve(params, tensions, directions=directions, initial=initial)
+    if result.status.ndim != 1:
+        return result
+    for i in np.flatnonzero(~result.ok):
+        single = solve(params, tensions[i], directions=directions[i])
+        if not single.ok:
+            continue
+        for f in dataclasses.fields(result):
+            mine = getattr(result, f.name)
+            if f.name != 'X' and isinstance(mine, np.ndarray) and mine.shape[:1] == \
+                    result.status.shape:
+                mine[i] = getattr(single, f.name)
+    return result
 
 
 @dataclass(frozen=True)
@@ -83,26 +199,26 @@ class Prediction:
     result: object          # SolveResult of the covered samples
 
 
-def predict(params, recording, stamps=None, initial=None):
+def predict(params, recording, stamps=None, initial=None, lag_free=False):
     """
     Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
 
     Applies every effect in ``params``: the clock offset here (a pose stamped t shows the arm
-    at tension stamp t - time_offset), the others inside ``solve``.
+    at tension stamp t - time_offset), the others inside ``solve``. ``lag_free``: tendon
+    directions flip at the turning points (offline analysis), else as the node flips them.
     """
     stamps = recording.tracker_stamps if stamps is None else np.asarray(stamps, dtype=float)
     arm_stamps = stamps - params.time_offset
     tensions, covered = tensions_at(recording, arm_stamps)
     # A slack tendon reads noise around zero; the arm never sees a push (cf. solve's bias).
     tensions = np.maximum(tensions, 0.0)
-    directions = directions_at(recording, arm_stamps, params.direction_threshold)
+    directions = directions_at(recording, arm_stamps, params.direction_threshold, lag_free)
     sensor = np.full((stamps.size, 3), np.nan)
     phi = np.full(stamps.size, np.nan)
     valid = np.zeros(stamps.size, bool)
     result = None
     if np.any(covered):
-        result = solve(params, tensions[covered], directions=directions[covered],
-                       initial=initial)
+        result = solve_batch(params, tensions[covered], directions[covered], initial)
         sensor[covered, :2] = result.sensor
         sensor[covered, 2] = 0.0
         phi[covered] = result.phi[:, -1]

@@ -114,8 +114,8 @@ def noise_floor(residual, samples, phi_residual=None, assumed_m=None):
     Estimate the measurement noise of the residual from the data itself.
 
     Per axis, the pooled scatter about a straight line in time within each static hold
-    (holds of at least 4 samples); without holds, half the mean square of successive
-    differences. ``assumed_m`` (per-axis sigma) is used only when neither is possible.
+    (holds of at least 4 samples); without holds, from the high-frequency content (second
+    differences, ``high_frequency_noise``). ``assumed_m`` (per-axis sigma) is used only when neither is possible.
     Returns sigma per axis [m], the floor (the 3-D RMSE a perfect model would have), the
     method, the degrees of freedom, and the same for the orientation [rad].
     """
@@ -164,16 +164,35 @@ def _scatter(values, samples, min_samples=4, min_dof=10):
 
 
 def _differences(values, samples, min_dof=10):
-    same = np.diff(samples.segment) == 0
-    if samples.size > 2:
-        dt = np.diff(samples.stamps)
-        same &= dt < 3.0 * np.median(dt)
-    diff = np.diff(values, axis=0)[same]
-    diff = diff[np.isfinite(diff).all(axis=1)]
-    if diff.shape[0] < min_dof:
+    """
+    Noise from the high-frequency content: second differences of successive samples.
+
+    For white noise r[i+1] - 2 r[i] + r[i-1] has variance 6 sigma^2, while a residual that
+    changes smoothly (a model error on a moving arm, at any constant rate) contributes
+    almost nothing at the tracker rate. Triples straddle no hold/ramp boundary and no gap
+    (dropout) longer than 3 median intervals.
+    """
+    if samples.size < 3:
         return None
-    return {'method': 'successive differences', 'sigma_m': np.sqrt(np.mean(diff ** 2, 0) / 2),
-            'dof': int(diff.shape[0])}
+    same = (np.diff(samples.segment) == 0)
+    dt = np.diff(samples.stamps)
+    same &= dt < 3.0 * np.median(dt)
+    ok = same[1:] & same[:-1]
+    second = (values[2:] - 2.0 * values[1:-1] + values[:-2])[ok]
+    second = second[np.isfinite(second).all(axis=1)]
+    if second.shape[0] < min_dof:
+        return None
+    return {'method': 'high-frequency content (second differences)',
+            'sigma_m': np.sqrt(np.mean(second ** 2, 0) / 6), 'dof': int(second.shape[0])}
+
+
+def high_frequency_noise(residual, samples):
+    """Return the noise estimate from second differences alone (``noise_floor`` without holds)."""
+    out = _differences(np.asarray(residual, dtype=float), samples)
+    if out is not None:
+        out['floor_m'] = float(np.sqrt(np.sum(np.square(out['sigma_m']))))
+        out['sigma_m'] = [float(v) for v in out['sigma_m']]
+    return out
 
 
 def material_m(floor_m):

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softarm_model.analysis.recording import Recording
+from softarm_model.analysis.recording import PLATEAU_S, Recording, solve_batch, \
+    turning_directions
 from softarm_model.model import solve
-from softarm_model.model.directions import infer_directions
 
 
 @dataclass(frozen=True)
@@ -96,10 +96,13 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                                     (tracker_stamps - truth.time_offset <= stamps[-1])]
     arm_time = tracker_stamps - truth.time_offset
     arm = np.stack([np.interp(arm_time, stamps, tensions[:, j]) for j in range(2)], axis=-1)
-    true_dirs = infer_directions(tensions, truth.direction_threshold)
+    # The true arm's friction follows the direction of motion: it flips at turning points.
+    fine = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0
+    true_dirs = turning_directions(tensions, truth.direction_threshold,
+                                   plateau=max(3, int(round(PLATEAU_S / fine))), band=0.0)
     index = np.clip(np.searchsorted(stamps, arm_time, side='right') - 1, 0, stamps.size - 1)
     # Solve the true arm on the tensions that reach it (the bias is a sensor fault only).
-    result = solve(truth.replace(tension_bias=0.0), arm, directions=true_dirs[index])
+    result = solve_batch(truth.replace(tension_bias=0.0), arm, true_dirs[index])
     if not np.all(result.ok):
         raise ValueError(f'simulated arm did not solve: {result.message}')
     sensor = result.sensor.copy()

@@ -2,7 +2,11 @@
 import os
 import sys
 
+import numpy as np
+
+from softarm_model.analysis import robust
 from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
+from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
     params_from
 from softarm_model.model import MODEL_PARAMETER_NAMES, read_ros_parameters, save_params
@@ -40,8 +44,9 @@ def add_arguments(parser):
                         help='shortest hold [s] (default 0.5)')
     parser.add_argument('--hold-settle', type=float, default=0.2, metavar='S',
                         help='time trimmed from each end of a hold [s] (default 0.2)')
-    parser.add_argument('--outlier-sigma', type=float, default=5.0, metavar='K',
-                        help='reject tracker samples beyond K robust sigmas of their hold')
+    parser.add_argument('--outlier-sigma', type=float, default=robust.OUTLIER_K, metavar='K',
+                        help='reject tracker samples beyond K robust sigmas of their hold '
+                             f'(default {robust.OUTLIER_K:g}, the rule of docs/discover.md)')
     parser.add_argument('--tracker-sigma', type=float, metavar='M',
                         help='tracker noise per axis [m] (default: the scatter within the '
                              'holds; needed when each hold has a single pose)')
@@ -205,6 +210,15 @@ def _print_summary(report, out, files, stream):
     print(f'wrote {out}' + ''.join(f', {f}' for f in files), file=stream)
 
 
+def _screened(account, number, recording, report):
+    """Return the bag's message account with the robust rule's rejections."""
+    outliers = sum(t['outliers'] for t in report['trials'] if t['recording'] == number)
+    duplicates = int(np.count_nonzero(robust.duplicate_mask(
+        recording.tracker_stamps, recording.tip, recording.tip_phi)))
+    return robust.add_to_account(account, TRACKER, {'outlier': outliers,
+                                                    'duplicate': duplicates})
+
+
 def run(args):
     """Read the bags, calibrate, write params, report and plot."""
     _check_options(args)
@@ -218,8 +232,9 @@ def run(args):
                        outlier_sigma=args.outlier_sigma, tracker_sigma=args.tracker_sigma,
                        tension_sigma=args.tension_sigma, names=args.bags)
     report = result.to_dict()
-    report['bags'] = [{'path': path, 'messages': account}
-                      for path, account in zip(args.bags, accounts)]
+    report['bags'] = [{'path': path, 'messages': _screened(account, number, rec, report)}
+                      for number, (path, account, rec) in
+                      enumerate(zip(args.bags, accounts, recordings))]
     report['params_in'] = args.params
     report['params_out'] = args.out
     report['laws_before'] = {'EI': list(params.ei.coefficients),

@@ -2,8 +2,10 @@
 import os
 import sys
 
+from softarm_model.analysis import robust
 from softarm_model.analysis.discover import discover
 from softarm_model.bag import read_recording
+from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, dump_json, params_from
 from softarm_model.model import EFFECTS, MODEL_PARAMETER_NAMES, read_ros_parameters, \
     save_params
@@ -51,7 +53,7 @@ def run(args):
     report = result.report
     report['bag'] = args.bag
     report['params_file'] = args.params
-    report['messages'] = account
+    report['messages'] = robust.add_to_account(account, TRACKER, report.pop('rejected'))
     os.makedirs(args.out, exist_ok=True)
     updated = os.path.join(args.out, 'params_updated.yaml')
     save_params(result.params, updated, extra=_node_extras(args.params))

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from softarm_model.analysis import replay as stats
+from softarm_model.analysis import replay as stats, robust
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import predict
 from softarm_model.bag import cdr, read_recording, recording_topics, Topic, write_bag, \
@@ -67,6 +67,8 @@ def analyse(params, recording, account):
     prediction = predict(params, recording)
     solve_s = time.perf_counter() - started
     account = stats.complete_account(account, TRACKER, prediction.covered, prediction.valid)
+    prediction, account, faults = robust.screen_prediction(recording, prediction, account,
+                                                           TRACKER)
     errors = stats.tip_errors(recording.tip, prediction.sensor)
     valid = prediction.valid
     tip = stats.error_stats(errors[valid])
@@ -87,6 +89,7 @@ def analyse(params, recording, account):
         'holds': stats.hold_table(find_holds(recording), recording.tip, prediction.sensor,
                                   prediction.directions, start=_start(recording)),
         'solve_time_s': solve_s,
+        'tracker_faults': faults.summary(),
     }
     arrays = {'prediction': prediction, 'errors': errors}
     if recording.markers is not None and recording.markers.shape[0]:
