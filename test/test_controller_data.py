@@ -85,7 +85,7 @@ def controller_run(mu, faults):
 
 
 def test_friction_with_two_active_tendons_on_a_smooth_trajectory():
-    """mu = 0.1 on smooth two-tendon data without holds: found alone, within 10 %."""
+    """Friction mu = 0.1 on smooth two-tendon data without holds: found, within 10 %."""
     _, report = controller_run(0.1, False)
     assert report['holds'] == 0
     assert report['noise']['method'].startswith('high-frequency')
@@ -165,7 +165,7 @@ def _account_adds_up(account):
 
 
 def test_cli_end_to_end_with_faults(tmp_path, capsys):
-    """simulate -> discover and replay: outliers in the account, which adds up."""
+    """Simulate, discover and replay: outliers in the account, which adds up."""
     bag = _simulate(tmp_path, 'faulty', '--profile', 'controller', '--duration', '40',
                     '--effect', 'tendon_friction=0.1', '--outliers', '0.02', '--dropout', '2',
                     '--duplicates', '0.01', '--tracker-noise', '0.0006', '--seed', '2')

@@ -115,7 +115,7 @@ def noise_floor(residual, samples, phi_residual=None, assumed_m=None):
 
     Per axis, the pooled scatter about a straight line in time within each static hold
     (holds of at least 4 samples); without holds, from the high-frequency content (second
-    differences, ``high_frequency_noise``). ``assumed_m`` (per-axis sigma) is used only when neither is possible.
+    """Return the noise estimate from second differences alone (no holds needed)."""
     Returns sigma per axis [m], the floor (the 3-D RMSE a perfect model would have), the
     method, the degrees of freedom, and the same for the orientation [rad].
     """
