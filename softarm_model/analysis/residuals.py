@@ -115,7 +115,8 @@ def noise_floor(residual, samples, phi_residual=None, assumed_m=None):
 
     Per axis, the pooled scatter about a straight line in time within each static hold
     (holds of at least 4 samples); without holds, from the high-frequency content (second
-    """Return the noise estimate from second differences alone (no holds needed)."""
+    differences, ``high_frequency_noise``). ``assumed_m`` (per-axis sigma) is used only
+    when neither is possible.
     Returns sigma per axis [m], the floor (the 3-D RMSE a perfect model would have), the
     method, the degrees of freedom, and the same for the orientation [rad].
     """
@@ -187,7 +188,7 @@ def _differences(values, samples, min_dof=10):
 
 
 def high_frequency_noise(residual, samples):
-    """Return the noise estimate from second differences alone (``noise_floor`` without holds)."""
+    """Return the noise estimate from second differences alone (no holds needed)."""
     out = _differences(np.asarray(residual, dtype=float), samples)
     if out is not None:
         out['floor_m'] = float(np.sqrt(np.sum(np.square(out['sigma_m']))))
