@@ -8,8 +8,8 @@ import pytest
 from softarm_model.analysis import residuals as res, robust
 from softarm_model.analysis.discover import discover
 from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
-    controller_profile, Faults, Noise, simulate
-from softarm_model.bag import read_recording
+    controller_profile, creep, Faults, Noise, simulate
+from softarm_model.bag import read_recording, write_recording
 from softarm_model.cli import main
 from softarm_model.model import ArmParams
 from softarm_model.model.directions import infer_directions
@@ -200,3 +200,58 @@ def test_cli_too_many_outliers_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert '% of the tracker samples are outliers' in err and 'tracker frame' in err
     assert 'Traceback' not in err
+
+
+def test_tracker_registration_is_found_with_an_interval_per_parameter(tmp_path, capsys):
+    """A tracker frame turned 3 deg and shifted by mm: tracker_registration, not a tilt."""
+    bag = _simulate(tmp_path, 'reg', '--profile', 'antagonistic', '--duration', '40',
+                    '--steps', '4', '--high', '7',
+                    '--effect', 'tracker_registration=0.05,0.003,-0.002',
+                    '--tracker-noise', '0.0008', '--tracker-rate', '60', '--seed', '5')
+    recording, _ = read_recording(bag)
+    assert recording.metadata['truth_effects'] == {
+        'tracker_registration': {'angle_rad': 0.05, 'dx_m': 0.003, 'dy_m': -0.002}}
+    out = tmp_path / 'disc'
+    assert main(['discover', bag, '--out', str(out), '--no-plots']) == 0
+    assert 'added tracker_registration: angle_rad = ' in capsys.readouterr().out
+    report = json.loads((out / 'report.json').read_text())
+    effect, = report['selected_effects']
+    assert effect['name'] == 'tracker_registration'
+    assert set(effect['parameters']) == set(effect['ci95']) == {'angle_rad', 'dx_m', 'dy_m'}
+    for name, true in (('angle_rad', 0.05), ('dx_m', 0.003), ('dy_m', -0.002)):
+        lo, hi = effect['ci95'][name]
+        assert effect['parameters'][name] == pytest.approx(true, rel=0.3)
+        assert lo <= true <= hi
+    assert effect['near_bound'] == [] and report['explained'] is True
+    assert report['after']['heldout_rmse_m'] <= 1.1 * report['noise_floor_m']
+    # Sensor-side: the arm's params file is written unchanged, with a note.
+    assert (out / 'params_updated.yaml').exists() and 'tracker_registration_note' in report
+
+
+def test_misattribution_guard_on_an_effect_outside_the_catalog(tmp_path, capsys):
+    """Creep: not explained, the stand-in warning names the tests; no params file by default."""
+    stamps, tensions = antagonistic_profile(high=8.0, pretension=1.0, steps=3)
+    rec = simulate(PAPER, stamps, tensions, noise=Noise(tracker_m=0.0006), seed=3,
+                   tip_disturbance=creep(PAPER, 0.06, 2.0))
+    report = discover(rec, PAPER).report
+    assert report['explained'] is False
+    if report['selected_effects']:
+        stand_in = report['verdict']['stand_in']
+        assert 'standing in' in stand_in['note']
+        assert set(stand_in['structure_tests_firing']) <= set(report['verdict']['where'])
+        for name in stand_in['structure_tests_firing']:
+            assert name in stand_in['note']
+    # The bound guard: an estimate near a search bound is reported as such.
+    fit = [c for c in report['candidates'] if c.get('near_bound')]
+    for c in fit:
+        assert c['near_bound'] and set(c['near_bound']) <= set(c['parameters'])
+    bag = str(tmp_path / 'creep')
+    write_recording(rec, bag)
+    out = tmp_path / 'd'
+    assert main(['discover', bag, '--out', str(out), '--no-plots']) == 0
+    text = capsys.readouterr().out
+    assert 'explained: false' in text and 'not written' in text
+    assert not (out / 'params_updated.yaml').exists()
+    assert main(['discover', bag, '--out', str(out), '--no-plots',
+                 '--write-unexplained']) == 0
+    assert (out / 'params_updated.yaml').exists()

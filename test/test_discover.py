@@ -74,7 +74,8 @@ def clean_run(case):
 
 def test_every_catalog_effect_has_a_case():
     """Adding an effect to the catalog needs a detection case here."""
-    assert set(CASES) == set(EFFECTS)
+    # The multi-parameter tracker_registration has its own: test/test_controller_data.py.
+    assert set(CASES) | {'tracker_registration'} == set(EFFECTS)
 
 
 @pytest.mark.parametrize('name', sorted(CASES))

@@ -283,6 +283,8 @@ def test_tension_bias_subtracts_from_measured():
 def test_every_effect_is_neutral_at_null_and_acts_otherwise(name):
     """Each registered effect names a field whose default is its null value, and it acts."""
     effect = EFFECTS[name]
+    if len(effect.components) > 1:
+        pytest.skip('multi-parameter, sensor-side: test/test_controller_data.py')
     assert effect.value(PAPER) == effect.null
     lo, hi = effect.bounds
     on = effect.apply(PAPER, hi)

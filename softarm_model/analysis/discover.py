@@ -32,7 +32,7 @@ from scipy import optimize, stats
 
 from softarm_model.analysis import replay, residuals as res, robust
 from softarm_model.analysis.holds import find_holds
-from softarm_model.analysis.recording import predict
+from softarm_model.analysis.recording import predict, register
 from softarm_model.model import ArmParams, EFFECTS
 
 # Claim rule (see the module docstring and docs/discover.md for how these were chosen).
@@ -56,6 +56,7 @@ DENOISE_STEADY_S = 10.0         # running mean over steady tension stretches [s]
 DENOISE_DETECT_S = 0.5          # a stretch is steady when it stays in its noise band this long
 DENOISE_RAMP_S = 0.05           # ... and over everything else [s]
 BIN_S = 0.1                     # fits use residuals averaged over bins this long [s]
+NEAR_BOUND_FRACTION = 0.05      # an estimate this close to a search bound is reported so
 
 
 @dataclass(frozen=True)
@@ -231,8 +232,8 @@ class _Fit:
 
     @property
     def names(self):
-        """Return the effect names."""
-        return [e.name for e in self.effects]
+        """Return the effect names, each multi-parameter effect once."""
+        return list(dict.fromkeys(e.name for e in self.effects))
 
 
 class _Discoverer:
@@ -356,6 +357,28 @@ class _Discoverer:
         value = found.x if found.fun <= sse[best] else grid[best]
         return float(value), sensitivity
 
+    def multi_start(self, base, effect):
+        """
+        Start a multi-parameter effect at its current values: (values, sensitivity [m]).
+
+        The Gauss-Newton polish of ``fit`` takes it from there (such effects are close to
+        linear near null); the sensitivity is the least any one parameter moves the
+        predictions over one grid step either side.
+        """
+        rows = self.fit_rows
+        values = list(effect.value(base))
+        moved = []
+        for j, part in enumerate(effect.components):
+            lo, hi = part.bounds
+            step = (hi - lo) / (GRID_POINTS - 1)
+            up, down = list(values), list(values)
+            up[j], down[j] = min(values[j] + step, hi), max(values[j] - step, lo)
+            r_up = self.model.residual(effect.apply(base, up), rows, 'fit')
+            r_dn = self.model.residual(effect.apply(base, down), rows, 'fit')
+            norm = np.linalg.norm((r_up - r_dn)[:, :2], axis=1)
+            moved.append(float(np.nanmax(norm)) if np.isfinite(norm).any() else 0.0)
+        return values, min(moved)
+
     def fit(self, effects, start, sensitivity):
         """
         Fit ``effects`` from ``start`` and score them.
@@ -402,8 +425,7 @@ class _Discoverer:
         ci, se = self.jackknife(effects, values, full, jac, resid, one_sided=False)
         # At a bound of its plausible range (other than the neutral value): the effect is
         # probably standing in for something else, and the interval means little.
-        at_bound = [bool(min(v - lo, hi - v) <= 1e-3 * (hi - lo) and
-                         abs(v - e.null) > 1e-3 * (hi - lo))
+        at_bound = [_bound_state(v, lo, hi, e.null)
                     for v, lo, hi, e in zip(values, lower, upper, effects)]
         return _Fit(effects, values, full, phi, jac, heldout, np.array(fold_values), ci, se,
                     sensitivity, at_bound, binned_resid=resid)
@@ -461,6 +483,16 @@ class _Discoverer:
         above = np.sqrt(2 * scale * np.sum(np.where(centred > 0, centred, 0) ** 2, axis=0))
         t = stats.t.ppf(0.975, g - 1)
         return np.stack([values - t * below, values + t * above], axis=-1), se
+
+
+def _bound_state(value, lo, hi, null):
+    """Return 'at' / 'near' a search bound (other than the neutral value), else None."""
+    gap = min(value - lo, hi - value)
+    if abs(value - null) <= 1e-3 * (hi - lo):
+        return None
+    if gap <= 1e-3 * (hi - lo):
+        return 'at'
+    return 'near' if gap <= NEAR_BOUND_FRACTION * (hi - lo) else None
 
 
 def _compare(ref_heldout, ref_resid, fit_heldout, fit_resid, samples, blocks, floor_m,
@@ -569,19 +601,23 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
             ref_heldout = current.heldout if current else base_resid
             ref_resid = current.resid if current else base_resid
             for effect in catalog:
-                model = (current.effects if current else []) + [effect]
+                model = (current.effects if current else []) + list(effect.components)
                 key = frozenset(e.name for e in model)
-                if (current and effect in current.effects) or key in seen:
+                if (current and effect.name in current.names) or key in seen:
                     continue
                 seen.add(key)
-                value, sensitivity = job.scalar_fit(base, effect)
+                if len(effect.components) == 1:
+                    value, sensitivity = job.scalar_fit(base, effect)
+                    value = [value]
+                else:
+                    value, sensitivity = job.multi_start(base, effect)
                 entry = {'name': effect.name, 'effect': effect, 'parent': parent,
                          'sensitivity_m': sensitivity}
                 if sensitivity < UNIDENTIFIABLE_M:
                     entry.update(identifiable=False, fit=None, evidence=None)
                     entries.append(entry)
                     continue
-                start = list(current.values if current else []) + [value]
+                start = list(current.values if current else []) + list(value)
                 fit = job.fit(model, start, sensitivity)
                 entry.update(identifiable=True, fit=fit,
                              evidence=_compare(ref_heldout, ref_resid, fit.heldout, fit.resid,
@@ -594,7 +630,7 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
         best = min(claimable, key=lambda e: e['evidence']['heldout_mse'])
         best['ambiguous_with'] = _ambiguous(best, claimable, samples, floor)
         final_entry = best
-        if len(best['fit'].effects) >= max_effects:
+        if len(best['fit'].names) >= max_effects:
             break
         # A further effect is credited with at most the excess that is left; if that is
         # below the claim threshold already, no candidate can pass.
@@ -623,6 +659,14 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     base_diag = res.diagnose(base_resid, samples, noise, base_phi)
     after_diag = res.diagnose(after_resid, samples, noise, after_phi)
     verdict = _verdict(after_heldout, noise, after_diag)
+    if final is not None and not verdict['explained']:
+        # Misattribution guard: what was added may be mimicking what the catalog lacks.
+        firing = [name for name in verdict['where'] if name != 'level']
+        verdict['stand_in'] = {
+            'effects': final.names, 'structure_tests_firing': firing,
+            'note': f'the selected effects ({", ".join(final.names)}) may be standing in for '
+                    'structure the catalog does not explain; structure tests still firing: '
+                    f'{", ".join(firing) or "none (only the level is above the floor)"}'}
     report = _report(recording, params, updated, samples, noise, base_resid, after_resid,
                      after_heldout, base_diag, after_diag, stages, chosen, verdict, job)
     report['markers'] = _markers(job.denoised, params, updated)
@@ -704,13 +748,28 @@ def _verdict(heldout, noise, diagnostics):
             'where': where, 'reason': reason}
 
 
-def _effect_entry(fit, j):
-    effect = fit.effects[j]
-    return {'name': effect.name,
-            'parameters': {effect.parameter: float(fit.values[j])},
-            'ci95': {effect.parameter: [float(v) for v in fit.ci[j]]},
-            'se': {effect.parameter: float(fit.se[j])},
-            'at_bound': fit.at_bound[j], 'meaning': effect.meaning}
+def _effect_entries(fit, names=None):
+    """One entry per effect of ``fit`` (or of ``names``), each parameter with its interval."""
+    out = {}
+    for j, part in enumerate(fit.effects):
+        if names is not None and part.name not in names:
+            continue
+        entry = out.setdefault(part.name, {
+            'name': part.name, 'parameters': {}, 'ci95': {}, 'se': {}, 'bounds': {},
+            'at_bound': False, 'near_bound': [], 'meaning': EFFECTS[part.name].meaning})
+        entry['parameters'][part.parameter] = float(fit.values[j])
+        entry['ci95'][part.parameter] = [float(v) for v in fit.ci[j]]
+        entry['se'][part.parameter] = float(fit.se[j])
+        entry['bounds'][part.parameter] = [float(v) for v in part.bounds]
+        if fit.at_bound[j]:
+            entry['near_bound'].append(part.parameter)
+            entry['at_bound'] = entry['at_bound'] or fit.at_bound[j] == 'at'
+    for entry in out.values():
+        if entry['near_bound']:
+            entry['bound_note'] = (
+                f'{", ".join(entry["near_bound"])} at or near its search bound: the effect is '
+                'probably standing in for something else and its interval means little')
+    return list(out.values())
 
 
 def _candidate_entry(entry, base_rmse):
@@ -718,25 +777,26 @@ def _candidate_entry(entry, base_rmse):
     out = {'name': effect.name, 'identifiable': entry['identifiable'],
            'sensitivity_m': entry['sensitivity_m']}
     if not entry['identifiable']:
-        step = (effect.bounds[1] - effect.bounds[0]) / (GRID_POINTS - 1)
-        out.update(parameters={effect.parameter: None}, heldout_rmse_m=base_rmse, score=None,
-                   claimable=False,
+        steps = ', '.join(f'{p.parameter} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
+                          for p in effect.components)
+        out.update(parameters={p.parameter: None for p in effect.components},
+                   heldout_rmse_m=base_rmse, score=None, claimable=False,
                    note='unidentifiable: for these data the predictions do not move when '
-                        f'{effect.parameter} changes by {step:g} either side of its current '
-                        'value, so it is not fitted')
+                        f'{steps} either side of its current value, so it is not fitted')
         return out
     fit, ev = entry['fit'], entry['evidence']
-    out.update({'parameters': {e.parameter: float(v) for e, v in zip(fit.effects, fit.values)},
-                'ci95': {e.parameter: [float(a), float(b)]
-                         for e, (a, b) in zip(fit.effects, fit.ci)},
+    own, = _effect_entries(fit, {effect.name})
+    out.update({'parameters': own['parameters'], 'ci95': own['ci95'],
+                'near_bound': own['near_bound'],
+                'model_parameters': {e['name']: e['parameters'] for e in _effect_entries(fit)},
                 'heldout_rmse_m': _rmse(ev['heldout_mse']), 'score': ev['score'],
                 'removed_rms_m': ev['removed_rms_m'], 'needed_rms_m': ev['needed_rms_m'],
                 'folds_improved': ev['folds_improved'], 'folds': ev['folds'],
                 'paired_z': ev['paired_z'], 'delta_bic': ev['delta_bic'],
                 'checks': ev['checks'], 'claimable': ev['claimable'],
-                'at_bound': any(fit.at_bound), 'model': fit.names,
+                'at_bound': any(b == 'at' for b in fit.at_bound), 'model': fit.names,
                 'fold_values': {e.parameter: [float(v) for v in fit.fold_values[:, j]]
-                                for j, e in enumerate(fit.effects)}})
+                                for j, e in enumerate(fit.effects) if e.name == effect.name}})
     if 'confounded_with' in entry:
         out['confounded_with'] = entry['confounded_with']
     if entry.get('selected'):
@@ -753,7 +813,7 @@ def _report(recording, params, updated, samples, noise, base_resid, after_resid,
     base_rmse = _rmse(base_mse)
     err = np.linalg.norm(base_resid, axis=1)
     final = chosen[-1] if chosen else None
-    selected = [_effect_entry(final, j) for j in range(len(final.effects))] if final else []
+    selected = _effect_entries(final) if final else []
     stage_reports = [[_candidate_entry(e, base_rmse if i == 0 else None) for e in entries]
                      for i, entries in enumerate(stages)]
     length = params.length
@@ -780,8 +840,9 @@ def _report(recording, params, updated, samples, noise, base_resid, after_resid,
         'candidates': stage_reports[0] if stage_reports else [],
         'later_stages': stage_reports[1:],
         'diagnostics': {'baseline': base_diag, 'after': after_diag},
-        'params_changed': {e.field: [float(e.value(params)), float(e.value(updated))]
-                           for e in EFFECTS.values() if e.value(params) != e.value(updated)},
+        'params_changed': {c.field: [float(c.value(params)), float(c.value(updated))]
+                           for e in EFFECTS.values() for c in e.components
+                           if c.value(params) != c.value(updated)},
         'evaluations': job.evaluations,
     }
 
@@ -809,6 +870,7 @@ def _markers(recording, params, updated):
         points = np.full(recording.markers.shape, np.nan)
         if at.result is not None:
             points[at.covered] = replay.points_along(at.result, arc)
+            points[at.covered, :, :2] = register(p, points[at.covered, :, :2])
         points[~at.valid] = np.nan
         out[name] = replay.shape_stats(recording.markers, points, params.length)
     return out

@@ -12,6 +12,7 @@ import numpy as np
 
 from softarm_model.model import solve
 from softarm_model.model.directions import infer_directions
+from softarm_model.model.effects import arm_params, registration
 
 PLATEAU_S = 0.2     # shortest plateau: a tension held flat within its noise band [s]
 BAND_FLOOR_N = 0.03  # the narrowest noise band of a plateau [N]
@@ -164,6 +165,21 @@ def directions_at(recording, stamps, threshold, lag_free=False):
     return series[index]
 
 
+def register(params, points):
+    """
+    Return planar ``points`` (..., 2) in the tracker frame: R(angle) p + (dx, dy).
+
+    ``tracker_registration`` of ``params`` (model.effects.SensorFrame); identity otherwise.
+    """
+    angle, dx, dy = registration(params)
+    points = np.asarray(points, dtype=float)
+    if angle == 0.0 and dx == 0.0 and dy == 0.0:
+        return points
+    c, s = np.cos(angle), np.sin(angle)
+    x, y = points[..., 0], points[..., 1]
+    return np.stack([c * x - s * y + dx, s * x + c * y + dy], axis=-1)
+
+
 def solve_batch(params, tensions, directions, initial=None):
     """
     ``solve`` a batch; a sample whose warm-started solve fails is solved again cold.
@@ -204,7 +220,8 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
 
     Applies every effect in ``params``: the clock offset here (a pose stamped t shows the arm
-    at tension stamp t - time_offset), the others inside ``solve``. ``lag_free``: tendon
+    at tension stamp t - time_offset) and the tracker registration (``register``), the
+    others inside ``solve``. ``lag_free``: tendon
     directions flip at the turning points (offline analysis), else as the node flips them.
     """
     stamps = recording.tracker_stamps if stamps is None else np.asarray(stamps, dtype=float)
@@ -218,10 +235,12 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     valid = np.zeros(stamps.size, bool)
     result = None
     if np.any(covered):
-        result = solve_batch(params, tensions[covered], directions[covered], initial)
-        sensor[covered, :2] = result.sensor
+        result = solve_batch(arm_params(params), tensions[covered], directions[covered],
+                             initial)
+        # The tracker sees the sensor through its registration (tracker_registration).
+        sensor[covered, :2] = register(params, result.sensor)
         sensor[covered, 2] = 0.0
-        phi[covered] = result.phi[:, -1]
+        phi[covered] = result.phi[:, -1] + registration(params)[0]
         valid[covered] = result.ok
         sensor[~valid] = np.nan
         phi[~valid] = np.nan

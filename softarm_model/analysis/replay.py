@@ -8,7 +8,7 @@ prediction could not use.
 """
 import numpy as np
 
-from softarm_model.analysis.recording import predict
+from softarm_model.analysis.recording import predict, register
 
 
 def error_stats(errors):
@@ -91,6 +91,7 @@ def predict_markers(params, recording, prediction=None):
     points = np.full(recording.markers.shape, np.nan)
     if at.result is not None:
         points[at.covered] = points_along(at.result, arc)
+        points[at.covered, :, :2] = register(params, points[at.covered, :, :2])
     points[~at.valid] = np.nan
     return arc, points, at
 

@@ -10,9 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softarm_model.analysis.recording import PLATEAU_S, Recording, solve_batch, \
+from softarm_model.analysis.recording import PLATEAU_S, Recording, register, solve_batch, \
     turning_directions
 from softarm_model.model import solve
+from softarm_model.model.effects import arm_params, registration
 
 
 @dataclass(frozen=True)
@@ -102,17 +103,18 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                                    plateau=max(3, int(round(PLATEAU_S / fine))), band=0.0)
     index = np.clip(np.searchsorted(stamps, arm_time, side='right') - 1, 0, stamps.size - 1)
     # Solve the true arm on the tensions that reach it (the bias is a sensor fault only).
-    result = solve_batch(truth.replace(tension_bias=0.0), arm, true_dirs[index])
+    result = solve_batch(arm_params(truth).replace(tension_bias=0.0), arm, true_dirs[index])
     if not np.all(result.ok):
         raise ValueError(f'simulated arm did not solve: {result.message}')
     sensor = result.sensor.copy()
+    angle = registration(truth)[0]
     if tip_disturbance is not None:
         sensor += tip_disturbance(tracker_stamps, arm, result)
     n = tracker_stamps.size
     tip = np.zeros((n, 3))
-    tip[:, :2] = sensor
+    tip[:, :2] = register(truth, sensor)
     tip += rng.normal(0.0, noise.tracker_m, tip.shape)
-    tip_phi = result.phi[:, -1] + rng.normal(0.0, noise.tracker_rad, n)
+    tip_phi = result.phi[:, -1] + angle + rng.normal(0.0, noise.tracker_rad, n)
 
     marker_stamps = marker_positions = None
     metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
@@ -121,7 +123,7 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
         arc = truth.length * np.arange(1, markers + 1) / markers
         marker_stamps = tracker_stamps
         marker_positions = np.zeros((n, markers, 3))
-        marker_positions[..., :2] = result.points_at(arc)
+        marker_positions[..., :2] = register(truth, result.points_at(arc))
         marker_positions += rng.normal(0.0, noise.tracker_m, marker_positions.shape)
         # Where the markers sit along the undeformed arm, for replay.
         metadata['marker_arc_positions'] = arc.tolist()

@@ -9,6 +9,7 @@ from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, dump_json, params_from
 from softarm_model.model import EFFECTS, MODEL_PARAMETER_NAMES, read_ros_parameters, \
     save_params
+from softarm_model.model.effects import arm_params
 
 
 def add_arguments(parser):
@@ -31,6 +32,9 @@ def add_arguments(parser):
     parser.add_argument('--salvage', action='store_true',
                         help='use the readable part of a truncated or corrupt bag')
     parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+    parser.add_argument('--write-unexplained', action='store_true',
+                        help='write params_updated.yaml even when the verdict is "not '
+                             'explained" (the selected effects may be stand-ins)')
 
 
 def _node_extras(path):
@@ -56,8 +60,19 @@ def run(args):
     report['messages'] = robust.add_to_account(account, TRACKER, report.pop('rejected'))
     os.makedirs(args.out, exist_ok=True)
     updated = os.path.join(args.out, 'params_updated.yaml')
-    save_params(result.params, updated, extra=_node_extras(args.params))
-    report['params_updated'] = updated
+    if report['explained'] or args.write_unexplained:
+        save_params(arm_params(result.params), updated, extra=_node_extras(args.params))
+        report['params_updated'] = updated
+    else:
+        if os.path.exists(updated):
+            os.remove(updated)     # a stale file from an earlier run would mislead
+        report['params_updated'] = None
+        report['params_updated_note'] = ('not written: the verdict is "not explained" '
+                                         '(--write-unexplained writes it anyway)')
+    if getattr(result.params, 'registered', False):
+        report['tracker_registration_note'] = (
+            'tracker_registration is a property of the tracker frame, not of the arm: it is '
+            'not in params_updated.yaml; re-register the tracker (or transform its poses)')
     plots = []
     if not args.no_plots:
         from softarm_model.plots import discover as plots_discover
@@ -109,16 +124,25 @@ def print_summary(report, stream=None):
     print(f'baseline  RMSE {_mm(base["rmse_m"])} mm, held-out {_mm(base["heldout_rmse_m"])} mm,'
           f' max {_mm(base["max_m"])} mm', file=stream)
     for effect in report['selected_effects']:
-        (name, value), = effect['parameters'].items()
-        lo, hi = effect['ci95'][name]
-        print(f'added {effect["name"]}: {name} = {value:.6g} (95% CI {lo:.6g} .. {hi:.6g})',
-              file=stream)
+        parts = [f'{name} = {value:.6g} (95% CI {effect["ci95"][name][0]:.6g} .. '
+                 f'{effect["ci95"][name][1]:.6g})' for name, value in effect['parameters'].items()]
+        bound = ' [at/near a search bound]' if effect.get('near_bound') else ''
+        print(f'added {effect["name"]}: {", ".join(parts)}{bound}', file=stream)
     if not report['selected_effects']:
         print('no effect claimed', file=stream)
     print(f'after     RMSE {_mm(after["rmse_m"])} mm, held-out {_mm(after["heldout_rmse_m"])} mm',
           file=stream)
     print(f'explained: {str(report["explained"]).lower()} ({report["verdict"]["reason"]})',
           file=stream)
+    if report['verdict'].get('stand_in'):
+        print(f'warning: {report["verdict"]["stand_in"]["note"]}', file=stream)
+    faults = report.get('tracker_faults') or {}
+    if faults.get('outliers') or faults.get('duplicates') or faults.get('dropouts'):
+        print(f'tracker faults: {faults["outliers"]} outlier, {faults["duplicates"]} duplicate '
+              f'samples rejected; {len(faults["dropouts"])} dropouts '
+              f'({faults["dropout_s"]:.1f} s)', file=stream)
+    if report.get('params_updated') is None:
+        print(f'params_updated.yaml {report["params_updated_note"]}', file=stream)
 
 
 def markdown(report):
@@ -161,17 +185,21 @@ def markdown(report):
     if report['selected_effects']:
         lines += ['| effect | parameter | value | 95 % interval |', '|---|---|---|---|']
         for e in report['selected_effects']:
-            (name, value), = e['parameters'].items()
-            lo, hi = e['ci95'][name]
-            bound = ' (at its bound)' if e.get('at_bound') else ''
-            lines.append(f'| {e["name"]} | {name} | {value:.6g}{bound} | '
-                         f'{lo:.6g} .. {hi:.6g} |')
+            for name, value in e['parameters'].items():
+                lo, hi = e['ci95'][name]
+                bound = ' (at/near its search bound)' if name in e.get('near_bound', []) \
+                    else ''
+                lines.append(f'| {e["name"]} | {name} | {value:.6g}{bound} | '
+                             f'{lo:.6g} .. {hi:.6g} |')
         lines.append('')
     else:
         lines += ['None: no candidate met the claim rule.', '']
     verdict = report['verdict']
     lines += ['## Verdict', '', f'**explained: {str(report["explained"]).lower()}**: '
               f'{verdict["reason"]}.', '']
+    if verdict.get('stand_in'):
+        lines += [f'Warning: {verdict["stand_in"]["note"]}. `params_updated.yaml` is '
+                  'written only with `--write-unexplained`.', '']
     if verdict.get('excess_m') is not None:
         lines += [f'Held-out excess over the noise floor after the update: '
                   f'{_mm(verdict["excess_m"], 3)} mm (limit {_mm(verdict["excess_limit_m"], 3)}'
@@ -203,14 +231,14 @@ def _evidence(report):
                              'unidentifiable |')
                 notes.append(f'- {c["name"]}: {c["note"]}.')
                 continue
-            name = list(c['parameters'])[-1]
-            value = c['parameters'][name]
-            lo, hi = c['ci95'][name]
+            value = '; '.join(f'{k} {v:.4g}' if len(c['parameters']) > 1 else f'{v:.4g}'
+                              for k, v in c['parameters'].items())
+            interval = '; '.join(f'{a:.4g} .. {b:.4g}' for a, b in c['ci95'].values())
             checks = ', '.join(k for k, ok in c['checks'].items() if not ok)
             claim = 'yes' if c['claimable'] else f'no ({checks})'
             if c.get('selected'):
                 claim = '**selected**'
-            lines.append(f'| {c["name"]} | {value:.4g} | {lo:.4g} .. {hi:.4g} | '
+            lines.append(f'| {c["name"]} | {value} | {interval} | '
                          f'{_mm(c["heldout_rmse_m"], 3)} | {_mm(c["removed_rms_m"], 3)} | '
                          f'{_mm(c["needed_rms_m"], 3)} | {c["folds_improved"]}/{c["folds"]} | '
                          f'{_num(c["paired_z"])} | {_num(c["delta_bic"], 4)} | {claim} |')

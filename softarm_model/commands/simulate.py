@@ -18,10 +18,16 @@ def _effect(text):
     if not sep or name not in EFFECTS:
         raise argparse.ArgumentTypeError(
             f'expected NAME=VALUE with NAME one of {", ".join(EFFECTS)}, got {text!r}')
+    parts = EFFECTS[name].components
     try:
-        return name, float(value)
+        values = [float(v) for v in value.split(',')]
     except ValueError:
         raise argparse.ArgumentTypeError(f'{name}: {value!r} is not a number') from None
+    if len(values) != len(parts):
+        names = ','.join(p.parameter for p in parts)
+        raise argparse.ArgumentTypeError(f'{name} takes {len(parts)} values ({names}), got '
+                                         f'{value!r}')
+    return name, values[0] if len(parts) == 1 else tuple(values)
 
 
 def _levels(text):
@@ -67,7 +73,9 @@ def add_arguments(parser):
     truth.add_argument('--effect', type=_effect, action='append', default=[],
                        metavar='NAME=VALUE',
                        help=f'switch on an effect in the true arm ({", ".join(EFFECTS)}); '
-                            f'repeatable')
+                            'a multi-parameter effect takes its values comma-separated, '
+                            'e.g. tracker_registration=0.05,0.003,-0.002 (angle_rad, dx_m, '
+                            'dy_m); repeatable')
     noise = Noise()
     truth.add_argument('--tracker-noise', type=float, default=noise.tracker_m,
                        help=f'tracker position noise per axis [m] (default {noise.tracker_m})')
@@ -159,7 +167,8 @@ def describe(args, levels, effects):
         ('duplicates', args.duplicates)) if value]
     if faults:
         second += '; tracker faults: ' + ', '.join(faults)
-    truth = ', '.join(f'{k}={v:g}' for k, v in effects.items()) or 'no effect'
+    truth = ', '.join(f'{k}=' + ','.join(f'{v:g}' for v in np.atleast_1d(value))
+                      for k, value in effects.items()) or 'no effect'
     text = (f'SYNTHETIC (softarm simulate): {shape}, {second}; true arm: {truth}; tracker '
             f'noise {args.tracker_noise * 1e3:g} mm, tension noise {args.tension_noise:g} N, '
             f'seed {args.seed}')
@@ -190,7 +199,8 @@ def run(args):
                                                  dropout_s=args.dropout,
                                                  duplicates=args.duplicates), seed=args.seed)
     recording.metadata['truth_effects'] = {
-        EFFECTS[name].name: {EFFECTS[name].parameter: value} for name, value in effects.items()}
+        name: dict(zip((p.parameter for p in EFFECTS[name].components),
+                       np.atleast_1d(value).tolist())) for name, value in effects.items()}
     recording.metadata['profile'] = {'kind': args.profile, 'levels_n': levels.tolist(),
                                      'second': args.second, 't2_n': args.t2,
                                      'pretension_n': args.pretension}

@@ -1,14 +1,60 @@
 """
 The catalog of effects the model can be extended with (CONTRACT.md), registered once.
 
-Each effect is one ArmParams field, neutral at ``null``. Its physics lives where that field
+Each scalar effect is one ArmParams field, neutral at ``null``. Its physics lives where that field
 is read: the mechanics ones (friction, payload, tilt, stiffness) in the solver, the
 measurement ones (sensor offset, tension bias) in ``solve`` (``SolveResult.sensor``), the
 clock one (time offset) where tracker stamps are aligned with tensions. The simulator, the
 solver and discovery all go through this table, so adding an effect is one entry here plus
 the field it names.
+
+An effect may carry several parameters (``MultiEffect``: one scalar ``Effect`` per
+parameter). ``tracker_registration`` is sensor-side: the tracker frame, not the arm, so
+ArmParams does not carry it; its values ride in a ``SensorFrame`` around the ArmParams and
+``analysis.recording`` applies them to the predicted sensor pose.
 """
+import dataclasses
 from dataclasses import dataclass
+
+# Sensor-side fields (the tracker frame against softarm_base), held by SensorFrame.
+REGISTRATION_FIELDS = ('registration_angle', 'registration_dx', 'registration_dy')
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """ArmParams plus the tracker registration: measured = R(angle) p + (dx, dy)."""
+
+    arm: object
+    registration_angle: float = 0.0   # [rad] about z
+    registration_dx: float = 0.0      # [m]
+    registration_dy: float = 0.0      # [m]
+
+    def __getattr__(self, name):
+        """Read every other field from the ArmParams."""
+        if name == 'arm' or name.startswith('__'):
+            raise AttributeError(name)
+        return getattr(self.arm, name)
+
+    def replace(self, **changes):
+        """Return a copy with fields changed (registration here, the rest in the arm)."""
+        own = {k: changes.pop(k) for k in REGISTRATION_FIELDS if k in changes}
+        arm = self.arm.replace(**changes) if changes else self.arm
+        return dataclasses.replace(self, arm=arm, **own)
+
+    @property
+    def registered(self):
+        """Return True when the registration is not the identity."""
+        return any(getattr(self, k) != 0.0 for k in REGISTRATION_FIELDS)
+
+
+def arm_params(params):
+    """Return the ArmParams of ``params`` (a SensorFrame or ArmParams)."""
+    return params.arm if isinstance(params, SensorFrame) else params
+
+
+def registration(params):
+    """Return (angle_rad, dx_m, dy_m) of ``params`` (zeros for plain ArmParams)."""
+    return tuple(float(getattr(params, k, 0.0)) for k in REGISTRATION_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -25,11 +71,61 @@ class Effect:
 
     def apply(self, params, value):
         """Return ``params`` with this effect set to ``value``."""
+        if self.field in REGISTRATION_FIELDS and not isinstance(params, SensorFrame):
+            params = SensorFrame(params)
         return params.replace(**{self.field: float(value)})
 
     def value(self, params):
         """Return this effect's current value in ``params``."""
-        return getattr(params, self.field)
+        return getattr(params, self.field, self.null)
+
+    @property
+    def components(self):
+        """Return the scalar parameters of this effect: itself."""
+        return (self,)
+
+
+@dataclass(frozen=True)
+class MultiEffect:
+    """A catalog effect with several parameters, one scalar ``Effect`` each (``parts``)."""
+
+    name: str
+    parts: tuple
+    kind: str
+    meaning: str
+
+    @property
+    def components(self):
+        """Return the scalar parameters, in contract order."""
+        return self.parts
+
+    @property
+    def parameters(self):
+        """Return the parameter names."""
+        return tuple(p.parameter for p in self.parts)
+
+    @property
+    def null(self):
+        """Return the values at which the effect is off."""
+        return tuple(p.null for p in self.parts)
+
+    def apply(self, params, values):
+        """Return ``params`` with the parameters set to ``values`` (in ``parameters`` order)."""
+        if len(values) != len(self.parts):
+            raise ValueError(f'{self.name} takes {len(self.parts)} values '
+                             f'({", ".join(self.parameters)}), got {len(values)}')
+        for part, value in zip(self.parts, values):
+            params = part.apply(params, value)
+        return params
+
+    def value(self, params):
+        """Return the current values in ``params``."""
+        return tuple(p.value(params) for p in self.parts)
+
+
+def _registration_part(parameter, field, bound, meaning):
+    return Effect('tracker_registration', parameter, field, 0.0, (-bound, bound),
+                  'registration', meaning)
 
 
 EFFECTS = {e.name: e for e in (
@@ -47,4 +143,12 @@ EFFECTS = {e.name: e for e in (
            'measured tension minus the tension that actually reaches the arm'),
     Effect('stiffness_scale', 'ei_scale', 'ei_scale', 1.0, (0.5, 2.0), 'mechanics',
            'bending stiffness EI multiplied by ei_scale'),
+    MultiEffect('tracker_registration', (
+        _registration_part('angle_rad', 'registration_angle', 0.2,
+                           'tracker frame rotated about z by angle_rad'),
+        _registration_part('dx_m', 'registration_dx', 0.05, 'tracker frame shifted in x'),
+        _registration_part('dy_m', 'registration_dy', 0.05, 'tracker frame shifted in y')),
+        'registration',
+        'the tracker frame is off softarm_base: measured tip = R(angle_rad) p + (dx_m, dy_m), '
+        'measured tip angle = phi + angle_rad (p the modelled sensor position)'),
 )}
