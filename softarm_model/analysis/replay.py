@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softarm_model.analysis.recording import predict, Prediction
+from softarm_model.analysis.recording import predict, Prediction, register
 
 MAX_GAP_PERIODS = 5.0       # tensions interpolated over a longer gap: the pose is rejected
 
@@ -144,6 +144,7 @@ def predict_markers(params, recording, prediction=None):
     points = np.full(recording.markers.shape, np.nan)
     if at.result is not None:
         points[at.covered] = points_along(at.result, arc)
+        points[at.covered, :, :2] = register(params, points[at.covered, :, :2])
     points[~at.valid] = np.nan
     return arc, points, at
 
