@@ -44,7 +44,7 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
         run.connect()
         play = subprocess.Popen(
             [sys.executable, '-m', 'softarm_model.cli', 'play', BAG, '--topic',
-             '/tendon_tensions', '--max-messages', str(MESSAGES), '--rate', '10'],
+             run.topics['tendon_tensions'], '--max-messages', str(MESSAGES), '--rate', '10'],
             env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         run.spin_until(lambda: play.poll() is not None, 60.0)
         out, err = play.communicate(timeout=10)
@@ -53,7 +53,8 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
         run.spin_until(lambda: played[-1] in run.answers['tip_pose'], 10.0)
     finally:
         run.close()
-    assert f'played {MESSAGES} tension messages' in out and 'on /tendon_tensions' in out
+    assert f'played {MESSAGES} tension messages' in out
+    assert f"on {run.topics['tendon_tensions']}" in out
     tips = run.answers['tip_pose']
     assert set(tips) <= set(played) and played[-1] in tips
     assert len(tips) >= MESSAGES // 10      # at 1 kHz the node skips to the newest input

@@ -33,9 +33,13 @@ class NodeRun:
         executable = find_executable('shape_node')
         if executable is None:
             raise CommandError(f'{label}: the shape_node executable is not installed')
+        # Topics private to this run: another run in the same domain cannot cross-talk.
+        self.topics = {name: f'/softarm_run_{os.getpid()}/{name}'
+                       for name in ('tendon_tensions', 'tip_pose', 'shape')}
+        remaps = [arg for name, topic in self.topics.items() for arg in ('-r', f'{name}:={topic}')]
         self.log = open(log_path, 'w', encoding='utf-8')
         self.process = subprocess.Popen(
-            [executable, '--ros-args', '--params-file', params_file], env=env,
+            [executable, '--ros-args', '--params-file', params_file, *remaps], env=env,
             stdout=self.log, stderr=subprocess.STDOUT)
         saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -54,10 +58,12 @@ class NodeRun:
         from sensor_msgs.msg import JointState
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.node = rclpy.create_node('softarm_replay', context=self.context)
-        self.publisher = self.node.create_publisher(JointState, 'tendon_tensions', qos)
+        self.publisher = self.node.create_publisher(JointState, self.topics['tendon_tensions'],
+                                                    qos)
         self.answers = {'tip_pose': {}, 'shape': {}}
         self.subscriptions = [
-            self.node.create_subscription(kind, topic, self._store(topic), qos, raw=True)
+            self.node.create_subscription(kind, self.topics[topic], self._store(topic), qos,
+                                          raw=True)
             for kind, topic in ((PoseStamped, 'tip_pose'), (Path, 'shape'))]
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
