@@ -123,7 +123,8 @@ def test_help_prints_usage_and_exits_without_starting_ros():
                      'shape_markers', '/diagnostics', 'tendon_names', 'frame_id', 'mu',
                      'direction_threshold', 'qos.input.reliability'):
             assert word in out, word
-        assert max(len(line) for line in out.splitlines()) <= 100
+        assert max(len(line) for line in out.splitlines()          # but the file's path
+                   if not line.startswith('    /')) <= 100
     # After --ros-args, -h is a ROS argument, not ours: the node starts (and fails here).
     proc = subprocess.run([EXE, '--ros-args', '-h'], env=env, capture_output=True, text=True,
                           timeout=60)

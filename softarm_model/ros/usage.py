@@ -42,7 +42,8 @@ def help_text(node_parameters, model_names):
         'Ctrl-C stops it (exit 0); a bad configuration stops it at startup (exit 1).',
         '',
         'params file (keyed softarm_shape:, or /**/softarm_shape: under a namespace):',
-        f'  --ros-args --params-file {_params_file()}',
+        '  --ros-args --params-file FILE, for example the shipped one:',
+        f'    {_params_file()}',
         '',
         'topics (relative names; remap with -r, e.g. -r tendon_tensions:=/softarm/'
         'tendon_tensions):',
