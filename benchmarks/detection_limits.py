@@ -26,6 +26,7 @@ import numpy as np
 from softarm_model.analysis.discover import discover
 from softarm_model.analysis.simulate import (creep, hold_profile, Noise, out_of_plane, simulate,
                                              sweep_levels, tracker_rotation)
+from softarm_model.commands.common import Progress, stage
 from softarm_model.model import ArmParams, EFFECTS
 
 PAPER = ArmParams()
@@ -66,8 +67,13 @@ def profile(kind):
     raise ValueError(kind)
 
 
+RUNS = []      # discover runs so far, for the status line
+
+
 def run(truth, kind, noise, seed, disturbance=None, post=None, **options):
     """Simulate one SYNTHETIC recording and discover on it; return the report."""
+    RUNS.append(kind)
+    stage(f'discover run {len(RUNS)} ({kind} recording, seed {seed})')
     rec = simulate(truth, *profile(kind), noise=noise, seed=seed, tip_disturbance=disturbance)
     if post is not None:
         rec = post(rec)
@@ -222,7 +228,14 @@ def main():
     parser.add_argument('--json', metavar='FILE', help='also write the raw rows as JSON')
     parser.add_argument('--sections', default='detection,clean,coverage,outside',
                         help='comma-separated sections to run')
+    parser.add_argument('--quiet', action='store_true', help='no status line on stderr')
     args = parser.parse_args()
+    with Progress('benchmark detection_limits', quiet=args.quiet):
+        _sections(args)
+
+
+def _sections(args):
+    """Run the selected sections."""
     sections = set(args.sections.split(','))
     seeds = 2 if args.quick else args.seeds
     started = time.perf_counter()
