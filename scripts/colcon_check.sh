@@ -30,10 +30,15 @@ in_ws() {   # run a command in the workspace with the install tree sourced, as a
   (cd "$ws" && set +u && export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$venv_bin/..}" \
     && . install/setup.bash && "$@")
 }
-copy() {
-  mkdir -p "$ws/src/softarm_model" && cd "$repo" &&
+copy() {   # the files a clone has (tracked and new, not ignored); a plain copy without git
+  mkdir -p "$ws/src/softarm_model" && cd "$repo" || return 1
+  if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then
     git ls-files -z --cached --others --exclude-standard | tar --null -T - -cf - |
-    tar -xf - -C "$ws/src/softarm_model"
+      tar -xf - -C "$ws/src/softarm_model"
+  else
+    tar --exclude=./.venv --exclude=./build --exclude=./install --exclude=./log \
+      --exclude=./out --exclude='*.egg-info' -cf - . | tar -xf - -C "$ws/src/softarm_model"
+  fi
 }
 tip() {
   local out

@@ -5,6 +5,8 @@ import re
 import sys
 import xml.etree.ElementTree as ElementTree
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 # import name -> (rosdep key or None, pip distribution). None: no rosdep key; the README's
@@ -121,11 +123,15 @@ def test_pip_only_dependencies_are_in_the_readme_workspace_line():
 def test_python_requirement_matches_the_pins():
     """python_requires and the README state the highest floor of the pinned packages."""
     from importlib.metadata import metadata
-    floors = {}
+    floors, pinned = {}, pins()
     for dist in ('numpy', 'scipy', 'matplotlib', 'zstandard', 'numba', 'mcap', 'tqdm'):
+        if metadata(dist)['Version'] != pinned[dist]:
+            continue            # not the pinned release (e.g. a distribution's package)
         spec = metadata(dist)['Requires-Python'] or ''
         match = re.search(r'>=\s*3\.(\d+)', spec)
         floors[dist] = int(match.group(1)) if match else 0
+    if not floors:
+        pytest.skip('none of the pinned releases is installed')
     floor = f'3.{max(floors.values())}'
     with open(os.path.join(ROOT, 'setup.py'), encoding='utf-8') as stream:
         assert f"python_requires='>={floor}'" in stream.read(), floors

@@ -28,15 +28,25 @@ def test_the_ament_index_wins(tmp_path, monkeypatch):
         assert find_executable(name) == str(prefix / 'lib' / 'softarm_model' / name)
 
 
+def _tool(folder, name):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / name).write_text('#!/bin/sh\n')
+    (folder / name).chmod(0o755)
+    return str(folder / name)
+
+
 def test_fallback_next_to_python_then_path(tmp_path, monkeypatch):
-    """Without an index entry (or with a non-executable one) the venv's bin/ is used."""
+    """Not in the index (or not executable there): next to the running Python, then PATH."""
     monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
     assert package_prefix() is None
-    venv = os.path.join(os.path.dirname(sys.executable), 'shape_node')
-    assert find_executable('shape_node') == venv
+    python = os.path.basename(sys.executable)
+    on_path = _tool(tmp_path / 'bin', python)
+    monkeypatch.setenv('PATH', str(tmp_path / 'bin'))
+    assert find_executable(python) == os.path.join(os.path.dirname(sys.executable), python)
+    tool = _tool(tmp_path / 'bin', 'softarm_fake_tool')
+    assert find_executable('softarm_fake_tool') == tool != on_path
     prefix = _workspace(tmp_path, names=())
-    (prefix / 'lib' / 'softarm_model' / 'shape_node').write_text('not executable')
+    (prefix / 'lib' / 'softarm_model' / 'softarm_fake_tool').write_text('not executable')
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(prefix))
-    assert find_executable('shape_node') == venv
-    monkeypatch.setenv('PATH', str(prefix / 'lib' / 'softarm_model'))
+    assert find_executable('softarm_fake_tool') == tool
     assert find_executable('no_such_tool') is None
