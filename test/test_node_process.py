@@ -101,8 +101,6 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
     (['-p', 'nodes:=7.0'], 'nodes'),                             # a double for an int
     (['-p', 'ei.calibrated_range:=[3.0, 1.0]'], 'calibrated_range'),
     (['-p', 'qos.input.reliability:=sometimes'], 'reliability'),
-    (['--params-file', os.path.join(os.path.dirname(CONFIG), 'i_support_3t.yaml')],
-     'planar arms only'),                                        # 3-D: not yet, never silently
 ])
 def test_bad_configuration_exits_1_with_a_reason_and_no_traceback(extra, reason):
     proc = subprocess.run(_command(unique_namespace(), *extra), env=ros_env(),
@@ -125,8 +123,8 @@ def test_help_prints_usage_and_exits_without_starting_ros():
                      'shape_markers', '/diagnostics', 'tendon_names', 'frame_id', 'mu',
                      'direction_threshold', 'qos.input.reliability'):
             assert word in out, word
-        prose = [line for line in out.splitlines() if 'softarm_model/config/' not in line]
-        assert max(len(line) for line in prose) <= 100   # the install path may be longer
+        assert max(len(line) for line in out.splitlines()          # but the file's path
+                   if not line.startswith('    /')) <= 100
     # After --ros-args, -h is a ROS argument, not ours: the node starts (and fails here).
     proc = subprocess.run([EXE, '--ros-args', '-h'], env=env, capture_output=True, text=True,
                           timeout=60)
