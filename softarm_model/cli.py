@@ -39,7 +39,8 @@ def main(argv=None):
     try:
         return int(args.run(args) or 0)
     except (CommandError, ValueError, OSError) as err:
-        print(f'softarm {args.command}: error: {err}', file=sys.stderr)
+        message = ' '.join(line.strip() for line in str(err).splitlines() if line.strip())
+        print(f'softarm {args.command}: error: {message}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f'softarm {args.command}: interrupted', file=sys.stderr)

@@ -18,8 +18,11 @@ def add_params_argument(parser):
 
 
 def params_from(args):
-    """Return ArmParams from ``--params``, or the defaults."""
-    return load_params(args.params) if args.params else ArmParams()
+    """Return ArmParams from ``--params``, or the defaults (a bad file: ValueError)."""
+    try:
+        return load_params(args.params) if args.params else ArmParams()
+    except TypeError as err:        # a value of the wrong shape deep in the schema
+        raise ValueError(f'{args.params}: {err}') from None
 
 
 def to_jsonable(value):
