@@ -307,3 +307,36 @@ def test_through_node_agrees_when_both_sides_fail_on_the_same_inputs(tmp_path):
         node['failed_both']
     assert node['max_difference_m'] <= 1e-9
     assert code == 0 and node['agrees'] is True        # before: DIFFERS, exit 2
+
+
+def _crcless_chunk_with_a_bad_channel_id(path):
+    """Zero the first chunk's CRC and flip the channel id of its first message."""
+    import struct
+    with open(path, 'rb') as stream:
+        data = bytearray(stream.read())
+    pos = 8                                            # after the magic
+    while data[pos] != 0x06:                           # chunk opcode
+        pos += 9 + struct.unpack_from('<Q', data, pos + 1)[0]
+    body = pos + 9
+    struct.pack_into('<I', data, body + 24, 0)         # uncompressed_crc: 0 (none)
+    clen = struct.unpack_from('<I', data, body + 28)[0]
+    records = body + 32 + clen + 8
+    inner = records
+    while data[inner] != 0x05:                         # first message record
+        inner += 9 + struct.unpack_from('<Q', data, inner + 1)[0]
+    data[inner + 9] ^= 0x40                            # its channel id
+    with open(path, 'wb') as stream:
+        stream.write(bytes(data))
+
+
+def test_salvage_survives_a_damaged_channel_id_in_a_crcless_chunk(tmp_path, recording):
+    bag = write_recording(recording, str(tmp_path / 'bag'))
+    mcap = next(os.path.join(bag, f) for f in os.listdir(bag) if f.endswith('.mcap'))
+    _crcless_chunk_with_a_bad_channel_id(mcap)
+    with pytest.raises(ValueError, match='never defined .* use --salvage'):
+        read_recording(bag)
+    back, account = read_recording(bag, salvage=True)     # before: fatal even so
+    assert account['rejected']['unreadable'] == 1
+    assert account['read'] == recording.tension_stamps.size + recording.tracker_stamps.size
+    assert back.tension_stamps.size + back.tracker_stamps.size == account['read'] - 1
+    assert any('damaged channel ids' in p for d in account['damage'] for p in d['problems'])

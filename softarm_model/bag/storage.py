@@ -430,12 +430,22 @@ def read_bag(path, salvage=False):
                            'lost_count_known': count is not None})
             continue
         reader = _FileReader(file_path, salvage).read()
+        orphans = 0
         for channel_id, (times, payloads) in reader.messages.items():
             channel = reader.channels.get(channel_id)
             if channel is None:
-                raise ValueError(f'{file_path}: messages on channel {channel_id}, which is '
-                                 f'never defined')
+                if not salvage:
+                    raise ValueError(f'{file_path}: messages on channel {channel_id}, which '
+                                     f'is never defined (a damaged byte?); use --salvage to '
+                                     f'keep the rest')
+                orphans += len(payloads)    # a damaged channel id: their topic is unknown
+                continue
             _add(topics, channel, reader.schemas, times, payloads, file_path, info)
+        if orphans:
+            lost['?'] = lost.get('?', 0) + orphans
+            damage.append({'file': file_path, 'problems': [
+                f'{orphans} messages on channels never defined (damaged channel ids)'],
+                'messages_lost': orphans, 'lost_count_known': True})
         for channel_id, count in reader.lost.items():
             channel = reader.channels.get(channel_id)
             key = channel.topic if channel else '?'
