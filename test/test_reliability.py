@@ -340,3 +340,30 @@ def test_salvage_survives_a_damaged_channel_id_in_a_crcless_chunk(tmp_path, reco
     assert account['read'] == recording.tension_stamps.size + recording.tracker_stamps.size
     assert back.tension_stamps.size + back.tracker_stamps.size == account['read'] - 1
     assert any('damaged channel ids' in p for d in account['damage'] for p in d['problems'])
+
+
+def test_salvage_reads_on_after_zeros_in_a_message_index(tmp_path, recording):
+    import struct
+    bag = write_bag(str(tmp_path / 'bag'), recording_topics(recording), compression='zstd',
+                    chunk_size=32 * 1024)
+    mcap = next(os.path.join(bag, f) for f in os.listdir(bag) if f.endswith('.mcap'))
+    with open(mcap, 'rb') as stream:
+        data = bytearray(stream.read())
+    pos, chunks, index = 8, 0, []
+    while data[pos] != 0x02:                           # up to the footer
+        end = pos + 9 + struct.unpack_from('<Q', data, pos + 1)[0]
+        chunks += data[pos] == 0x06
+        if data[pos] == 0x07 and chunks == 1:          # the first chunk's message indexes
+            index = [index[0] if index else pos, end]
+        pos = end
+    assert chunks >= 2, 'the bag must span two chunks'
+    zeros = min(4096, index[1] - index[0])             # inside the indexes only
+    assert zeros > 500
+    data[index[0]:index[0] + zeros] = bytes(zeros)
+    with open(mcap, 'wb') as stream:
+        stream.write(bytes(data))
+    back, account = read_recording(bag, salvage=True)  # before: the second chunk was lost
+    assert back.tension_stamps.size == recording.tension_stamps.size
+    assert back.tracker_stamps.size == recording.tracker_stamps.size
+    assert account['rejected'] == {}
+    assert any('skipped' in p for d in account['damage'] for p in d['problems'])

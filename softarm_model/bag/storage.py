@@ -259,6 +259,13 @@ class _FileReader:
                 self._stop('truncated (it ends before the MCAP footer)')
             opcode, length = struct.unpack_from('<BQ', data, pos)
             end = pos + 9 + length
+            if (end > self.size or opcode == 0) and self.salvage:
+                resume = self._resync(pos + 1)
+                if resume is not None:      # damage in between: read on at the next chunk
+                    self.problems.append(f'unreadable bytes {pos}-{resume} skipped')
+                    self._skipped_chunk = False
+                    pos = self.readable = resume
+                    continue
             if end > self.size:
                 if opcode == Opcode.CHUNK and self.salvage:
                     self._commit(self._partial_chunk(data[pos + 9:]))
@@ -274,6 +281,24 @@ class _FileReader:
                 self._skipped_chunk = True
                 self.problems.append(f'corrupt chunk at byte {pos} skipped ({err})')
             pos = self.readable = end
+
+    def _resync(self, start):
+        """Return the offset of the next chunk after ``start`` that reads whole (or None)."""
+        data = self.data
+        pos = data.find(b'\x06', start)
+        while pos != -1 and pos + 9 <= self.size:
+            end = pos + 9 + struct.unpack_from('<Q', data, pos + 1)[0]
+            if end <= self.size:
+                try:
+                    stream, size = get_chunk_data_stream(_parse(Chunk, data[pos + 9:end]),
+                                                         validate_crc=True)
+                    if self._inner(stream.read(size) if size else b'', strict=True):
+                        return pos
+                except (McapError, ValueError, RuntimeError, zstandard.ZstdError,
+                        struct.error, IndexError, EOFError):
+                    pass
+            pos = data.find(b'\x06', pos + 1)
+        return None
 
     def _record(self, opcode, data, pos, end):
         body = data[pos + 9:end]
