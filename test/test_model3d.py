@@ -336,3 +336,15 @@ def test_api_errors_name_the_field():
         Body((0.0, 0.1), radius=(0.01, 0.0), youngs_modulus=1e5, density=1e3)
     with pytest.raises(ValueError, match='model="spatial"'):
         solve(THREE, [1, 2, 3], model='planar')
+
+
+def test_points_at_interpolates_the_3d_curve_to_fourth_order():
+    """points_at on a 3-D result: Hermite with lambda R e_x, close to a fine solve."""
+    tensions = (3.0, 6.0, 1.0)
+    coarse = solve(THREE.replace(nodes=41), tensions)
+    fine = solve(THREE.replace(nodes=641), tensions)
+    arc = fine.X[::5]                   # mostly between the coarse nodes
+    points = coarse.points_at(arc)
+    assert points.shape == (arc.size, 3)
+    assert np.abs(points - positions(fine)[::5]).max() < 1e-8
+    assert np.abs(coarse.points_at(coarse.X) - positions(coarse)).max() < 1e-15
