@@ -1,10 +1,13 @@
 """The ROS 2 params YAML: one file for the node and every CLI tool."""
+import copy
 import os
+import random
 
+import numpy as np
 import pytest
-
-from softarm_model.model import (ArmParams, from_ros_parameters, load_params, save_params,
+from softarm_model.model import (ArmParams, from_ros_parameters, load_params, save_params, solve,
                                  StiffnessLaw, to_ros_parameters)
+import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config', 'softarm.yaml')
@@ -60,3 +63,44 @@ def test_flat_parameters_round_trip():
     """The flat ROS parameter dict (the node's view) maps back to the same params."""
     params = ArmParams(mu=0.05, gravity=(9.7, 0.3))
     assert from_ros_parameters(to_ros_parameters(params)) == params
+
+
+def test_mutated_files_fail_only_with_one_line_value_errors(tmp_path):
+    """Random damage to the shipped 3-D files: a one-line ValueError, or params that solve."""
+    root = os.path.dirname(CONFIG)
+    bases = [yaml.safe_load(open(os.path.join(root, name), encoding='utf-8'))
+             for name in ('soromox.yaml', 'i_support_3t.yaml', 'softarm.yaml')]
+    values = [None, 9.81, -1, 0, 1e300, float('nan'), 'x', '1e-10', [], [1], [1, 2],
+              [1, 2, 3], {'x': 1}, True, [None], [[1]], {'a': {'b': 1}}, 'inf', 10 ** 30]
+    rng = random.Random(11)
+
+    def keys(tree, path=()):
+        for key, value in tree.items():
+            yield path + (key,)
+            if isinstance(value, dict):
+                yield from keys(value, path + (key,))
+
+    for case in range(300):
+        doc = copy.deepcopy(rng.choice(bases))
+        tree = doc['softarm_shape']['ros__parameters']
+        for _ in range(rng.randint(1, 3)):
+            path = rng.choice(list(keys(tree)))
+            node = tree
+            for key in path[:-1]:
+                node = node[key]
+            roll = rng.random()
+            if roll < 0.7:
+                node[path[-1]] = copy.deepcopy(rng.choice(values))
+            elif roll < 0.85:
+                del node[path[-1]]
+            else:
+                node[path[-1] + 'x'] = copy.deepcopy(rng.choice(values))
+        path = tmp_path / f'{case}.yaml'
+        path.write_text(yaml.safe_dump(doc))
+        try:
+            params = load_params(path)
+        except ValueError as err:
+            assert '\n' not in str(err)
+            continue
+        result = solve(params, [2.0] * len(params.tendon_names))
+        assert result.ok or np.isnan(result.x).all()
