@@ -11,11 +11,17 @@ is in them. Sections:
 2. clean: recordings of the paper's arm with no effect, over profiles and noise levels.
 3. coverage: how often the 95 % interval holds the true value (20 seeds per effect).
 4. outside: effects outside the catalog; discover must not call them explained.
+5. controller: recordings like a controller's (2 minutes, both tendons active): antagonistic
+   staircases and smooth band-limited trajectories without holds, tracker 0.7 mm at 50 Hz,
+   tensions 0.04 N at 100 Hz, 1 ms jitter; each catalog effect (tracker_registration too) at
+   a small and a moderate magnitude; clean recordings with and without tracker faults (1 %
+   spikes of 5-30 mm, 2 s dropouts, 1 % duplicates); creep outside the catalog; the time
+   of the whole command on one such bag.
 
 Prints markdown tables (docs/discover.md quotes them). Single process. Run:
 
     .venv/bin/python benchmarks/detection_limits.py [--seeds 5] [--json FILE] [--quick]
-        [--sections detection,clean,coverage,outside]
+        [--sections detection,clean,coverage,outside,controller]
 """
 import argparse
 import json
@@ -24,8 +30,9 @@ import time
 import numpy as np
 
 from softarm_model.analysis.discover import discover
-from softarm_model.analysis.simulate import (creep, hold_profile, Noise, out_of_plane, simulate,
-                                             sweep_levels, tracker_rotation)
+from softarm_model.analysis.simulate import (add_faults, antagonistic_profile, controller_profile,
+                                             creep, Faults, hold_profile, Noise, out_of_plane,
+                                             simulate, sweep_levels, tracker_rotation)
 from softarm_model.model import ArmParams, EFFECTS
 
 PAPER = ArmParams()
@@ -161,6 +168,145 @@ def outside(seeds):
     return rows
 
 
+CONTROLLER_NOISE = Noise(tracker_m=0.0007, tension_n=0.04, jitter_s=0.001)
+CONTROLLER_FAULTS = Faults(outliers=0.01, dropout_s=2.0, duplicates=0.01)
+# Per effect: (small, moderate) magnitudes; tracker_registration as (angle, dx, dy).
+CONTROLLER_LADDER = {
+    'tendon_friction': (0.03, 0.1),
+    'tip_payload': (0.003, 0.01),
+    'sensor_offset': (0.0005, 0.002),
+    'base_tilt': (0.02, 0.04),
+    'time_offset': (0.03, 0.1),
+    'tension_offset': (0.25, 0.6),
+    'stiffness_scale': (1.01, 1.05),
+    'tracker_registration': ((0.01, 0.001, -0.0005), (0.05, 0.003, -0.002)),
+}
+
+
+def controller_profiles(kind, seed):
+    """Return (stamps, tensions) of a 2-minute controller-like recording."""
+    if kind == 'antagonistic':   # 2 x (4 up + 4 down) levels, 4.5 s holds, 1.5 s ramps
+        return antagonistic_profile(high=8.0, pretension=1.0, steps=4, hold_s=4.5, ramp_s=1.5)
+    return controller_profile(120.0, low=1.0, high=8.0, seed=seed)
+
+
+def controller_run(truth, kind, seed, faults=None, disturbance=None):
+    """Simulate one 2-minute controller-like recording and discover on it."""
+    rec = simulate(truth, *controller_profiles(kind, seed), noise=CONTROLLER_NOISE,
+                   seed=seed, tip_disturbance=disturbance)
+    if faults is not None:
+        rec = add_faults(rec, faults, seed=seed)
+    return discover(rec, PAPER).report
+
+
+def _values(value):
+    return tuple(np.atleast_1d(value).tolist())
+
+
+def controller_detection(seeds, show=None):
+    """Section 5a: each effect at two magnitudes on both profiles (``show`` each row)."""
+    rows = []
+    for kind in ('antagonistic', 'controller'):
+        for name, ladder in CONTROLLER_LADDER.items():
+            effect = EFFECTS[name]
+            parameters = [p.parameter for p in effect.components]
+            for value in ladder:
+                truth = effect.apply(PAPER, value)
+                right = within = covered = 0
+                ratio, seconds = [], []
+                for seed in range(seeds):
+                    report = controller_run(truth, kind, 900 + seed)
+                    seconds.append(report['seconds'])
+                    names = [e['name'] for e in report['selected_effects']]
+                    ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
+                    if names != [name]:
+                        continue
+                    right += 1
+                    sel = report['selected_effects'][0]
+                    true = dict(zip(parameters, _values(value)))
+                    null = dict(zip(parameters, _values(effect.null)))
+                    within += all(abs(sel['parameters'][p] - true[p]) <=
+                                  0.3 * abs(true[p] - null[p]) for p in parameters)
+                    covered += all(sel['ci95'][p][0] <= true[p] <= sel['ci95'][p][1]
+                                   for p in parameters)
+                rows.append((kind, name, value, right, within, covered, seeds,
+                             float(np.max(ratio)), float(np.max(seconds))))
+                if show:
+                    show(rows[-1])
+    return rows
+
+
+def controller_clean(seeds, show=None):
+    """Section 5b: clean recordings with and without tracker faults; creep outside."""
+    rows = []
+    for kind in ('antagonistic', 'controller'):
+        for label, faults, disturbance in (
+                ('clean', None, None), ('clean + tracker faults', CONTROLLER_FAULTS, None),
+                ('creep 6 %, tau 2 s (outside)', None, creep(PAPER, 0.06, 2.0)),
+                ('creep 6 % + tracker faults', CONTROLLER_FAULTS, creep(PAPER, 0.06, 2.0))):
+            claimed, explained, floors, outliers = [], 0, [], []
+            for seed in range(seeds):
+                report = controller_run(PAPER, kind, 950 + seed, faults, disturbance)
+                claimed.append('+'.join(e['name'] for e in report['selected_effects'])
+                               or 'none')
+                explained += report['explained']
+                floors.append(report['noise_floor_m'])
+                outliers.append(report['tracker_faults']['outliers'])
+            rows.append((kind, label, seeds, claimed, explained, float(np.mean(floors)),
+                         int(np.sum(outliers))))
+            if show:
+                show(rows[-1])
+    return rows
+
+
+def controller_command_time():
+    """Section 5c: the whole command (fresh process, with plots) on one faulty bag."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = os.path.join(tmp, 'bag')
+        run_cli = [sys.executable, '-m', 'softarm_model.cli']
+        subprocess.run(run_cli + ['simulate', '--profile', 'controller', '--duration', '120',
+                                  '--effect', 'tendon_friction=0.1', '--outliers', '0.01',
+                                  '--dropout', '2', '--duplicates', '0.01', '--out', bag],
+                       check=True, capture_output=True)
+        started = time.perf_counter()
+        subprocess.run(run_cli + ['discover', bag, '--out', os.path.join(tmp, 'd')],
+                       check=True, capture_output=True)
+        return time.perf_counter() - started
+
+
+def print_controller(out, seeds):
+    """Run and print section 5."""
+    def detection_row(row):
+        kind, name, value, right, within, covered, n, ratio, secs = row
+        shown = ', '.join(f'{v:g}' for v in _values(value))
+        print(f'| {kind} | {name} | {shown} | {right}/{n} | {within}/{n} | {covered}/{n} | '
+              f'{ratio:.3f} | {secs:.1f} |', flush=True)
+
+    def clean_row(row):
+        kind, label, n, claimed, explained, floor, outliers = row
+        print(f'| {kind} | {label} | {n} | {", ".join(claimed)} | {explained}/{n} | '
+              f'{floor * 1e3:.3f} | {outliers} |', flush=True)
+
+    print('\n## Controller-like recordings: no effect, tracker faults, outside the catalog\n')
+    print('| profile | recording | n | effects claimed | explained | mean floor [mm] | '
+          'outliers rejected |')
+    print('|---|---|---|---|---|---|---|', flush=True)
+    out['controller_clean'] = controller_clean(seeds, clean_row)
+    print('\n## Controller-like recordings: detection (2 minutes, both tendons)\n')
+    print('| profile | effect | magnitude | right effect set | each parameter within 30 % | '
+          'truth in every 95 % CI | worst held-out after / floor | worst analysis [s] |')
+    print('|---|---|---|---|---|---|---|---|', flush=True)
+    out['controller_detection'] = controller_detection(seeds, detection_row)
+    seconds = controller_command_time()
+    out['controller_command_s'] = seconds
+    print(f'\nsoftarm discover on a 2-minute controller bag with faults (fresh process, with '
+          f'plots): {seconds:.1f} s (target 20 s)')
+
+
 def print_detection(out, seeds):
     """Run and print section 1."""
     rows, limits = detection(seeds)
@@ -236,6 +382,8 @@ def main():
         print_coverage(out, 2 * seeds if args.quick else 20)
     if 'outside' in sections:
         print_outside(out, seeds)
+    if 'controller' in sections:
+        print_controller(out, seeds)
     print(f'\n({time.perf_counter() - started:.0f} s)')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
