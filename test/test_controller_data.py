@@ -178,7 +178,7 @@ def test_cli_end_to_end_with_faults(tmp_path, capsys):
     _account_adds_up(messages)
     tracker = messages['topics']['/tracker/tip_pose']
     assert tracker['rejected']['outlier'] == report['tracker_faults']['outliers'] > 10
-    assert tracker['rejected']['duplicate_stamp'] > 0      # the reader drops repeats
+    assert tracker['rejected']['duplicate'] > 0      # the reader drops repeats
     assert [e['name'] for e in report['selected_effects']] == ['tendon_friction']
     replay_out = tmp_path / 'replay'
     assert main(['replay', bag, '--params', str(out / 'params_updated.yaml'), '--out',

@@ -128,7 +128,8 @@ def test_cli_params_loader_raises_value_errors_only(workdir, doc):
         yaml.safe_dump(doc, stream)
     try:
         params = load_params(path)
-    except (ValueError, TypeError) as err:       # TypeError: params.py schema (helper h4)
+    except ValueError as err:
+        assert '\n' not in str(err).strip()    # one line, naming the field
         assert str(err)
         return
     assert isinstance(params, ArmParams)
