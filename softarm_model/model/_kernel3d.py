@@ -14,11 +14,8 @@ import math
 import numba
 import numpy as np
 
-FAST = {'contract', 'arcp', 'nsz', 'reassoc', 'afn'}
-
-OK = 0
-NOT_CONVERGED = 1
-NONPHYSICAL = 2
+# One status code set and one float policy for both kernels (and one polynomial evaluator).
+from softarm_model.model._kernel import _horner, FAST, NONPHYSICAL, NOT_CONVERGED, OK
 
 # Constants vector.
 C_GX, C_GY, C_GZ, C_MU, C_EIS, C_SENSOR, C_EI_LO, C_EI_HI, C_AE_LO, C_AE_HI = range(10)
@@ -38,14 +35,6 @@ I_JAC = 6         # 9 entries, row-major
 I_OUT_OF_RANGE = 15
 I_SENSOR = 16     # 3 entries
 N_INFO = 19
-
-
-@numba.njit(cache=True, fastmath=FAST, inline='always')
-def _horner(coeffs, t):
-    acc = 0.0
-    for c in coeffs:
-        acc = acc * t + c
-    return acc
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
