@@ -29,7 +29,7 @@ class Recording:
     """
 
     tension_stamps: np.ndarray          # (m,)
-    tensions: np.ndarray                # (m, 2) measured at the base [N]
+    tensions: np.ndarray                # (m, tendons) measured at the base [N]
     tracker_stamps: np.ndarray          # (n,)
     tip: np.ndarray                     # (n, 3) [m]
     tip_phi: np.ndarray                 # (n,) [rad]
@@ -41,8 +41,9 @@ class Recording:
 
     def __post_init__(self):
         """Check shapes and ordering (readers sort; this guards the arrays' contract)."""
-        if self.tensions.shape != (self.tension_stamps.size, 2):
-            raise ValueError('tensions must have shape (len(tension_stamps), 2)')
+        if self.tensions.ndim != 2 or self.tensions.shape[0] != self.tension_stamps.size or \
+                not self.tensions.shape[1]:
+            raise ValueError('tensions must have shape (len(tension_stamps), tendons)')
         if self.tip.shape != (self.tracker_stamps.size, 3) or \
                 self.tip_phi.shape != self.tracker_stamps.shape:
             raise ValueError('tip must be (n, 3) and tip_phi (n,) for n tracker stamps')
@@ -62,8 +63,8 @@ def tensions_at(recording, stamps):
     """Tensions linearly interpolated at ``stamps``; also the mask of stamps inside coverage."""
     ts = recording.tension_stamps
     inside = (stamps >= ts[0]) & (stamps <= ts[-1]) if ts.size else np.zeros(stamps.shape, bool)
-    out = np.empty((stamps.size, 2))
-    for j in range(2):
+    out = np.empty((stamps.size, recording.tensions.shape[1]))
+    for j in range(recording.tensions.shape[1]):
         out[:, j] = np.interp(stamps, ts, recording.tensions[:, j]) if ts.size else np.nan
     return out, inside
 
@@ -210,8 +211,8 @@ class Prediction:
     phi: np.ndarray
     valid: np.ndarray       # inside tension coverage and solver OK
     covered: np.ndarray     # inside tension coverage
-    tensions: np.ndarray    # measured tensions used (n, 2)
-    directions: np.ndarray  # (n, 2)
+    tensions: np.ndarray    # measured tensions used (n, tendons)
+    directions: np.ndarray  # (n, tendons)
     result: object          # SolveResult of the covered samples
 
 
@@ -225,6 +226,10 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     directions flip at the turning points (offline analysis), else as the node flips them.
     """
     stamps = recording.tracker_stamps if stamps is None else np.asarray(stamps, dtype=float)
+    count = len(arm_params(params).tendon_names)
+    if recording.tensions.shape[1] != count:
+        raise ValueError(f'the recording has {recording.tensions.shape[1]} tensions per sample, '
+                         f'the params {count} tendons {list(arm_params(params).tendon_names)}')
     arm_stamps = stamps - params.time_offset
     tensions, covered = tensions_at(recording, arm_stamps)
     # A slack tendon reads noise around zero; the arm never sees a push (cf. solve's bias).
@@ -237,10 +242,14 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     if np.any(covered):
         result = solve_batch(arm_params(params), tensions[covered], directions[covered],
                              initial)
-        # The tracker sees the sensor through its registration (tracker_registration).
-        sensor[covered, :2] = register(params, result.sensor)
-        sensor[covered, 2] = 0.0
-        phi[covered] = result.phi[:, -1] + registration(params)[0]
+        if result.spatial:
+            # Tip plus sensor_offset along the tip tangent, in 3-D; no planar angle.
+            sensor[covered] = result.sensor
+        else:
+            # The tracker sees the sensor through its registration (tracker_registration).
+            sensor[covered, :2] = register(params, result.sensor)
+            sensor[covered, 2] = 0.0
+            phi[covered] = result.phi[:, -1] + registration(params)[0]
         valid[covered] = result.ok
         sensor[~valid] = np.nan
         phi[~valid] = np.nan

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from softarm_model.analysis.recording import predict, Prediction, register
+from softarm_model.model.effects import arm_params
 
 MAX_GAP_PERIODS = 5.0       # tensions interpolated over a longer gap: the pose is rejected
 
@@ -136,6 +137,9 @@ def predict_markers(params, recording, prediction=None):
     Returns (arc (n_markers,), points (k, n_markers, 3), NaN where not predicted, and the
     ``Prediction`` at the marker stamps).
     """
+    defined = arm_params(params).markers
+    if defined:
+        return _predict_defined(params, recording, prediction, defined)
     arc = marker_arc_positions(params.length, recording.markers.shape[1],
                                recording.metadata.get('marker_arc_positions'))
     same = prediction is not None and \
@@ -147,6 +151,54 @@ def predict_markers(params, recording, prediction=None):
         points[at.covered, :, :2] = register(params, points[at.covered, :, :2])
     points[~at.valid] = np.nan
     return arc, points, at
+
+
+def check_marker_count(params, recording):
+    """Raise ValueError unless tip tracker + PoseArray markers match the params' markers."""
+    defined = arm_params(params).markers
+    got = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
+    if defined and got != len(defined):
+        raise ValueError(f'the bag has {got} markers (tip tracker + {got - 1} on '
+                         f'/tracker/markers), the params define {len(defined)} '
+                         f'({", ".join(m.name for m in defined)})')
+
+
+def _predict_defined(params, recording, prediction, defined):
+    """``predict_markers`` for markers defined in the params (their s and offsets)."""
+    check_marker_count(params, recording)
+    count = recording.markers.shape[1]
+    arc = np.array([m.s for m in defined[:count]])
+    same = prediction is not None and \
+        np.array_equal(recording.marker_stamps, recording.tracker_stamps)
+    at = prediction if same else predict(params, recording, stamps=recording.marker_stamps)
+    points = np.full(recording.markers.shape, np.nan)
+    if at.result is not None:
+        if at.result.markers is None:
+            raise ValueError('the params define markers but the solve returned none')
+        points[at.covered] = at.result.markers[:, :count]
+    points[~at.valid] = np.nan
+    return arc, points, at
+
+
+def markers_error(params, recording, prediction, points):
+    """
+    Per defined marker, in params order: name, mean, rms, max of the 3-D distance [m].
+
+    The PoseArray carries the first markers, the tip tracker the last (``sensor``).
+    """
+    defined = arm_params(params).markers
+    measured = [recording.markers[:, j] for j in range(points.shape[1])]
+    predicted = [points[:, j] for j in range(points.shape[1])]
+    out = []
+    for j, marker in enumerate(defined):
+        if j < len(measured):
+            errors = tip_errors(measured[j], predicted[j])
+        else:
+            errors = tip_errors(recording.tip, prediction.sensor)[prediction.valid]
+        stats = error_stats(errors)
+        out.append({'name': marker.name, 'mean': stats['mean'], 'rms': stats['rms'],
+                    'max': stats['max']})
+    return out
 
 
 def shape_stats(measured, predicted, length):

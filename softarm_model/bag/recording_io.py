@@ -330,7 +330,8 @@ def _topic(name, stamps, template, columns):
 
 
 def _pose_fields(prefix, position, phi):
-    q = quaternion_z(phi)
+    # ``phi``: angles about z, or quaternions (..., 4) as (x, y, z, w).
+    q = np.asarray(phi) if np.ndim(phi) == np.ndim(position) else quaternion_z(phi)
     out = {f'{prefix}position.{a}': position[..., i] for i, a in enumerate('xyz')}
     out.update({f'{prefix}orientation.{a}': q[..., i] for i, a in enumerate('xyzw')})
     return out
@@ -378,19 +379,30 @@ def prediction_topics(predictions):
     Samples without a prediction (NaN) are left out.
     """
     stamps = np.asarray(predictions['stamps'], dtype=float)
-    x, y, phi = (np.asarray(predictions[k], dtype=float) for k in ('x', 'y', 'phi'))
-    ok = np.all(np.isfinite(x) & np.isfinite(y) & np.isfinite(phi), axis=1)
-    s, x, y, phi = stamps[ok], x[ok], y[ok], phi[ok]
+    x, y = (np.asarray(predictions[k], dtype=float) for k in ('x', 'y'))
+    if predictions.get('quaternion') is not None:
+        # 3-D curve: z and the section orientation (w, x, y, z) per node.
+        z = np.asarray(predictions['z'], dtype=float)
+        wxyz = np.asarray(predictions['quaternion'], dtype=float)
+        ok = np.all(np.isfinite(x) & np.isfinite(y) & np.isfinite(z) &
+                    np.all(np.isfinite(wxyz), axis=-1), axis=1)
+        q = wxyz[ok][..., [1, 2, 3, 0]]
+    else:
+        phi = np.asarray(predictions['phi'], dtype=float)
+        z = np.zeros_like(x)
+        ok = np.all(np.isfinite(x) & np.isfinite(y) & np.isfinite(phi), axis=1)
+        q = quaternion_z(phi[ok])
+    s, x, y, z = stamps[ok], x[ok], y[ok], z[ok]
     nodes = x.shape[1]
-    curve = np.stack([x, y, np.zeros_like(x)], axis=-1)
+    curve = np.stack([x, y, z], axis=-1)
     frame = {'frame_id': BASE_FRAME}
     topics = [
         _topic(SHAPE, s, {'header': frame, 'poses': [{'header': frame}] * nodes},
                {**_header_columns(s),
                 **_header_columns(np.repeat(s[:, None], nodes, axis=1), 'poses.header.'),
-                **_pose_fields('poses.pose.', curve, phi)}),
+                **_pose_fields('poses.pose.', curve, q)}),
         _topic(TIP_POSE, s, {'header': frame},
-               {**_header_columns(s), **_pose_fields('pose.', curve[:, -1], phi[:, -1])}),
+               {**_header_columns(s), **_pose_fields('pose.', curve[:, -1], q[:, -1])}),
     ]
     if predictions.get('tip_error') is not None:
         error = np.asarray(predictions['tip_error'], dtype=float)

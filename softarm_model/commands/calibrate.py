@@ -223,6 +223,12 @@ def run(args):
     """Read the bags, calibrate, write params, report and plot."""
     _check_options(args)
     params = params_from(args)
+    if params.markers:
+        from softarm_model.commands import static_cases
+        recording, _ = static_cases.read(args.bags[0], params, args.salvage)
+        if static_cases.applies(params, recording):
+            stage('fitting the body stiffness on every marker of the static cases')
+            return static_cases.calibrate(args, params)
     stage('reading the bags')
     recordings, accounts = read_bags(args.bags, args.salvage)
     hold_options = {'window_s': args.hold_window, 'tolerance_n': args.hold_tolerance,

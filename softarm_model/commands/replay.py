@@ -64,10 +64,11 @@ def _effects(params):
             if effect.value(params) != effect.null}
 
 
-def input_settings(path):
+def input_settings(path, params=None):
     """Return (tendon_names, negative_tolerance) of a params file (the node's keys) or defaults."""
     values = read_ros_parameters(path) if path else {}
-    names = values.get('tendon_names', TENDON_NAMES)
+    default = tuple(params.tendon_names) if params is not None else TENDON_NAMES
+    names = values.get('tendon_names', default)
     tolerance = values.get('negative_tolerance', NEGATIVE_TOLERANCE_N)
     if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) and n for n in names) \
             or len(set(names)) != len(names):
@@ -87,6 +88,7 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
     solve_s = time.perf_counter() - started
     account = stats.complete_account(account, TRACKER, prediction.covered, prediction.valid,
                                      prediction.gap)
+    unscreened = prediction
     prediction, account, faults = robust.screen_prediction(recording, prediction, account,
                                                            TRACKER)
     errors = stats.tip_errors(recording.tip, prediction.sensor)
@@ -114,10 +116,18 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
     }
     arrays = {'prediction': prediction, 'errors': errors}
     if recording.markers is not None and recording.markers.shape[0]:
-        arc, points, at = stats.predict_markers(params, recording, prediction)
+        # The tracker rule screens the tip poses; the marker samples are accounted apart.
+        arc, points, at = stats.predict_markers(params, recording, unscreened)
         account = stats.complete_account(account, MARKERS, at.covered, at.valid)
         report['shape'] = dict(stats.shape_stats(recording.markers, points, params.length),
                                marker_arc_positions_m=arc.tolist())
+        arrays['markers'] = points
+    if params.markers:
+        stats.check_marker_count(params, recording)
+        if recording.markers is None:
+            points = np.zeros((0, 0, 3))
+        report['markers_error_m'] = stats.markers_error(params, recording, prediction,
+                                                        points)
     report['messages'] = account
     return report, arrays
 
@@ -171,7 +181,10 @@ def _prediction_arrays(recording, prediction, errors):
     """Collect the predicted curves at every tracker stamp for the predictions bag."""
     n, result = recording.tracker_stamps.size, prediction.result
     nodes = result.x.shape[-1] if result is not None else 1
-    curves = {k: np.full((n, nodes), np.nan) for k in ('x', 'y', 'phi')}
+    spatial = result is not None and result.spatial
+    keys = ('x', 'y', 'z', 'quaternion') if spatial else ('x', 'y', 'phi')
+    curves = {k: np.full((n, nodes, 4) if k == 'quaternion' else (n, nodes), np.nan)
+              for k in keys}
     if result is not None:
         for key in curves:
             curves[key][prediction.covered] = getattr(result, key)
@@ -181,7 +194,7 @@ def _prediction_arrays(recording, prediction, errors):
 def run(args):
     """Replay the bag: print the summary, write replay.json, the predictions bag, plots."""
     params = params_from(args)
-    tendon_names, tolerance = input_settings(args.params)
+    tendon_names, tolerance = input_settings(args.params, params)
     if not args.max_tension_gap >= 0:
         raise CommandError(f'--max-tension-gap must be >= 0, got {args.max_tension_gap}')
     with OutputDir(args.out, [args.bag], 'softarm replay') as out:
@@ -219,15 +232,21 @@ def _run(args, params, out, tendon_names, tolerance):
         progress.stage('writing predictions bag')
         bag_dir = os.path.join(args.out, 'predictions')
         write_recording(recording, out.path('predictions'), compression='zstd',
-                        predictions=_prediction_arrays(recording, **arrays))
+                        predictions=_prediction_arrays(recording, arrays['prediction'],
+                                                       arrays['errors']))
         report['outputs'] = {'predictions_bag': bag_dir, 'plots': []}
         progress.done()
         if not args.no_plots:
             progress.stage('plotting')
             from softarm_model.plots.replay import replay_plots
-            report['outputs']['plots'] = [
-                out.final(p) for p in replay_plots(recording, arrays['prediction'],
-                                                   arrays['errors'], out.tmp)]
+            paths = replay_plots(recording, arrays['prediction'], arrays['errors'], out.tmp)
+            if arrays.get('markers') is not None and params.markers:
+                from softarm_model.analysis.cases import case_index
+                from softarm_model.plots.replay import body_shapes
+                paths.append(body_shapes(recording, arrays['prediction'], arrays['markers'],
+                                         os.path.join(out.tmp, 'body_shapes.png'),
+                                         case_index(recording, _start(recording))))
+            report['outputs']['plots'] = [out.final(p) for p in paths]
             progress.done()
         if args.through_node:
             progress.stage('playing through shape_node')

@@ -34,21 +34,28 @@ def _vector(field, value, size=None):
 
 @dataclass(frozen=True)
 class Tendon:
-    """One tendon: name, angle [rad], offset d(s) = offset + offset_slope s [m], anchor [m]."""
+    """
+    One tendon: name, angle [rad], offset d(s) = offset + offset_slope s [m], anchor [m].
+
+    ``gain``: the tension reaching the arm over the measured one (effect tendon_gain).
+    """
 
     name: str
     angle: float
     offset: float
     anchor: float
     offset_slope: float = 0.0
+    gain: float = 1.0
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or '.' in self.name:
             raise ValueError(f'tendons: a name must be a non-empty string without dots, '
                              f'got {self.name!r}')
         field = f'tendons.{self.name}'
-        for key in ('angle', 'offset', 'anchor', 'offset_slope'):
+        for key in ('angle', 'offset', 'anchor', 'offset_slope', 'gain'):
             object.__setattr__(self, key, _finite(f'{field}.{key}', getattr(self, key)))
+        if not 0.0 < self.gain <= 10.0:
+            raise ValueError(f'{field}.gain must lie in (0, 10], got {self.gain!r}')
         if self.anchor <= 0:
             raise ValueError(f'{field}.anchor must be > 0, got {self.anchor!r}')
         low = min(self.offset_at(0.0), self.offset_at(self.anchor))
@@ -86,6 +93,7 @@ class Marker:
 
 
 BODY_KINDS = ('radius', 'profiles')
+LAW_CHECK_N = 100.0     # a body's stiffness factors must stay positive up to this drive [N]
 
 
 @dataclass(frozen=True)
@@ -97,6 +105,8 @@ class Body:
     material (E, density, Poisson ratio): EI = E pi r^4 / 4, AE = E pi r^2,
     GJ = E / (2 (1 + nu)) pi r^4 / 2, mass per length rho pi r^2.
     ``kind='profiles'``: EI, AE, GJ and mass per length given at the stations, linear between.
+    ``ei_law``, ``ae_law``: dimensionless factors of EI(s) and AE(s) in the bending and axial
+    drives (the tension dependence of eq. 35-36); 1 by default.
     """
 
     stations: tuple
@@ -109,8 +119,17 @@ class Body:
     ae: tuple = ()
     gj: tuple = ()
     mass_per_length: tuple = ()
+    ei_law: tuple = (1.0,)      # EI factor f(bending drive), polynomial, highest power first
+    ae_law: tuple = (1.0,)      # AE factor g(axial drive), eq. (35)-(36) on a body
 
     def __post_init__(self):
+        for name in ('ei_law', 'ae_law'):
+            coeffs = _vector(f'body.{name}', getattr(self, name))
+            low = min(np.polyval(coeffs, np.linspace(0.0, LAW_CHECK_N, 101))) if coeffs else 0
+            if low <= 0:
+                raise ValueError(f'body.{name} must give a factor > 0 for tensions 0 to '
+                                 f'{LAW_CHECK_N:g} N, got {list(coeffs)}')
+            object.__setattr__(self, name, coeffs)
         st = _vector('body.stations', self.stations)
         object.__setattr__(self, 'stations', st)
         if len(st) < 2 or st[0] != 0.0 or any(b <= a for a, b in zip(st, st[1:])):

@@ -152,3 +152,125 @@ EFFECTS = {e.name: e for e in (
         'the tracker frame is off softarm_base: measured tip = R(angle_rad) p + (dx_m, dy_m), '
         'measured tip angle = phi + angle_rad (p the modelled sensor position)'),
 )}
+
+
+@dataclass(frozen=True)
+class TendonEffect:
+    """
+    A per-tendon catalog effect: one scalar on the tendon ``tendon`` of a 3-D arm.
+
+    ``tendon_gain``: the tension reaching the arm is ``gain`` times the measured one
+    (model.arm.Tendon.gain, applied in ``solve``), e.g. a pulley, guide or calibration
+    difference between tendons. A common gain of every tendon trades with the stiffness,
+    so discovery offers the gains of all tendons but the first (relative gains).
+    """
+
+    name: str
+    tendon: str
+    field: str
+    null: float
+    bounds: tuple
+    kind: str
+    meaning: str
+
+    @property
+    def parameter(self):
+        """Return the parameter name in reports: ``<field>.<tendon>``."""
+        return f'{self.field}.{self.tendon}'
+
+    @property
+    def components(self):
+        """Return the scalar parameters of this effect: itself."""
+        return (self,)
+
+    def apply(self, params, value):
+        """Return ``params`` with this tendon's field set to ``value``."""
+        arm = arm_params(params)
+        tendons = tuple(dataclasses.replace(t, **{self.field: float(value)})
+                        if t.name == self.tendon else t for t in arm.tendons)
+        if tendons == arm.tendons and self.tendon not in arm.tendon_names:
+            raise ValueError(f'{self.name}: no tendon {self.tendon!r} in '
+                             f'{list(arm.tendon_names)}')
+        changed = arm.replace(tendons=tendons)
+        return params.replace(tendons=tendons) if isinstance(params, SensorFrame) else changed
+
+    def value(self, params):
+        """Return this effect's current value in ``params``."""
+        for t in arm_params(params).tendons:
+            if t.name == self.tendon:
+                return getattr(t, self.field)
+        return self.null
+
+
+TENDON_EFFECTS = {
+    'tendon_gain': dict(field='gain', null=1.0, bounds=(0.6, 1.6), kind='measurement',
+                        meaning='tension reaching the arm = gain x measured tension, per '
+                                'tendon (relative to the first tendon)'),
+}
+
+
+def tendon_effects(params, names=None):
+    """
+    Per-tendon effects of a 3-D arm with a tendon list: each of ``TENDON_EFFECTS`` on every
+    tendon but the first. Empty for a planar arm (its pair is not listed).
+    """
+    tendons = arm_params(params).tendons
+    out = []
+    for name, spec in TENDON_EFFECTS.items():
+        if names is not None and name not in names:
+            continue
+        out += [TendonEffect(name, t.name, **spec) for t in tendons[1:]]
+    return out
+
+
+@dataclass(frozen=True)
+class MarkerEffect:
+    """
+    A per-marker catalog effect: ``marker_mount``, the axial component of a marker's
+    rigid offset in its section frame (the mount sits ``axial_m`` further along the arm
+    than the file says). Measurement side: the mechanics do not change.
+    """
+
+    name: str
+    marker: str
+    null: float
+    bounds: tuple
+    kind: str
+    meaning: str
+
+    @property
+    def parameter(self):
+        """Return the parameter name in reports: ``axial_m.<marker>``."""
+        return f'axial_m.{self.marker}'
+
+    @property
+    def components(self):
+        """Return the scalar parameters of this effect: itself."""
+        return (self,)
+
+    def apply(self, params, value):
+        """Return ``params`` with this marker's axial offset set to ``value``."""
+        arm = arm_params(params)
+        if self.marker not in [m.name for m in arm.markers]:
+            raise ValueError(f'{self.name}: no marker {self.marker!r}')
+        markers = tuple(dataclasses.replace(m, offset=(float(value),) + tuple(m.offset[1:]))
+                        if m.name == self.marker else m for m in arm.markers)
+        return params.replace(markers=markers)
+
+    def value(self, params):
+        """Return this marker's axial offset."""
+        for m in arm_params(params).markers:
+            if m.name == self.marker:
+                return m.offset[0]
+        return self.null
+
+
+def marker_effects(params):
+    """
+    ``marker_mount`` on every marker but the last (the tip tracker, whose axial offset is
+    the sensor offset) that the file mounts off the axis with no axial component.
+    """
+    markers = arm_params(params).markers
+    return [MarkerEffect('marker_mount', m.name, 0.0, (-0.02, 0.02), 'measurement',
+                         'marker mount shifted axial_m along the arm (section x axis)')
+            for m in markers[:-1] if m.offset[0] == 0.0]

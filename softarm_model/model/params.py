@@ -256,9 +256,9 @@ class ArmParams:
         return (c * gx - s * gy, s * gx + c * gy, gz)
 
 
-_TENDON_KEYS = ('angle', 'offset', 'offset_slope', 'anchor')
+_TENDON_KEYS = ('angle', 'offset', 'offset_slope', 'anchor', 'gain')
 _BODY_KEYS = ('stations', 'radius', 'youngs_modulus', 'density', 'poisson_ratio', 'ei', 'ae',
-              'gj', 'mass_per_length')
+              'gj', 'mass_per_length', 'ei_law', 'ae_law')
 _MARKER_KEYS = ('s', 'offset')
 
 
@@ -274,7 +274,8 @@ def to_ros_parameters(params):
         out['tendons.names'] = [t.name for t in params.tendons]
         for t in params.tendons:
             for key in _TENDON_KEYS:
-                out[f'tendons.{t.name}.{key}'] = getattr(t, key)
+                if key != 'gain' or t.gain != 1.0:
+                    out[f'tendons.{t.name}.{key}'] = getattr(t, key)
     if params.body is not None:
         body = params.body
         keys = ('stations', 'radius', 'youngs_modulus', 'density', 'poisson_ratio') \
@@ -282,6 +283,9 @@ def to_ros_parameters(params):
         for key in keys:
             value = getattr(body, key)
             out[f'body.{key}'] = list(value) if isinstance(value, tuple) else value
+        for key in ('ei_law', 'ae_law'):
+            if getattr(body, key) != (1.0,):
+                out[f'body.{key}'] = list(getattr(body, key))
     if params.markers:
         out['marker_points.names'] = [m.name for m in params.markers]
         for m in params.markers:
@@ -347,7 +351,8 @@ def _spatial_from(values, length):
                 n, _number(f'{field}.angle', values[f'{field}.angle']),
                 _number(f'{field}.offset', values[f'{field}.offset']),
                 _number(f'{field}.anchor', values.get(f'{field}.anchor', length)),
-                _number(f'{field}.offset_slope', values.get(f'{field}.offset_slope', 0.0))))
+                _number(f'{field}.offset_slope', values.get(f'{field}.offset_slope', 0.0)),
+                _number(f'{field}.gain', values.get(f'{field}.gain', 1.0))))
         tendons = tuple(tendons)
     if any(k.startswith('body.') for k in values):
         if 'body.stations' not in values:
@@ -366,6 +371,9 @@ def _spatial_from(values, length):
                 continue
             profile = key in ('radius', 'ei', 'ae', 'gj', 'mass_per_length')
             kw[key] = _numbers(name, values[name]) if profile else _number(name, values[name])
+        for key in ('ei_law', 'ae_law'):
+            if f'body.{key}' in values:
+                kw[key] = _numbers(f'body.{key}', values[f'body.{key}'])
         body = Body(**kw)
     if 'marker_points.names' in values:
         markers = []

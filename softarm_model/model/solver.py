@@ -396,7 +396,8 @@ def compiled3d(params):
     else:
         w = np.array([body.mass_between(s, length) for s in half]) + params.payload_mass
         fei, fae, fgj, _ = (np.asarray(v, dtype=float) for v in body.section(half))
-        ei_c = ae_c = np.ones(1)
+        ei_c = np.asarray(body.ei_law, dtype=float)
+        ae_c = np.asarray(body.ae_law, dtype=float)
         ranges = (0.0, math.inf, 0.0, math.inf)
     angles = np.array([t.angle for t in tendons])
     d = np.array([t.offset_at(half) for t in tendons]).reshape(len(tendons), half.size)
@@ -429,7 +430,8 @@ def _solve3d(params, tensions, directions, initial):
     n = 1 if single else measured.shape[0]
     dirs = np.ones((n, nt)) if directions is None else \
         np.ascontiguousarray(np.atleast_2d(_directions(directions, measured.shape)))
-    arm = np.maximum(measured.reshape(n, nt) - params.tension_bias, 0.0)
+    gains = np.array([t.gain for t in params.arm_tendons])     # effect tendon_gain
+    arm = np.maximum(measured.reshape(n, nt) * gains - params.tension_bias, 0.0)
     args = c['args']
     curves = np.empty((n, c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
     info = np.empty((n, _kernel3d.N_INFO))

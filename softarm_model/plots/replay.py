@@ -76,3 +76,40 @@ def replay_plots(recording, prediction, errors, out_dir):
             error_vs_time(recording, errors, os.path.join(out_dir, 'tip_error_time.png')),
             error_vs_tension(recording, prediction, errors,
                              os.path.join(out_dir, 'tip_error_tension.png'))]
+
+
+def body_shapes(recording, prediction, points, path, cases=None):
+    """
+    Measured markers against the predicted body (curve and markers), per static case.
+
+    Two projections of softarm_base: x-y (bisector plane) and x-z, base up. One colour per
+    case (``cases``: (name, tracker indices)); measured markers as circles, predicted as
+    crosses on the predicted centroidal curve of the case's middle sample.
+    """
+    result = prediction.result
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5.5), sharey=True)
+    covered = np.flatnonzero(prediction.covered)
+    for k, (name, idx) in enumerate(cases or ()):
+        color = f'C{k % 10}'
+        mid = int(idx[idx.size // 2])
+        row = np.searchsorted(covered, mid)
+        meas = np.concatenate([np.nanmean(recording.markers[idx], axis=0),
+                               np.nanmean(recording.tip[idx], axis=0)[None]])
+        pred = np.concatenate([np.nanmean(points[idx], axis=0),
+                               np.nanmean(prediction.sensor[idx], axis=0)[None]])
+        for ax, axis in zip(axes, (1, 2)):
+            if result is not None and row < covered.size and covered[row] == mid:
+                curve = (result.y if axis == 1 else result.z)[row]
+                ax.plot(curve * 1e3, result.x[row] * 1e3, '-', lw=1, color=color, alpha=0.7)
+            ax.plot(meas[:, axis] * 1e3, meas[:, 0] * 1e3, 'o', mfc='none', color=color,
+                    label=name if axis == 1 else None)
+            ax.plot(pred[:, axis] * 1e3, pred[:, 0] * 1e3, 'x', color=color)
+    for ax, label in zip(axes, ('y', 'z')):
+        ax.set_xlabel(f'{label} [mm]')
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel('x [mm] (down the undeformed axis, gravity)')
+    axes[0].invert_yaxis()
+    axes[0].legend(fontsize=7, loc='lower left')
+    fig.suptitle('Body shapes: measured markers (o), predicted markers (x) and axis (-)')
+    return _save(fig, path)

@@ -1,0 +1,421 @@
+"""
+Static multi-marker recordings of a 3-D arm: calibrate and discover on the cases.
+
+A recording whose metadata lists static ``cases`` (name, tensions, start_s/end_s from the
+bag start; docs/replay.md) and whose params define markers is fitted on every marker, not
+the tip alone. Each case is one static shape: its mean marker positions are the data, the
+errors are 3-D Euclidean per sample (as the SoRoMoX authors report them). Every held-out
+figure comes from leave-one-case-out: case k is predicted by parameters fitted on the
+other cases only.
+"""
+from dataclasses import dataclass, replace
+import math
+import time
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from softarm_model.analysis.recording import tensions_at
+from softarm_model.model import solve
+from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, tendon_effects
+
+FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
+CLAIM_M = 0.25e-3           # held-out mean marker error an effect must remove [m]
+CLAIM_FOLD_FRACTION = 0.75  # share of held-out cases that must improve (discover.py's rule)
+CLAIM_Z = 1.5               # paired z over the cases: the gain is not one case's
+SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
+# Catalog effects that act on a static 3-D arm (time, friction and registration do not).
+STATIC_EFFECTS = ('base_tilt',)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One static case: tracker sample indices, tensions and the measured markers."""
+
+    name: str
+    index: np.ndarray       # tracker samples of the case
+    tensions: np.ndarray    # (tendons,) [N]
+    samples: np.ndarray     # (n, markers, 3): the PoseArray markers, then the tip tracker
+    mean: np.ndarray        # (markers, 3)
+
+
+def case_index(recording, start=None):
+    """Tracker sample indices of each case in the metadata ``cases``: [(name, index)]."""
+    stamps = recording.tracker_stamps
+    if start is None:
+        firsts = [s[0] for s in (recording.tension_stamps, stamps) if s.size]
+        start = min(firsts) if firsts else 0.0
+    out = []
+    for case in recording.metadata.get('cases') or ():
+        t = stamps - start
+        idx = np.flatnonzero((t >= case['start_s']) & (t <= case['end_s']))
+        if idx.size:
+            out.append((str(case.get('name', case.get('case'))), idx))
+    return out
+
+
+def static_cases(recording, params):
+    """Return the ``Case`` list of a static recording (ValueError when it has none)."""
+    arm = arm_params(params)
+    if not arm.markers:
+        raise ValueError('the params define no markers (marker_points): nothing to fit')
+    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
+    if count != len(arm.markers):
+        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
+                         f'/tracker/markers), the params define {len(arm.markers)}')
+    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
+        raise ValueError('the markers must share the tip tracker stamps in a static recording')
+    found = case_index(recording)
+    if len(found) < 3:
+        raise ValueError(f'the recording lists {len(found)} static cases with tracker samples '
+                         f'in its metadata (cases); at least 3 are needed')
+    cases = []
+    for name, idx in found:
+        samples = np.concatenate([recording.markers[idx], recording.tip[idx, None]], axis=1) \
+            if count > 1 else recording.tip[idx, None]
+        keep = np.all(np.isfinite(samples), axis=(1, 2))
+        idx, samples = idx[keep], samples[keep]
+        if not idx.size:
+            continue
+        tensions, _ = tensions_at(recording, recording.tracker_stamps[idx[idx.size // 2:][:1]])
+        cases.append(Case(name, idx, np.maximum(tensions[0], 0.0), samples,
+                          samples.mean(axis=0)))
+    return cases
+
+
+def predict_cases(params, tensions):
+    """Predicted markers (cases, markers, 3): defined markers, the last as the tip tracker."""
+    arm = arm_params(params)
+    result = solve(arm, np.asarray(tensions, dtype=float))
+    points = np.array(result.markers, dtype=float)
+    points[:, -1] = result.sensor
+    # A converged shape farther out than twice the arm is a non-physical branch.
+    wild = np.any(np.linalg.norm(points, axis=-1) > 2.0 * arm.length, axis=1)
+    points[~result.ok | wild] = np.nan
+    return points
+
+
+# Calibration knobs: (name, meaning, start, bounds, apply(params, value)).
+def _scale_body(params, factor):
+    arm = arm_params(params)
+    body = arm.body
+    if body is None or body.kind != 'radius':
+        raise ValueError('calibrating a static 3-D arm needs a body given by radius and '
+                         'youngs_modulus (body.radius)')
+    return params.replace(body=replace(body, youngs_modulus=body.youngs_modulus * factor))
+
+
+def _law(params, name, slope):
+    body = arm_params(params).body
+    law = tuple(getattr(body, name))
+    base = law[-1] if law else 1.0
+    return params.replace(body=replace(body, **{name: (float(slope), base)}))
+
+
+KNOBS = {
+    'ae_scale': ('AE(s) (and EI, GJ) scaled: body.youngs_modulus multiplied', 0.0,
+                 (math.log(0.1), math.log(10.0)),
+                 lambda p, v: _scale_body(p, math.exp(v))),
+    'ei_scale': ('EI(s) scaled further: ei_scale multiplied', 0.0,
+                 (math.log(0.1), math.log(10.0)),
+                 lambda p, v: p.replace(ei_scale=p.ei_scale * math.exp(v))),
+    'ei_slope': ('EI factor 1 + a T_bend (body.ei_law = [a, 1]) [1/N]', 0.0,
+                 (-0.009, SLOPE_BOUND), lambda p, v: _law(p, 'ei_law', v)),
+    'ae_slope': ('AE factor 1 + b T_axial (body.ae_law = [b, 1]) [1/N]', 0.0,
+                 (-0.009, SLOPE_BOUND), lambda p, v: _law(p, 'ae_law', v)),
+}
+CALIBRATE_KNOBS = ('ae_scale', 'ei_scale', 'ei_slope')
+
+
+def _effect_knob(effect):
+    lo, hi = effect.bounds
+    return (effect.meaning, effect.null, (lo, hi), effect.apply)
+
+
+class Fitter:
+    """Least squares of every marker over the cases, with a given set of knobs."""
+
+    def __init__(self, params, cases, knobs, extra=None):
+        self.params, self.cases = params, cases
+        self.table = dict(KNOBS, **(extra or {}))
+        self.knobs = tuple(knobs)
+        self.tensions = np.array([c.tensions for c in cases])
+        self.means = np.array([c.mean for c in cases])
+        self.evaluations = 0
+
+    def start(self):
+        """Start values: scales at 1 (log 0), slopes and effects at their current values."""
+        body = arm_params(self.params).body
+        out = []
+        for k in self.knobs:
+            if k.endswith('_slope'):
+                law = getattr(body, k.replace('_slope', '_law'))
+                out.append(law[0] if len(law) == 2 else 0.0)
+            elif k in KNOBS:
+                out.append(KNOBS[k][1])
+            else:
+                out.append(self.table[k][1])
+        return np.array(out, dtype=float)
+
+    def apply(self, values):
+        """Return the params with the knob values applied (in ``knobs`` order)."""
+        params = self.params
+        for name, value in zip(self.knobs, values):
+            params = self.table[name][3](params, value)
+        return params
+
+    def predict(self, values, rows):
+        """
+        Predicted markers of the cases ``rows``.
+
+        Every case is solved in one batch (warm starts between neighbours keep one branch),
+        whichever rows are asked for: the tensions are inputs, not data, so a held-out
+        case stays held out.
+        """
+        self.evaluations += 1
+        return predict_cases(self.apply(values), self.tensions)[np.asarray(rows)]
+
+    def residual(self, values, rows):
+        diff = self.predict(values, rows) - self.means[rows]
+        return np.where(np.isfinite(diff), diff, FAILED_M).ravel()
+
+    def fit(self, rows, start=None):
+        """Fit the knobs on the cases ``rows``; return (values, least-squares result)."""
+        x0 = self.start() if start is None else np.asarray(start, dtype=float)
+        lo = np.array([self.table[k][2][0] for k in self.knobs])
+        hi = np.array([self.table[k][2][1] for k in self.knobs])
+        x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+        if not self.knobs:
+            return x0, None
+        fit = least_squares(self.residual, x0, bounds=(lo, hi), args=(np.asarray(rows),),
+                            diff_step=1e-4, x_scale='jac', xtol=1e-8, ftol=1e-8)
+        return fit.x, fit
+
+    def fit_all(self):
+        """Fit on every case from a few starts of the slopes; return (values, result)."""
+        rows = np.arange(len(self.cases))
+        best = None
+        starts = [None]
+        if 'ei_slope' in self.knobs:
+            at = self.knobs.index('ei_slope')
+            for slope in (0.05, 0.1):
+                x0 = self.start()
+                x0[at] = slope
+                starts.append(x0)
+        for x0 in starts:
+            values, fit = self.fit(rows, x0)
+            if best is None or (fit is not None and fit.cost < best[1].cost):
+                best = (values, fit)
+        return best
+
+    def heldout(self, full):
+        """Leave-one-case-out: (predicted markers (cases, markers, 3), fold values)."""
+        n = len(self.cases)
+        points = np.full(self.means.shape, np.nan)
+        folds = []
+        for k in range(n):
+            rows = np.array([i for i in range(n) if i != k])
+            values, _ = self.fit(rows, full)
+            folds.append(values)
+            points[k] = self.predict(values, [k])[0]
+        return points, np.array(folds)
+
+
+def sample_errors(cases, points):
+    """Per marker, the 3-D errors of every sample against its case's prediction [m]."""
+    return [np.concatenate([np.linalg.norm(c.samples[:, j] - points[i, j], axis=-1)
+                            for i, c in enumerate(cases)])
+            for j in range(points.shape[1])]
+
+
+def marker_stats(names, cases, points, length):
+    """Per marker {name, mean, rms, max} [m] and the mean in % of the arm length."""
+    out = []
+    for name, errors in zip(names, sample_errors(cases, points)):
+        errors = errors[np.isfinite(errors)]
+        mean = float(errors.mean()) if errors.size else None
+        out.append({'name': name, 'mean': mean,
+                    'rms': float(np.sqrt(np.mean(errors ** 2))) if errors.size else None,
+                    'max': float(errors.max()) if errors.size else None,
+                    'mean_percent_length': None if mean is None else 100.0 * mean / length})
+    return out
+
+
+def case_errors(cases, points):
+    """Per case: mean over samples of the 3-D error of each marker [m] (cases, markers)."""
+    return np.array([[np.mean(np.linalg.norm(c.samples[:, j] - points[i, j], axis=-1))
+                      for j in range(points.shape[1])] for i, c in enumerate(cases)])
+
+
+def _ci95(fit):
+    """95 % intervals (half widths) of least-squares estimates from the Jacobian."""
+    if fit is None or fit.jac is None:
+        return None
+    jac = np.asarray(fit.jac)
+    dof = max(1, jac.shape[0] - jac.shape[1])
+    sigma2 = 2.0 * fit.cost / dof
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * sigma2
+    except np.linalg.LinAlgError:
+        return [None] * jac.shape[1]
+    return [float(1.96 * math.sqrt(max(v, 0.0))) for v in np.diag(cov)]
+
+
+def _describe(fitter, values, ci):
+    """Knob values in physical units with their 95 % half widths."""
+    out = {}
+    for k, (name, value) in enumerate(zip(fitter.knobs, values)):
+        meaning = fitter.table[name][0]
+        half = ci[k] if ci else None
+        if name in ('ae_scale', 'ei_scale'):
+            out[name] = {'value': math.exp(value), 'meaning': meaning,
+                         'ci95': None if half is None else
+                         [math.exp(value - half), math.exp(value + half)]}
+        else:
+            out[name] = {'value': float(value), 'meaning': meaning,
+                         'ci95': None if half is None else [value - half, value + half]}
+    return out
+
+
+def calibrate_cases(recording, params, knobs=CALIBRATE_KNOBS):
+    """
+    Fit the body's stiffness laws on every marker of a static recording.
+
+    Returns (fitted params, report): parameters with 95 % intervals, in-sample and
+    leave-one-case-out per-marker errors (``heldout``), per case, and the fold estimates.
+    """
+    started = time.perf_counter()
+    cases = static_cases(recording, params)
+    arm = arm_params(params)
+    names = [m.name for m in arm.markers]
+    fitter = Fitter(params, cases, knobs)
+    rows = np.arange(len(cases))
+    before = predict_cases(params, fitter.tensions)
+    values, fit = fitter.fit_all()
+    fitted = fitter.apply(values)
+    inside = fitter.predict(values, rows)
+    held, folds = fitter.heldout(values)
+    body = arm_params(fitted).body
+    report = {
+        'kind': 'static_cases',
+        'cases': [c.name for c in cases],
+        'markers': names,
+        'knobs': list(knobs),
+        'parameters': _describe(fitter, values, _ci95(fit)),
+        'result': {'youngs_modulus_pa': body.youngs_modulus,
+                   'ei_scale': arm_params(fitted).ei_scale,
+                   'ei_law': list(body.ei_law), 'ae_law': list(body.ae_law)},
+        'start_error_m': marker_stats(names, cases, before, arm.length),
+        'fitted_error_m': marker_stats(names, cases, inside, arm.length),
+        'heldout_error_m': marker_stats(names, cases, held, arm.length),
+        'heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
+                               for c, row in zip(cases, case_errors(cases, held))},
+        'fold_parameters': {k: folds[:, i].tolist() for i, k in enumerate(knobs)},
+        'solves': fitter.evaluations,
+        'time_s': time.perf_counter() - started,
+    }
+    return fitted, report
+
+
+def candidate_knobs(params, effects=None):
+    """Effects a static 3-D recording can test: per-tendon ones and the static catalog."""
+    out = {e.parameter: _effect_knob(e) for e in tendon_effects(params, effects)}
+    if effects is None or 'marker_mount' in effects:
+        out.update({e.parameter: _effect_knob(e) for e in marker_effects(params)})
+    for name in STATIC_EFFECTS:
+        if effects is None or name in effects:
+            e = EFFECTS[name]
+            out[e.parameter] = _effect_knob(e)
+    return out
+
+
+def _paired(before, after):
+    """Per-case gain in the mean marker error: (mean gain, share improved, paired z)."""
+    gain = before.mean(axis=1) - after.mean(axis=1)
+    sd = gain.std(ddof=1) if gain.size > 1 else 0.0
+    z = math.inf if sd == 0 and gain.mean() > 0 else \
+        (gain.mean() / (sd / math.sqrt(gain.size)) if sd > 0 else 0.0)
+    return float(gain.mean()), float(np.mean(gain > 0)), float(z)
+
+
+def _screen(fold_params, cases, name, table):
+    """Held-out markers with only ``name`` fitted per fold, the stiffness at the fold's."""
+    n = len(cases)
+    points = np.full((n,) + cases[0].mean.shape, np.nan)
+    for k in range(n):
+        fitter = Fitter(fold_params[k], cases, (name,), table)
+        values, _ = fitter.fit(np.array([i for i in range(n) if i != k]))
+        points[k] = fitter.predict(values, [k])[0]
+    return points
+
+
+def discover_cases(recording, params, knobs=CALIBRATE_KNOBS, effects=None, max_effects=2):
+    """
+    Trace the held-out residual of a static recording to a missing effect.
+
+    Every candidate is screened leave-one-case-out: fitted alone on the other cases, the
+    stiffness ``knobs`` at that fold's calibration (fitted without the case too). The best
+    is claimed when, held out, it lowers the mean marker error by more than ``CLAIM_M``,
+    on ``CLAIM_FOLD_FRACTION`` of the cases, with paired z >= ``CLAIM_Z``; then it is
+    refitted jointly with the knobs, in every fold, for the after figures. Greedy: the
+    claimed effect is kept and the others are screened again.
+    """
+    started = time.perf_counter()
+    cases = static_cases(recording, params)
+    arm = arm_params(params)
+    names = [m.name for m in arm.markers]
+    table = candidate_knobs(params, effects)
+    chosen = []
+    fitter = Fitter(params, cases, knobs)
+    values, _ = fitter.fit_all()
+    held, folds = fitter.heldout(values)
+    start_held = held
+    start_case = case_errors(cases, held)
+    rounds = []
+    while len(chosen) < max_effects:
+        fold_params = [fitter.apply(v) for v in folds]
+        reference = case_errors(cases, held)
+        trials = []
+        for name in table:
+            if name in chosen:
+                continue
+            h = _screen(fold_params, cases, name, table)
+            gain, share, z = _paired(reference, case_errors(cases, h))
+            claim = bool(gain > CLAIM_M and share >= CLAIM_FOLD_FRACTION and z >= CLAIM_Z)
+            trials.append({'effect': name, 'heldout_gain_m': gain, 'cases_improved': share,
+                           'paired_z': z, 'claimed': claim, 'meaning': table[name][0],
+                           'heldout_error_m': marker_stats(names, cases, h, arm.length)})
+        if not trials:
+            break
+        rounds.append(trials)
+        best = max(trials, key=lambda t: t['heldout_gain_m'])
+        if not best['claimed']:
+            break
+        chosen.append(best['effect'])
+        fitter = Fitter(params, cases, tuple(knobs) + tuple(chosen), table)
+        values, fit = fitter.fit(np.arange(len(cases)), np.concatenate(
+            [values, [table[best['effect']][1]]]))
+        held, folds = fitter.heldout(values)
+        best['estimate'] = float(values[-1])
+        best['ci95_half_width'] = (_ci95(fit) or [None])[-1]
+    updated = fitter.apply(values)
+    inside = fitter.predict(values, np.arange(len(cases)))
+    report = {
+        'kind': 'static_cases',
+        'cases': [c.name for c in cases],
+        'markers': names,
+        'knobs': list(knobs),
+        'selected_effects': [{'effect': n, 'estimate': float(values[len(knobs) + i]),
+                              'meaning': table[n][0]} for i, n in enumerate(chosen)],
+        'rounds': rounds,
+        'before_heldout_error_m': marker_stats(names, cases, start_held, arm.length),
+        'after_heldout_error_m': marker_stats(names, cases, held, arm.length),
+        'after_fitted_error_m': marker_stats(names, cases, inside, arm.length),
+        'before_heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
+                                      for c, row in zip(cases, start_case)},
+        'after_heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
+                                     for c, row in zip(cases, case_errors(cases, held))},
+        'explained': bool(chosen),
+        'time_s': time.perf_counter() - started,
+    }
+    return updated, report

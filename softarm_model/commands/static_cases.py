@@ -1,0 +1,132 @@
+"""``softarm calibrate`` and ``softarm discover`` on a static multi-marker 3-D recording."""
+import os
+import sys
+
+from softarm_model.analysis import cases as static
+from softarm_model.commands.common import CommandError, dump_json
+from softarm_model.model import MODEL_PARAMETER_NAMES, read_ros_parameters, save_params
+from softarm_model.model.effects import arm_params
+
+
+def applies(params, recording):
+    """Return True for a 3-D arm with markers and a recording that lists static cases."""
+    return bool(arm_params(params).markers and recording.metadata.get('cases'))
+
+
+def read(path, params, salvage=False):
+    """Read a bag with the params' tendon names; return (recording, account)."""
+    from softarm_model.bag import read_recording
+    recording, account = read_recording(path, salvage=salvage,
+                                        tendon_names=arm_params(params).tendon_names)
+    if not recording.tracker_stamps.size or not recording.tension_stamps.size:
+        raise CommandError(f'{path}: no usable tension or tracker messages')
+    return recording, account
+
+
+def replay_errors(params, recording, account):
+    """Per-marker errors of ``params`` on every sample, exactly as ``softarm replay``."""
+    from softarm_model.commands.replay import analyse
+    report, _ = analyse(params, recording, account)
+    return report['markers_error_m'], report['tip_error_m']
+
+
+def _extras(path):
+    if not path:
+        return {}
+    return {k: v for k, v in read_ros_parameters(path).items()
+            if k not in MODEL_PARAMETER_NAMES and not k.startswith(
+                ('tendons.', 'body.', 'marker_points.'))}
+
+
+def write_params(params, path, source, header):
+    """Write ``params`` (replay and the loader read it as is) with a comment header."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f'{path}.tmp{os.getpid()}'
+    try:
+        save_params(arm_params(params), tmp, extra=_extras(source))
+        with open(tmp, encoding='utf-8') as stream:
+            body = stream.read()
+        with open(tmp, 'w', encoding='utf-8') as stream:
+            stream.write(header + body)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _mm(stats):
+    return ', '.join(f'{m["name"]} {m["mean"] * 1e3:.1f}/{m["rms"] * 1e3:.1f}' for m in stats)
+
+
+def calibrate(args, params):
+    """Calibrate on the static cases of one bag; write params and calibration.json."""
+    if len(args.bags) != 1:
+        raise CommandError('a static multi-marker recording is calibrated alone: give one bag')
+    recording, account = read(args.bags[0], params, args.salvage)
+    fitted, report = static.calibrate_cases(recording, params)
+    header = (f'# Body stiffness calibrated by softarm calibrate (static cases, every marker) '
+              f'from {"SYNTHETIC" if recording.synthetic else "recorded"} data: '
+              f'{args.bags[0]}\n# leave-one-case-out errors in calibration.json\n')
+    write_params(fitted, args.out, args.params, header)
+    from softarm_model.model import load_params
+    written = load_params(args.out)
+    report['replay_error_m'], report['replay_tip_error_m'] = \
+        replay_errors(written, recording, account)
+    report.update(bag=args.bags[0], params_in=args.params, params_out=args.out,
+                  synthetic=bool(recording.synthetic))
+    report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
+    os.makedirs(report_dir, exist_ok=True)
+    path = os.path.join(report_dir, 'calibration.json')
+    with open(path, 'w', encoding='utf-8') as stream:
+        dump_json(report, stream, indent=1)
+    if args.json:
+        dump_json(report, sys.stdout, indent=1)
+        print()
+        return 0
+    values = ', '.join(f'{k} {v["value"]:.4g}' for k, v in report['parameters'].items())
+    print(f'{args.bags[0]}: {len(report["cases"])} static cases, markers '
+          f'{", ".join(report["markers"])}; fitted {values} in {report["time_s"]:.1f} s')
+    print(f'marker error mean/RMS [mm], start:      {_mm(report["start_error_m"])}')
+    print(f'marker error mean/RMS [mm], fitted:     {_mm(report["replay_error_m"])}')
+    print(f'marker error mean/RMS [mm], held out:   {_mm(report["heldout_error_m"])} '
+          f'(leave-one-case-out)')
+    print(f'wrote {args.out} and {path}')
+    return 0
+
+
+def discover(args, params, effects):
+    """Discover on the static cases; write report.json and params_updated.yaml."""
+    recording, account = read(args.bag, params, args.salvage)
+    updated, report = static.discover_cases(recording, params, effects=effects,
+                                            max_effects=args.max_effects)
+    report.update(bag=args.bag, params_file=args.params, synthetic=bool(recording.synthetic))
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, 'params_updated.yaml')
+    if report['explained'] or args.write_unexplained:
+        header = (f'# softarm discover (static cases) added '
+                  f'{", ".join(e["effect"] for e in report["selected_effects"]) or "nothing"} '
+                  f'on {args.bag}\n')
+        write_params(updated, path, args.params, header)
+        report['params_updated'] = path
+    else:
+        if os.path.exists(path):
+            os.remove(path)
+        report['params_updated'] = None
+    with open(os.path.join(args.out, 'report.json'), 'w', encoding='utf-8') as stream:
+        dump_json(report, stream, indent=1)
+        stream.write('\n')
+    print(f'{args.bag}: {len(report["cases"])} static cases, leave-one-case-out '
+          f'({report["time_s"]:.1f} s)')
+    for trials in report['rounds']:
+        for t in trials:
+            print(f'  {t["effect"]:<16} held-out gain {t["heldout_gain_m"] * 1e3:+.2f} mm, '
+                  f'{t["cases_improved"] * 100:.0f} % of cases, z {t["paired_z"]:.2f}'
+                  f'{"  CLAIMED" if t["claimed"] else ""}')
+    chosen = ', '.join(f'{e["effect"]} = {e["estimate"]:.4g}'
+                       for e in report['selected_effects']) or 'none'
+    print(f'added: {chosen}')
+    print(f'held-out marker error mean/RMS [mm], before: {_mm(report["before_heldout_error_m"])}')
+    print(f'held-out marker error mean/RMS [mm], after:  {_mm(report["after_heldout_error_m"])}')
+    print(f'wrote {os.path.join(args.out, "report.json")}'
+          + (f' and {path}' if report['params_updated'] else ''))
+    return 0
