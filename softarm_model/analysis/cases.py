@@ -374,13 +374,15 @@ def discover_cases(recording, params, knobs=CALIBRATE_KNOBS, effects=None, max_e
     rounds = []
     while len(chosen) < max_effects:
         fold_params = [fitter.apply(v) for v in folds]
-        reference = case_errors(cases, held)
+        # A held-out case whose solve fails scores the arm's length (it is not improved).
+        reference = np.nan_to_num(case_errors(cases, held), nan=arm.length)
         trials = []
         for name in table:
             if name in chosen:
                 continue
             h = _screen(fold_params, cases, name, table)
-            gain, share, z = _paired(reference, case_errors(cases, h))
+            gain, share, z = _paired(reference, np.nan_to_num(case_errors(cases, h),
+                                                              nan=arm.length))
             claim = bool(gain > CLAIM_M and share >= CLAIM_FOLD_FRACTION and z >= CLAIM_Z)
             trials.append({'effect': name, 'heldout_gain_m': gain, 'cases_improved': share,
                            'paired_z': z, 'claimed': claim, 'meaning': table[name][0],

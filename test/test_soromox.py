@@ -1,0 +1,187 @@
+"""The measured SoRoMoX tentacle: replay, calibrate and discover on a static 3-D bag."""
+import dataclasses
+import json
+import os
+
+import numpy as np
+import pytest
+
+from softarm_model.analysis import cases as static
+from softarm_model.analysis.recording import Recording
+from softarm_model.bag import read_recording
+from softarm_model.cli import main
+from softarm_model.model import load_params, save_params, solve
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BAG = os.path.join(ROOT, 'bags', 'soromox')
+PARAMS = os.path.join(ROOT, 'config', 'soromox.yaml')
+
+
+def _replay(out, params=PARAMS, *extra):
+    code = main(['replay', BAG, '--params', str(params), '--out', str(out), *extra])
+    with open(os.path.join(out, 'replay.json'), encoding='utf-8') as stream:
+        return code, json.load(stream)
+
+
+def test_replay_reports_every_marker_in_params_order(tmp_path):
+    """Per-marker errors: params order, M4 the tip tracker, figures recomputed by hand."""
+    code, report = _replay(tmp_path / 'r')
+    assert code == 0
+    params = load_params(PARAMS)
+    names = [m['name'] for m in report['markers_error_m']]
+    assert names == [m.name for m in params.markers] == ['M1', 'M2', 'M3', 'M4']
+    tip = report['markers_error_m'][-1]
+    for key in ('mean', 'rms', 'max'):
+        assert tip[key] == report['tip_error_m'][key]
+    # Recompute M1..M3 independently: one solve per case at its constant tensions.
+    recording, _ = read_recording(BAG, tendon_names=params.tendon_names)
+    errors = [[], [], []]
+    for name, idx in static.case_index(recording):
+        case = next(c for c in recording.metadata['cases'] if c['case'] == name)
+        result = solve(params, np.array(case['tensions_n']))
+        for j in range(3):
+            errors[j].append(np.linalg.norm(recording.markers[idx, j] - result.markers[j],
+                                            axis=-1))
+    # Replay's batch warm-starts; a cold single solve converges to the same shape within
+    # the shooting tolerance (the soft arm: a few micrometres).
+    for j in range(3):
+        e = np.concatenate(errors[j])
+        got = report['markers_error_m'][j]
+        assert got['mean'] == pytest.approx(e.mean(), abs=1e-5)
+        assert got['rms'] == pytest.approx(np.sqrt(np.mean(e ** 2)), abs=1e-5)
+        assert got['max'] == pytest.approx(e.max(), abs=1e-5)
+    # The authors' uncalibrated-material anchor: the tip is far off before calibration.
+    assert tip['mean'] > 0.03
+    msgs = report['messages']
+    assert msgs['used'] + sum(msgs['rejected'].values()) == msgs['read']
+    for topic in msgs['topics'].values():
+        assert topic['used'] + sum(topic['rejected'].values()) == topic['read']
+    assert any(p.endswith('body_shapes.png') and os.path.getsize(p) > 10_000
+               for p in report['outputs']['plots'])
+
+
+def _params_file(tmp_path, **changes):
+    params = load_params(PARAMS).replace(**changes)
+    path = tmp_path / 'p.yaml'
+    save_params(params, str(path))
+    return path
+
+
+def test_marker_count_mismatch_is_one_clear_line(tmp_path, capsys):
+    params = load_params(PARAMS)
+    path = _params_file(tmp_path, markers=params.markers[1:])
+    assert main(['replay', BAG, '--params', str(path), '--out', str(tmp_path / 'o'),
+                 '--no-plots']) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'the bag has 4 markers' in err[0] and \
+        'the params define 3' in err[0]
+
+
+def test_marker_beyond_the_arm_is_refused(tmp_path, capsys):
+    text = open(PARAMS, encoding='utf-8').read().replace('M4: {s: 0.36,', 'M4: {s: 0.40,')
+    path = tmp_path / 'far.yaml'
+    path.write_text(text)
+    assert main(['replay', BAG, '--params', str(path), '--out', str(tmp_path / 'o')]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'marker_points.M4.s = 0.4 m lies beyond the arm' in err[0]
+
+
+def test_calibrated_params_round_trip_through_replay(tmp_path):
+    """calibrate writes a file replay and the loader take as is; the errors agree (1e-9)."""
+    out = tmp_path / 'cal.yaml'
+    assert main(['calibrate', BAG, '--params', PARAMS, '--out', str(out)]) == 0
+    with open(tmp_path / 'calibration.json', encoding='utf-8') as stream:
+        report = json.load(stream)
+    fitted = load_params(str(out))
+    assert fitted.body.ei_law[0] == pytest.approx(report['parameters']['ei_slope']['value'])
+    code, replayed = _replay(tmp_path / 'r', out, '--no-plots')
+    assert code == 0
+    for mine, theirs in zip(report['replay_error_m'], replayed['markers_error_m']):
+        assert mine['name'] == theirs['name']
+        for key in ('mean', 'rms', 'max'):
+            assert mine[key] == pytest.approx(theirs[key], abs=1e-9)
+    # The case fit and replay see the same data: every marker within 0.5 mm.
+    for case_fit, theirs in zip(report['fitted_error_m'], replayed['markers_error_m']):
+        assert case_fit['mean'] == pytest.approx(theirs['mean'], abs=5e-4)
+    start = [m['mean'] for m in report['start_error_m']]
+    held = [m['mean'] for m in report['heldout_error_m']]
+    assert held[-1] < 0.5 * start[-1]          # the tip, held out, at least halves
+
+
+def _cases(recording):
+    params = load_params(PARAMS)
+    return params, static.static_cases(recording, params)
+
+
+def test_heldout_prediction_ignores_the_case_own_data():
+    """Perturbing case k's markers changes no held-out prediction of k, but others' fits."""
+    recording, _ = read_recording(BAG, tendon_names=load_params(PARAMS).tendon_names)
+    params, cases = _cases(recording)
+    fitter = static.Fitter(params, cases, ('ei_scale',))
+    values, _ = fitter.fit_all()
+    held, folds = fitter.heldout(values)
+    k = 2
+    moved = list(cases)
+    shift = np.array([0.0, 0.03, -0.02])
+    moved[k] = dataclasses.replace(cases[k], samples=cases[k].samples + shift,
+                                   mean=cases[k].mean + shift)
+    other = static.Fitter(params, moved, ('ei_scale',))
+    held2, folds2 = other.heldout(values)
+    assert np.max(np.abs(held2[k] - held[k])) < 1e-12
+    assert folds2[k] == pytest.approx(folds[k], abs=1e-12)
+    assert np.max(np.abs(np.delete(folds2 - folds, k))) > 1e-4
+
+
+def _synthetic(truth, seed=0, noise=2e-4):
+    """A static recording of ``truth`` at the eight SoRoMoX tension cases (SYNTHETIC)."""
+    rng = np.random.default_rng(seed)
+    levels = [3.076923, 4.615385, 6.153846, 7.692308]
+    tensions = [(t, 0.0) for t in levels] + [(0.0, t) for t in levels]
+    points = static.predict_cases(truth, np.array(tensions))
+    n, rate = 20, 50.0
+    stamps, values, tip, markers, meta = [], [], [], [], []
+    for i, (t, p) in enumerate(zip(tensions, points)):
+        s = 2.0 * i + np.arange(n) / rate
+        stamps.append(s)
+        values.append(np.tile(t, (n, 1)))
+        sample = p + rng.normal(0.0, noise, (n,) + p.shape)
+        tip.append(sample[:, -1])
+        markers.append(sample[:, :-1])
+        meta.append({'case': f'c{i}', 'tensions_n': list(t), 'start_s': float(s[0]),
+                     'end_s': float(s[-1])})
+    stamps = np.concatenate(stamps)
+    return Recording(stamps, np.concatenate(values), stamps, np.concatenate(tip),
+                     np.zeros(stamps.size), stamps, np.concatenate(markers), synthetic=True,
+                     metadata={'cases': meta})
+
+
+def _calibrated():
+    """The tentacle near its calibration (stiffer material, softer EI rising with T)."""
+    params = load_params(PARAMS)
+    body = dataclasses.replace(params.body, youngs_modulus=2.5 * params.body.youngs_modulus,
+                               ei_law=(0.11, 1.0))
+    return params.replace(body=body, ei_scale=0.26)
+
+
+def test_tendon_gain_is_not_claimed_on_a_symmetric_arm():
+    """Null safety: two identical tendons, noise only; the gain is tried and refused."""
+    truth = _calibrated()
+    _, report = static.discover_cases(_synthetic(truth), truth, knobs=('ei_scale',),
+                                      effects=['tendon_gain'], max_effects=1)
+    trial = report['rounds'][0][0]
+    assert trial['effect'] == 'gain.tendon_2' and not trial['claimed']
+    assert report['selected_effects'] == []
+
+
+def test_tendon_gain_is_found_when_real():
+    """A 15 % stronger tendon_2 is claimed and estimated within 1 %."""
+    base = _calibrated()
+    truth = base.replace(tendons=(base.tendons[0],
+                                  dataclasses.replace(base.tendons[1], gain=1.15)))
+    _, report = static.discover_cases(_synthetic(truth), base, knobs=('ei_scale',),
+                                      effects=['tendon_gain'], max_effects=1)
+    chosen = report['selected_effects']
+    assert [c['effect'] for c in chosen] == ['gain.tendon_2']
+    assert chosen[0]['estimate'] == pytest.approx(1.15, abs=0.01)
+    after = report['after_heldout_error_m'][-1]['mean']
+    assert after < 0.5 * report['before_heldout_error_m'][-1]['mean']
