@@ -87,7 +87,7 @@ def test_marker_beyond_the_arm_is_refused(tmp_path, capsys):
 
 
 def test_calibrated_params_round_trip_through_replay(tmp_path):
-    """calibrate writes a file replay and the loader take as is; the errors agree (1e-9)."""
+    """Calibrate writes a file replay and the loader take as is; the errors agree (1e-9)."""
     out = tmp_path / 'cal.yaml'
     assert main(['calibrate', BAG, '--params', PARAMS, '--out', str(out)]) == 0
     with open(tmp_path / 'calibration.json', encoding='utf-8') as stream:
@@ -133,7 +133,7 @@ def test_heldout_prediction_ignores_the_case_own_data():
 
 
 def _synthetic(truth, seed=0, noise=2e-4):
-    """A static recording of ``truth`` at the eight SoRoMoX tension cases (SYNTHETIC)."""
+    """Return a static recording of ``truth`` at the eight SoRoMoX tension cases (SYNTHETIC)."""
     rng = np.random.default_rng(seed)
     levels = [3.076923, 4.615385, 6.153846, 7.692308]
     tensions = [(t, 0.0) for t in levels] + [(0.0, t) for t in levels]
@@ -156,7 +156,7 @@ def _synthetic(truth, seed=0, noise=2e-4):
 
 
 def _calibrated():
-    """The tentacle near its calibration (stiffer material, softer EI rising with T)."""
+    """Return the tentacle near its calibration (stiffer material, softer EI rising with T)."""
     params = load_params(PARAMS)
     body = dataclasses.replace(params.body, youngs_modulus=2.5 * params.body.youngs_modulus,
                                ei_law=(0.11, 1.0))

@@ -203,16 +203,18 @@ class TendonEffect:
 
 
 TENDON_EFFECTS = {
-    'tendon_gain': dict(field='gain', null=1.0, bounds=(0.6, 1.6), kind='measurement',
-                        meaning='tension reaching the arm = gain x measured tension, per '
-                                'tendon (relative to the first tendon)'),
+    'tendon_gain': {'field': 'gain', 'null': 1.0, 'bounds': (0.6, 1.6), 'kind': 'measurement',
+                    'meaning': 'tension reaching the arm = gain x measured tension, per '
+                               'tendon (relative to the first tendon)'},
 }
 
 
 def tendon_effects(params, names=None):
     """
-    Per-tendon effects of a 3-D arm with a tendon list: each of ``TENDON_EFFECTS`` on every
-    tendon but the first. Empty for a planar arm (its pair is not listed).
+    Return the per-tendon effects of a 3-D arm with a tendon list.
+
+    Each of ``TENDON_EFFECTS`` on every tendon but the first; none for a planar arm (its
+    pair is not listed).
     """
     tendons = arm_params(params).tendons
     out = []
@@ -226,9 +228,11 @@ def tendon_effects(params, names=None):
 @dataclass(frozen=True)
 class MarkerEffect:
     """
-    A per-marker catalog effect: ``marker_mount``, the axial component of a marker's
-    rigid offset in its section frame (the mount sits ``axial_m`` further along the arm
-    than the file says). Measurement side: the mechanics do not change.
+    A per-marker catalog effect: ``marker_mount``.
+
+    The axial component of a marker's rigid offset in its section frame (the mount sits
+    ``axial_m`` further along the arm than the file says). Measurement side: the mechanics
+    do not change.
     """
 
     name: str
@@ -267,8 +271,10 @@ class MarkerEffect:
 
 def marker_effects(params):
     """
-    ``marker_mount`` on every marker but the last (the tip tracker, whose axial offset is
-    the sensor offset) that the file mounts off the axis with no axial component.
+    Return ``marker_mount`` on the markers it applies to.
+
+    Every marker but the last (the tip tracker, whose axial offset is the sensor offset)
+    that the file mounts off the axis with no axial component.
     """
     markers = arm_params(params).markers
     return [MarkerEffect('marker_mount', m.name, 0.0, (-0.02, 0.02), 'measurement',
