@@ -310,7 +310,8 @@ def calibrate_cases(recording, params, knobs=CALIBRATE_KNOBS):
         'heldout_error_m': marker_stats(names, cases, held, arm.length),
         'heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
                                for c, row in zip(cases, case_errors(cases, held))},
-        'fold_parameters': {k: folds[:, i].tolist() for i, k in enumerate(knobs)},
+        'fold_parameters': {k: (np.exp(folds[:, i]) if k in ('ae_scale', 'ei_scale')
+                                else folds[:, i]).tolist() for i, k in enumerate(knobs)},
         'solves': fitter.evaluations,
         'time_s': time.perf_counter() - started,
     }
