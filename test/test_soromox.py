@@ -185,3 +185,21 @@ def test_tendon_gain_is_found_when_real():
     assert chosen[0]['estimate'] == pytest.approx(1.15, abs=0.01)
     after = report['after_heldout_error_m'][-1]['mean']
     assert after < 0.5 * report['before_heldout_error_m'][-1]['mean']
+
+
+def test_predict_takes_n_tendons_from_the_params():
+    """Three tendons (i_support_3t): predict gives solve's 3-D sensor; 2 columns refused."""
+    from softarm_model.analysis.recording import predict
+    params = load_params(os.path.join(ROOT, 'config', 'i_support_3t.yaml'))
+    stamps = np.arange(5) * 0.02
+    tensions = np.array([[1.0, 0.0, 0.0], [2.0, 0.5, 0.0], [0.0, 3.0, 1.0], [0.5, 0.5, 4.0],
+                         [2.0, 2.0, 2.0]])
+    recording = Recording(stamps, tensions, stamps, np.zeros((5, 3)), np.zeros(5))
+    got = predict(params, recording)
+    want = solve(params, tensions)
+    assert got.valid.all()
+    assert np.max(np.abs(got.sensor - want.sensor)) < 1e-9
+    assert np.ptp(got.sensor[:, 2]) > 1e-3          # out of the x-y plane
+    two = Recording(stamps, tensions[:, :2], stamps, np.zeros((5, 3)), np.zeros(5))
+    with pytest.raises(ValueError, match='2 tensions per sample, the params 3 tendons'):
+        predict(params, two)

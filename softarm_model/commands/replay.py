@@ -156,6 +156,9 @@ def print_report(report, stream=sys.stdout):
              f'(RMS {_fmt(pct["rms"])} %, max {_fmt(pct["max"])} % of L)',
              f'orientation error [deg]: mean {_fmt(ori["mean"])}, RMS {_fmt(ori["rms"])}, '
              f'max {_fmt(ori["max"])}']
+    for marker in report.get('markers_error_m') or ():
+        lines.append(f'marker {marker["name"]} error [mm]: mean {_fmt(marker["mean"], 1e3)}, '
+                     f'RMS {_fmt(marker["rms"], 1e3)}, max {_fmt(marker["max"], 1e3)}')
     shape = report['shape']
     if shape:
         err = shape['error_m']
@@ -164,13 +167,15 @@ def print_report(report, stream=sys.stdout):
                      f'{_fmt(err["max"], 1e3)} (max '
                      f'{_fmt(shape["error_percent_length"]["max"])} % of L)')
     if report['holds']:
-        lines.append(f'{"hold":>4} {"t [s]":>7} {"T1 [N]":>7} {"T2 [N]":>7} {"dir":<9} '
+        count = len(report['holds'][0]['tension_n'])
+        heads = ' '.join(f'{f"T{k + 1} [N]":>7}' for k in range(count))
+        lines.append(f'{"hold":>4} {"t [s]":>7} {heads} {"dir":<9} '
                      f'{"x_meas":>8} {"y_meas":>8} {"x_pred":>8} {"y_pred":>8} '
                      f'{"err [mm]":>8} {"n":>5}')
         for i, row in enumerate(report['holds'], 1):
+            tensions = ' '.join(f'{t:>7.2f}' for t in row['tension_n'])
             lines.append(
-                f'{i:>4} {row["start_s"]:>7.1f} {row["tension_n"][0]:>7.2f} '
-                f'{row["tension_n"][1]:>7.2f} {row["direction"]:<9} '
+                f'{i:>4} {row["start_s"]:>7.1f} {tensions} {row["direction"]:<9} '
                 f'{row["measured"]["x"]:>8.4f} {row["measured"]["y"]:>8.4f} '
                 f'{row["predicted"]["x"]:>8.4f} {row["predicted"]["y"]:>8.4f} '
                 f'{row["error_m"] * 1e3:>8.2f} {row["samples"]:>5}')
