@@ -1,0 +1,57 @@
+"""
+Benchmark calibrate + discover on the MEASURED SoRoMoX bag (8 static cases, 4 markers).
+
+Prints wall and CPU time of each stage in process (after the numba cache is warm) beside
+one batch solve of the 8 cases measured in the same run, and the held-out figures. Target:
+the whole calibrate + discover run <= 60 s. Run:
+
+    .venv/bin/python benchmarks/bench_soromox.py
+"""
+import os
+import time
+
+import numpy as np
+
+from softarm_model.analysis.cases import calibrate_cases, discover_cases, predict_cases, \
+    static_cases
+from softarm_model.bag import read_recording
+from softarm_model.model import load_params
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TARGET_S = 60.0
+
+
+def _timed(fn, *args, **kwargs):
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _mm(stats):
+    return ', '.join(f'{m["name"]} {m["mean"] * 1e3:.1f}' for m in stats)
+
+
+def main():
+    """Run the benchmark and print the table."""
+    params = load_params(os.path.join(ROOT, 'config', 'soromox.yaml'))
+    recording, _ = read_recording(os.path.join(ROOT, 'bags', 'soromox'),
+                                  tendon_names=params.tendon_names)
+    tensions = np.array([c.tensions for c in static_cases(recording, params)])
+    predict_cases(params, tensions)                     # compile / load the cache
+    _, solve_s, _ = _timed(predict_cases, params, tensions)
+    (fitted, cal), cal_s, cal_cpu = _timed(calibrate_cases, recording, params)
+    (_, disc), disc_s, disc_cpu = _timed(discover_cases, recording, fitted)
+    total = cal_s + disc_s
+    print(f'batch solve of the 8 cases (baseline)   {solve_s * 1e3:8.1f} ms')
+    print(f'calibrate ({cal["solves"]} batch solves)          {cal_s:8.1f} s wall '
+          f'{cal_cpu:6.1f} s CPU')
+    print(f'discover                                {disc_s:8.1f} s wall {disc_cpu:6.1f} s CPU')
+    print(f'calibrate + discover: {total:.1f} s (target <= {TARGET_S:g} s): '
+          f'{"PASS" if total <= TARGET_S else "MISS"}')
+    print(f'held-out mean [mm], calibrated: {_mm(cal["heldout_error_m"])}')
+    print(f'held-out mean [mm], discovered: {_mm(disc["after_heldout_error_m"])} '
+          f'(added {", ".join(e["effect"] for e in disc["selected_effects"]) or "none"})')
+
+
+if __name__ == '__main__':
+    main()
