@@ -64,10 +64,11 @@ def _effects(params):
             if effect.value(params) != effect.null}
 
 
-def input_settings(path):
+def input_settings(path, params=None):
     """Return (tendon_names, negative_tolerance) of a params file (the node's keys) or defaults."""
     values = read_ros_parameters(path) if path else {}
-    names = values.get('tendon_names', TENDON_NAMES)
+    default = tuple(params.tendon_names) if params is not None else TENDON_NAMES
+    names = values.get('tendon_names', default)
     tolerance = values.get('negative_tolerance', NEGATIVE_TOLERANCE_N)
     if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) and n for n in names) \
             or len(set(names)) != len(names):
@@ -87,6 +88,7 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
     solve_s = time.perf_counter() - started
     account = stats.complete_account(account, TRACKER, prediction.covered, prediction.valid,
                                      prediction.gap)
+    unscreened = prediction
     prediction, account, faults = robust.screen_prediction(recording, prediction, account,
                                                            TRACKER)
     errors = stats.tip_errors(recording.tip, prediction.sensor)
@@ -114,10 +116,18 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
     }
     arrays = {'prediction': prediction, 'errors': errors}
     if recording.markers is not None and recording.markers.shape[0]:
-        arc, points, at = stats.predict_markers(params, recording, prediction)
+        # The tracker rule screens the tip poses; the marker samples are accounted apart.
+        arc, points, at = stats.predict_markers(params, recording, unscreened)
         account = stats.complete_account(account, MARKERS, at.covered, at.valid)
         report['shape'] = dict(stats.shape_stats(recording.markers, points, params.length),
                                marker_arc_positions_m=arc.tolist())
+        arrays['markers'] = points
+    if params.markers:
+        stats.check_marker_count(params, recording)
+        if recording.markers is None:
+            points = np.zeros((0, 0, 3))
+        report['markers_error_m'] = stats.markers_error(params, recording, prediction,
+                                                        points)
     report['messages'] = account
     return report, arrays
 
@@ -146,6 +156,9 @@ def print_report(report, stream=sys.stdout):
              f'(RMS {_fmt(pct["rms"])} %, max {_fmt(pct["max"])} % of L)',
              f'orientation error [deg]: mean {_fmt(ori["mean"])}, RMS {_fmt(ori["rms"])}, '
              f'max {_fmt(ori["max"])}']
+    for marker in report.get('markers_error_m') or ():
+        lines.append(f'marker {marker["name"]} error [mm]: mean {_fmt(marker["mean"], 1e3)}, '
+                     f'RMS {_fmt(marker["rms"], 1e3)}, max {_fmt(marker["max"], 1e3)}')
     shape = report['shape']
     if shape:
         err = shape['error_m']
@@ -154,13 +167,15 @@ def print_report(report, stream=sys.stdout):
                      f'{_fmt(err["max"], 1e3)} (max '
                      f'{_fmt(shape["error_percent_length"]["max"])} % of L)')
     if report['holds']:
-        lines.append(f'{"hold":>4} {"t [s]":>7} {"T1 [N]":>7} {"T2 [N]":>7} {"dir":<9} '
+        count = len(report['holds'][0]['tension_n'])
+        heads = ' '.join(f'{f"T{k + 1} [N]":>7}' for k in range(count))
+        lines.append(f'{"hold":>4} {"t [s]":>7} {heads} {"dir":<9} '
                      f'{"x_meas":>8} {"y_meas":>8} {"x_pred":>8} {"y_pred":>8} '
                      f'{"err [mm]":>8} {"n":>5}')
         for i, row in enumerate(report['holds'], 1):
+            tensions = ' '.join(f'{t:>7.2f}' for t in row['tension_n'])
             lines.append(
-                f'{i:>4} {row["start_s"]:>7.1f} {row["tension_n"][0]:>7.2f} '
-                f'{row["tension_n"][1]:>7.2f} {row["direction"]:<9} '
+                f'{i:>4} {row["start_s"]:>7.1f} {tensions} {row["direction"]:<9} '
                 f'{row["measured"]["x"]:>8.4f} {row["measured"]["y"]:>8.4f} '
                 f'{row["predicted"]["x"]:>8.4f} {row["predicted"]["y"]:>8.4f} '
                 f'{row["error_m"] * 1e3:>8.2f} {row["samples"]:>5}')
@@ -171,7 +186,10 @@ def _prediction_arrays(recording, prediction, errors):
     """Collect the predicted curves at every tracker stamp for the predictions bag."""
     n, result = recording.tracker_stamps.size, prediction.result
     nodes = result.x.shape[-1] if result is not None else 1
-    curves = {k: np.full((n, nodes), np.nan) for k in ('x', 'y', 'phi')}
+    spatial = result is not None and result.spatial
+    keys = ('x', 'y', 'z', 'quaternion') if spatial else ('x', 'y', 'phi')
+    curves = {k: np.full((n, nodes, 4) if k == 'quaternion' else (n, nodes), np.nan)
+              for k in keys}
     if result is not None:
         for key in curves:
             curves[key][prediction.covered] = getattr(result, key)
@@ -181,7 +199,7 @@ def _prediction_arrays(recording, prediction, errors):
 def run(args):
     """Replay the bag: print the summary, write replay.json, the predictions bag, plots."""
     params = params_from(args)
-    tendon_names, tolerance = input_settings(args.params)
+    tendon_names, tolerance = input_settings(args.params, params)
     if not args.max_tension_gap >= 0:
         raise CommandError(f'--max-tension-gap must be >= 0, got {args.max_tension_gap}')
     with OutputDir(args.out, [args.bag], 'softarm replay') as out:
@@ -219,15 +237,21 @@ def _run(args, params, out, tendon_names, tolerance):
         progress.stage('writing predictions bag')
         bag_dir = os.path.join(args.out, 'predictions')
         write_recording(recording, out.path('predictions'), compression='zstd',
-                        predictions=_prediction_arrays(recording, **arrays))
+                        predictions=_prediction_arrays(recording, arrays['prediction'],
+                                                       arrays['errors']))
         report['outputs'] = {'predictions_bag': bag_dir, 'plots': []}
         progress.done()
         if not args.no_plots:
             progress.stage('plotting')
             from softarm_model.plots.replay import replay_plots
-            report['outputs']['plots'] = [
-                out.final(p) for p in replay_plots(recording, arrays['prediction'],
-                                                   arrays['errors'], out.tmp)]
+            paths = replay_plots(recording, arrays['prediction'], arrays['errors'], out.tmp)
+            if arrays.get('markers') is not None and params.markers:
+                from softarm_model.analysis.cases import case_index
+                from softarm_model.plots.replay import body_shapes
+                paths.append(body_shapes(recording, arrays['prediction'], arrays['markers'],
+                                         os.path.join(out.tmp, 'body_shapes.png'),
+                                         case_index(recording, _start(recording))))
+            report['outputs']['plots'] = [out.final(p) for p in paths]
             progress.done()
         if args.through_node:
             progress.stage('playing through shape_node')
