@@ -10,18 +10,23 @@ import math
 
 import numpy as np
 
-from softarm_model.model import _kernel, _sensitivity
+from softarm_model.model import _kernel, _kernel3d, _sensitivity, _sensitivity3d
 from softarm_model.model.params import ArmParams
-from softarm_model.model.solver import _compiled, _directions, _tensions, solve, SolveResult
+from softarm_model.model.solver import (_compiled, _directions, _tensions, compiled3d, solve,
+                                        SolveResult)
 
 PLANAR_ROWS = ('x', 'y', 'phi')
+# 3-D rows: tip position and the tip frame's small rotation (base frame, rad), omega with
+# dR = [omega]x R; the tangent moves by omega x t.
+SPATIAL_ROWS = ('x', 'y', 'z', 'rx', 'ry', 'rz')
 N_TENDONS = _sensitivity.P_M0       # tendons the planar kernel carries (T1, T2)
 
 
 def tendon_count(params):
     """Return the number of tendons ``params`` describes (the planar model: T1, T2)."""
-    angles = getattr(params, 'tendon_angles', None)
-    return len(angles) if angles is not None else N_TENDONS
+    if params.spatial:
+        return len(params.arm_tendons)
+    return N_TENDONS
 
 
 _LAST = [(None, None)]        # (params, kernel inputs): hashing ArmParams costs ~5 us
@@ -38,7 +43,7 @@ def _inputs(params):
 
 def _planar_only(params):
     n = tendon_count(params)
-    if n != N_TENDONS or getattr(params, 'tendon_angles', None) is not None:
+    if params.spatial:
         raise ValueError(f'the Jacobian kernel is planar ({N_TENDONS} tendons); a {n}-tendon '
                          f'spatial arm needs the spatial sensitivity kernel (not written yet)')
 
@@ -70,10 +75,10 @@ class TipJacobian:
 def _check_single(params, tensions):
     if not isinstance(params, ArmParams):
         raise ValueError('params must be an ArmParams')
-    measured = _tensions(tensions)
+    measured = _tensions(tensions, tendon_count(params))
     if measured.ndim != 1:
-        raise ValueError(f'jacobian takes one set of tensions, shape ({N_TENDONS},), got '
-                         f'{measured.shape}')
+        raise ValueError(f'jacobian takes one set of tensions, shape '
+                         f'({tendon_count(params)},), got {measured.shape}')
     if measured.size != tendon_count(params):
         raise ValueError(f'tensions must list {tendon_count(params)} tendons, got '
                          f'{measured.size}')
@@ -87,9 +92,14 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
     ``markers`` are undeformed arc lengths [m] whose centroid derivatives are wanted;
     ``initial`` warm-starts the solve; ``result``, a solve already made at these tensions
     and directions, is used instead of solving again. Raises ValueError for bad input.
+
+    3-D params give the rows ``SPATIAL_ROWS`` (tip position and rotation), ``tip`` the
+    solve's (x, y, z, qw, qx, qy, qz), and the derivatives of the params' marker_points
+    (``markers`` must then be empty).
     """
     measured = _check_single(params, tensions)
-    _planar_only(params)
+    if params.spatial:
+        return _jacobian3d(params, measured, directions, markers, initial, result)
     dirs = _directions(directions, measured.shape)
     arc = np.atleast_1d(np.asarray(markers, dtype=float))
     if arc.size and (arc.ndim != 1 or not np.isfinite(arc).all() or (arc < 0).any() or
@@ -168,6 +178,79 @@ def _marker_derivatives(params, result, curve, total, arc):
         out.append(h00 * dvalue[i] + h10 * dslope[i] + h01 * dvalue[i + 1] +
                    h11 * dslope[i + 1])
     return np.stack(out, axis=1)
+
+
+def spatial_tangent(c, arm, dirs, m0):
+    """
+    Tangent-linear integration of the 3-D kernel at base moment ``m0`` (the solved one).
+
+    Returns (curve, total d curve/dT_arm (nodes, states, tendons), F_m0) or None if it fails.
+    """
+    nt = c['cth'].size
+    nodes = c['X'].size
+    curve = np.empty((nodes, _kernel3d.S_T + nt))
+    dcurve = np.empty((nodes, _kernel3d.S_T + nt, nt + 3))
+    args = c['args']
+    if not _sensitivity3d.integrate_tangent(np.asarray(m0, dtype=float), arm, dirs, *args,
+                                            curve, dcurve):
+        return None
+    total = np.empty((nodes, _kernel3d.S_T + nt, nt))
+    f_m0 = np.empty((3, 3))
+    if not _sensitivity3d.eliminate(dcurve, total, f_m0):
+        return None
+    return curve, total, f_m0
+
+
+def spatial_outputs(curve, total, nodes_wanted, offsets):
+    """
+    Return points at ``nodes_wanted`` and their derivatives, rotation rates and frames.
+
+    Positions (k, 3) and derivatives (k, 3, n) of the points ``offsets`` (k, 3) in the
+    section frames; rotation rates (k, 3, n) and frames (k, 3, 3) at those nodes.
+    """
+    idx = np.ascontiguousarray(nodes_wanted, dtype=np.int64)
+    k, n = idx.size, total.shape[2]
+    pos, dpos = np.empty((k, 3)), np.empty((k, 3, n))
+    omega, frames = np.empty((k, 3, n)), np.empty((k, 3, 3))
+    _sensitivity3d.outputs(curve, total, idx, np.ascontiguousarray(offsets, dtype=float), pos,
+                           dpos, omega, frames)
+    return pos, dpos, omega, frames
+
+
+def _jacobian3d(params, measured, directions, markers, initial, result):
+    c = compiled3d(params)
+    nt = c['cth'].size
+    if np.size(markers):
+        raise ValueError('a 3-D arm differentiates its marker_points (params); markers must '
+                         'be empty')
+    dirs = np.ascontiguousarray(_directions(directions, measured.shape), dtype=float)
+    if result is None:
+        result = solve(params, measured, directions=dirs, initial=initial)
+    elif (not isinstance(result, SolveResult) or np.ndim(result.status) != 0 or
+          not result.spatial):
+        raise ValueError('result must be a single 3-D SolveResult')
+    rows = len(SPATIAL_ROWS)
+    arc = np.array([m.s for m in params.markers], dtype=float)
+    k = arc.size
+    nan = TipJacobian(SPATIAL_ROWS, np.full(7, np.nan), np.full((rows, nt), np.nan), arc,
+                      np.full((k, 3), np.nan), np.full((k, 3, nt), np.nan), result)
+    if not result.ok:
+        return nan
+    arm = np.maximum(measured - params.tension_bias, 0.0)
+    passes = (measured - params.tension_bias >= 0.0).astype(float)
+    out = spatial_tangent(c, arm, dirs, result.m0)
+    if out is None:
+        return nan
+    curve, total, _ = out
+    total *= passes
+    last = c['X'].size - 1
+    idx = np.concatenate([[last], c['marker_index']]).astype(int)
+    offsets = np.concatenate([np.zeros((1, 3)), c['marker_offset']])
+    _, dpos, omega, _ = spatial_outputs(curve, total, idx, offsets)
+    matrix = np.concatenate([dpos[0], omega[0]])
+    points = result.markers if k else np.empty((0, 3))
+    return TipJacobian(SPATIAL_ROWS, np.asarray(result.tip, dtype=float), matrix, arc,
+                       points, dpos[1:], result)
 
 
 class PoseModel:

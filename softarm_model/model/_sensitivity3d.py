@@ -1,0 +1,329 @@
+"""
+Tangent-linear (forward sensitivity) twin of the spatial kernel in ``_kernel3d.py``.
+
+Along with the state z(X) (p, R, m, T) it integrates D(X) = dz/dq for q = (T_1(0), ...,
+T_n(0), m(0)) by the same RK4 steps, so D is the exact derivative of the discrete solution.
+The tensions and m(0) enter only as initial states, so D(0) is the identity on (S_T, S_M).
+The base unknowns are eliminated by the implicit-function theorem on the tip residual
+F = m(L):  dm(0)/dT = -F_m0^-1 F_T (docs/model3d.md, docs/control.md).
+"""
+import math
+
+import numba
+import numpy as np
+
+from softarm_model.model._kernel3d import (C_EIS, C_GX, C_GY, C_GZ, C_MU, FAST, S_M, S_P,
+                                           S_R, S_T)
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _horner_d(coeffs, t):
+    """Return p(t) and p'(t)."""
+    p = 0.0
+    dp = 0.0
+    for c in coeffs:
+        dp = dp * t + p
+        p = p * t + c
+    return p, dp
+
+
+@numba.njit(cache=True, fastmath=FAST)
+def _rhs_tangent(j, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out,
+                 dout, tmp):
+    """Write dz/dX into ``out`` and (d rhs / dz) D into ``dout``; -1 where non-physical."""
+    nt = cth.shape[0]
+    nq = D.shape[1]
+    gx = w[j] * kc[C_GX]
+    gy = w[j] * kc[C_GY]
+    gz = w[j] * kc[C_GZ]
+    t0 = z[S_R]
+    t1 = z[S_R + 3]
+    t2 = z[S_R + 6]
+    total = 0.0
+    my = 0.0
+    mz = 0.0
+    dsum = 0.0
+    count = 0
+    for k in range(nt):
+        if act[k, i] > 0.0:
+            tk = z[S_T + k]
+            dk = d[k, j]
+            total += tk
+            my += tk * dk * sth[k]
+            mz -= tk * dk * cth[k]
+            dsum += dk
+            count += 1
+    drive = 0.0
+    mag = math.sqrt(my * my + mz * mz)
+    dbar = 1.0
+    if count > 0:
+        dbar = dsum / count
+        drive = mag / dbar
+    n = gx * t0 + gy * t1 + gz * t2 - total
+    aeh, daeh = _horner_d(ae_c, total)
+    ae = fae[j] * aeh
+    law, dlaw = _horner_d(ei_c, drive)
+    ei = kc[C_EIS] * fei[j] * law
+    gj = fgj[j] * law
+    if ae <= 0.0 or ei <= 0.0 or gj <= 0.0:
+        return -1.0
+    lam2 = 1.0 + 2.0 * n / ae
+    if lam2 <= 0.0:
+        return -1.0
+    lam = math.sqrt(lam2)
+    m0 = z[S_M]
+    m1 = z[S_M + 1]
+    m2 = z[S_M + 2]
+    b0 = z[S_R] * m0 + z[S_R + 3] * m1 + z[S_R + 6] * m2
+    b1 = z[S_R + 1] * m0 + z[S_R + 4] * m1 + z[S_R + 7] * m2 - my
+    b2 = z[S_R + 2] * m0 + z[S_R + 5] * m1 + z[S_R + 8] * m2 - mz
+    u0 = b0 / (gj * lam)
+    u1 = b1 / (ei * lam)
+    u2 = b2 / (ei * lam)
+    px = lam * t0
+    py = lam * t1
+    pz = lam * t2
+    out[S_P] = px
+    out[S_P + 1] = py
+    out[S_P + 2] = pz
+    for a in range(3):
+        r0 = z[S_R + 3 * a]
+        r1 = z[S_R + 3 * a + 1]
+        r2 = z[S_R + 3 * a + 2]
+        out[S_R + 3 * a] = r1 * u2 - r2 * u1
+        out[S_R + 3 * a + 1] = r2 * u0 - r0 * u2
+        out[S_R + 3 * a + 2] = r0 * u1 - r1 * u0
+    out[S_M] = -(py * gz - pz * gy)
+    out[S_M + 1] = -(pz * gx - px * gz)
+    out[S_M + 2] = -(px * gy - py * gx)
+    bend = math.sqrt(u1 * u1 + u2 * u2)
+    for k in range(nt):
+        out[S_T + k] = -dirs[k] * kc[C_MU] * z[S_T + k] * bend * act[k, i]
+    # Tangent: one column q at a time.
+    for q in range(nq):
+        dtotal = 0.0
+        dmy = 0.0
+        dmz = 0.0
+        for k in range(nt):
+            if act[k, i] > 0.0:
+                dtk = D[S_T + k, q]
+                dtotal += dtk
+                dmy += dtk * d[k, j] * sth[k]
+                dmz -= dtk * d[k, j] * cth[k]
+        ddrive = 0.0
+        if count > 0 and mag > 0.0:
+            ddrive = (my * dmy + mz * dmz) / (mag * dbar)
+        dt0 = D[S_R, q]
+        dt1 = D[S_R + 3, q]
+        dt2 = D[S_R + 6, q]
+        dn = gx * dt0 + gy * dt1 + gz * dt2 - dtotal
+        dae = fae[j] * daeh * dtotal
+        dlw = dlaw * ddrive                   # d law; ei and gj scale with it
+        rel = dlw / law
+        dlam = (dn - n * dae / ae) / (ae * lam)
+        rl = dlam / lam
+        dm0 = D[S_M, q]
+        dm1 = D[S_M + 1, q]
+        dm2 = D[S_M + 2, q]
+        db0 = (D[S_R, q] * m0 + D[S_R + 3, q] * m1 + D[S_R + 6, q] * m2 +
+               z[S_R] * dm0 + z[S_R + 3] * dm1 + z[S_R + 6] * dm2)
+        db1 = (D[S_R + 1, q] * m0 + D[S_R + 4, q] * m1 + D[S_R + 7, q] * m2 +
+               z[S_R + 1] * dm0 + z[S_R + 4] * dm1 + z[S_R + 7] * dm2 - dmy)
+        db2 = (D[S_R + 2, q] * m0 + D[S_R + 5, q] * m1 + D[S_R + 8, q] * m2 +
+               z[S_R + 2] * dm0 + z[S_R + 5] * dm1 + z[S_R + 8] * dm2 - dmz)
+        du0 = db0 / (gj * lam) - u0 * (rel + rl)
+        du1 = db1 / (ei * lam) - u1 * (rel + rl)
+        du2 = db2 / (ei * lam) - u2 * (rel + rl)
+        dpx = dlam * t0 + lam * dt0
+        dpy = dlam * t1 + lam * dt1
+        dpz = dlam * t2 + lam * dt2
+        dout[S_P, q] = dpx
+        dout[S_P + 1, q] = dpy
+        dout[S_P + 2, q] = dpz
+        for a in range(3):
+            r0 = z[S_R + 3 * a]
+            r1 = z[S_R + 3 * a + 1]
+            r2 = z[S_R + 3 * a + 2]
+            e0 = D[S_R + 3 * a, q]
+            e1 = D[S_R + 3 * a + 1, q]
+            e2 = D[S_R + 3 * a + 2, q]
+            dout[S_R + 3 * a, q] = e1 * u2 + r1 * du2 - e2 * u1 - r2 * du1
+            dout[S_R + 3 * a + 1, q] = e2 * u0 + r2 * du0 - e0 * u2 - r0 * du2
+            dout[S_R + 3 * a + 2, q] = e0 * u1 + r0 * du1 - e1 * u0 - r1 * du0
+        dout[S_M, q] = -(dpy * gz - dpz * gy)
+        dout[S_M + 1, q] = -(dpz * gx - dpx * gz)
+        dout[S_M + 2, q] = -(dpx * gy - dpy * gx)
+        dbend = 0.0
+        if bend > 0.0:
+            dbend = (u1 * du1 + u2 * du2) / bend
+        for k in range(nt):
+            dout[S_T + k, q] = -dirs[k] * kc[C_MU] * act[k, i] * (
+                D[S_T + k, q] * bend + z[S_T + k] * dbend)
+    return lam
+
+
+@numba.njit(cache=True, fastmath=FAST)
+def integrate_tangent(m_base, tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
+                      ae_c, curve, dcurve):
+    """
+    Integrate state and tangent from the base with m(0) = ``m_base``; False if non-physical.
+
+    ``curve`` (nodes, states) and ``dcurve`` (nodes, states, tendons + 3) receive the nodes.
+    """
+    nt = cth.shape[0]
+    ns = S_T + nt
+    nq = nt + 3
+    z = np.zeros(ns)
+    D = np.zeros((ns, nq))
+    tmp = np.empty(ns)
+    Dt = np.empty((ns, nq))
+    k1 = np.empty(ns)
+    k2 = np.empty(ns)
+    k3 = np.empty(ns)
+    k4 = np.empty(ns)
+    d1 = np.empty((ns, nq))
+    d2 = np.empty((ns, nq))
+    d3 = np.empty((ns, nq))
+    d4 = np.empty((ns, nq))
+    scratch = np.empty(ns)
+    z[S_R] = 1.0
+    z[S_R + 4] = 1.0
+    z[S_R + 8] = 1.0
+    for c in range(3):
+        z[S_M + c] = m_base[c]
+        D[S_M + c, nt + c] = 1.0
+    for k in range(nt):
+        z[S_T + k] = tensions[k]
+        D[S_T + k, k] = 1.0
+    nodes = X.shape[0]
+    for i in range(nodes - 1):
+        h = X[i + 1] - X[i]
+        for c in range(ns):
+            curve[i, c] = z[c]
+            for q in range(nq):
+                dcurve[i, c, q] = D[c, q]
+        if _rhs_tangent(2 * i, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
+                        ae_c, k1, d1, scratch) < 0:
+            return False
+        for c in range(ns):
+            tmp[c] = z[c] + 0.5 * h * k1[c]
+            for q in range(nq):
+                Dt[c, q] = D[c, q] + 0.5 * h * d1[c, q]
+        if _rhs_tangent(2 * i + 1, i, tmp, Dt, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                        ei_c, ae_c, k2, d2, scratch) < 0:
+            return False
+        for c in range(ns):
+            tmp[c] = z[c] + 0.5 * h * k2[c]
+            for q in range(nq):
+                Dt[c, q] = D[c, q] + 0.5 * h * d2[c, q]
+        if _rhs_tangent(2 * i + 1, i, tmp, Dt, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                        ei_c, ae_c, k3, d3, scratch) < 0:
+            return False
+        for c in range(ns):
+            tmp[c] = z[c] + h * k3[c]
+            for q in range(nq):
+                Dt[c, q] = D[c, q] + h * d3[c, q]
+        if _rhs_tangent(2 * i + 2, i, tmp, Dt, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                        ei_c, ae_c, k4, d4, scratch) < 0:
+            return False
+        for c in range(ns):
+            z[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
+            for q in range(nq):
+                D[c, q] += h / 6.0 * (d1[c, q] + 2.0 * d2[c, q] + 2.0 * d3[c, q] + d4[c, q])
+    for c in range(ns):
+        curve[nodes - 1, c] = z[c]
+        for q in range(nq):
+            dcurve[nodes - 1, c, q] = D[c, q]
+    return True
+
+
+@numba.njit(cache=True)
+def eliminate(dcurve, total, f_m0):
+    """
+    Total derivatives d z / d T (nodes, states, tendons) with m(0) following the tensions.
+
+    The tip residual m(L) = 0 gives dm(0)/dT = -F_m0^-1 F_T; ``f_m0`` receives F_m0 (3 x 3).
+    False if F_m0 is singular.
+    """
+    nodes, ns, nq = dcurve.shape
+    nt = nq - 3
+    last = nodes - 1
+    for r in range(3):
+        for c in range(3):
+            f_m0[r, c] = dcurve[last, S_M + r, nt + c]
+    if not abs(np.linalg.det(f_m0)) > 1e-300:
+        return False
+    rhs = np.empty((3, nt))
+    for r in range(3):
+        for k in range(nt):
+            rhs[r, k] = -dcurve[last, S_M + r, k]
+    dm0 = np.linalg.solve(f_m0, rhs)
+    for i in range(nodes):
+        for c in range(ns):
+            for k in range(nt):
+                acc = dcurve[i, c, k]
+                for r in range(3):
+                    acc += dcurve[i, c, nt + r] * dm0[r, k]
+                total[i, c, k] = acc
+    return True
+
+
+@numba.njit(cache=True)
+def outputs(curve, total, idx, offsets, pos, dpos, omega, frames):
+    """
+    Write points, derivatives, frames and rotation rates at nodes ``idx``.
+
+    Points have section-frame ``offsets``, derivatives are along ``total``; the frames are
+    orthonormalised as ``_kernel3d.finish`` does (Gram-Schmidt from the tangent), omega is
+    the rotation rate (dR = [omega]x R); all differentiated exactly.
+    """
+    nt = total.shape[2]
+    R = np.empty((3, 3))
+    dR = np.empty((3, 3))
+    for kk in range(idx.shape[0]):
+        i = idx[kk]
+        c0 = np.array([curve[i, S_R], curve[i, S_R + 3], curve[i, S_R + 6]])
+        c1 = np.array([curve[i, S_R + 1], curve[i, S_R + 4], curve[i, S_R + 7]])
+        n0 = math.sqrt(c0[0] ** 2 + c0[1] ** 2 + c0[2] ** 2)
+        a = c0 / n0
+        ab = a[0] * c1[0] + a[1] * c1[1] + a[2] * c1[2]
+        bp = c1 - ab * a
+        nb = math.sqrt(bp[0] ** 2 + bp[1] ** 2 + bp[2] ** 2)
+        b = bp / nb
+        c = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                      a[0] * b[1] - a[1] * b[0]])
+        for r in range(3):
+            R[r, 0] = a[r]
+            R[r, 1] = b[r]
+            R[r, 2] = c[r]
+        for r in range(3):
+            frames[kk, r, :] = R[r, :]
+            acc = curve[i, S_P + r]
+            for s in range(3):
+                acc += R[r, s] * offsets[kk, s]
+            pos[kk, r] = acc
+        for q in range(nt):
+            d0 = np.array([total[i, S_R, q], total[i, S_R + 3, q], total[i, S_R + 6, q]])
+            d1 = np.array([total[i, S_R + 1, q], total[i, S_R + 4, q], total[i, S_R + 7, q]])
+            da = (d0 - a * (a[0] * d0[0] + a[1] * d0[1] + a[2] * d0[2])) / n0
+            dab = (da[0] * c1[0] + da[1] * c1[1] + da[2] * c1[2] +
+                   a[0] * d1[0] + a[1] * d1[1] + a[2] * d1[2])
+            dbp = d1 - dab * a - ab * da
+            db = (dbp - b * (b[0] * dbp[0] + b[1] * dbp[1] + b[2] * dbp[2])) / nb
+            dc = np.array([da[1] * b[2] - da[2] * b[1] + a[1] * db[2] - a[2] * db[1],
+                           da[2] * b[0] - da[0] * b[2] + a[2] * db[0] - a[0] * db[2],
+                           da[0] * b[1] - da[1] * b[0] + a[0] * db[1] - a[1] * db[0]])
+            for r in range(3):
+                dR[r, 0] = da[r]
+                dR[r, 1] = db[r]
+                dR[r, 2] = dc[r]
+            for r in range(3):
+                acc = total[i, S_P + r, q]
+                for s in range(3):
+                    acc += dR[r, s] * offsets[kk, s]
+                dpos[kk, r, q] = acc
+            # omega: the axial vector of dR R^T.
+            w = dR @ R.T
+            omega[kk, 0, q] = 0.5 * (w[2, 1] - w[1, 2])
+            omega[kk, 1, q] = 0.5 * (w[0, 2] - w[2, 0])
+            omega[kk, 2, q] = 0.5 * (w[1, 0] - w[0, 1])

@@ -1,0 +1,71 @@
+"""The 3-D tip and marker Jacobian from the tangent-linear solve, against central differences."""
+import os
+
+import numpy as np
+import pytest
+
+from softarm_model.model import load_params, solve
+from softarm_model.model.jacobian import jacobian, SPATIAL_ROWS
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+STEP = 1e-4       # N
+# Not at equal tensions: there the bending drive |moment| has a kink (the derivative is the
+# one-sided limit the tangent gives, central differences carry an O(STEP) error).
+
+
+def _params(name, **changes):
+    params = load_params(os.path.join(CONFIG, name))
+    return params.replace(tolerance=1e-13, max_iterations=200, **changes)
+
+
+CASES = {
+    'i_support': ('i_support_3t.yaml', {}),
+    'i_support_friction_tilt': ('i_support_3t.yaml',
+                                {'mu': 0.2, 'gravity': (8.0, 3.0, -4.0)}),
+    'i_support_payload_bias': ('i_support_3t.yaml',
+                               {'payload_mass': 0.02, 'tension_bias': 0.1, 'ei_scale': 1.2}),
+    'soromox': ('soromox.yaml', {}),
+    'soromox_friction': ('soromox.yaml', {'mu': 0.15, 'gravity': (9.0, 0.0, 3.0)}),
+}
+TENSIONS = {
+    3: [(4.0, 1.0, 0.5), (0.5, 6.0, 2.0), (2.0, 2.5, 7.0)],
+    2: [(1.5, 0.2), (0.3, 2.5), (1.0, 1.2)],
+}
+
+
+def central(params, tensions, directions):
+    """Central differences of tip position, tip rotation and marker points (reference)."""
+    n = len(tensions)
+    tip = np.empty((6, n))
+    marks = np.empty((len(params.markers), 3, n))
+    for i in range(n):
+        up, down = np.array(tensions, float), np.array(tensions, float)
+        up[i] += STEP
+        down[i] -= STEP
+        a = solve(params, up, directions=directions)
+        b = solve(params, down, directions=directions)
+        assert a.ok and b.ok
+        tip[:3, i] = (a.tip[:3] - b.tip[:3]) / (2 * STEP)
+        rel = a.rotation[-1] @ b.rotation[-1].T
+        tip[3:, i] = 0.5 * np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0],
+                                     rel[1, 0] - rel[0, 1]]) / (2 * STEP)
+        if params.markers:
+            marks[:, :, i] = (a.markers - b.markers) / (2 * STEP)
+    return tip, marks
+
+
+@pytest.mark.parametrize('name', CASES)
+def test_jacobian3d_matches_central_differences(name):
+    params = _params(CASES[name][0], **CASES[name][1])
+    n = len(params.tendon_names)
+    for tensions in TENSIONS[n]:
+        for directions in [(1,) * n, (1, -1) + (1,) * (n - 2)]:
+            J = jacobian(params, tensions, directions=directions)
+            assert J.ok and J.rows == SPATIAL_ROWS and J.matrix.shape == (6, n)
+            np.testing.assert_array_equal(J.tip, J.result.tip)
+            tip, marks = central(params, tensions, directions)
+            scale = np.abs(tip).max()
+            assert np.abs(J.matrix - tip).max() <= 1e-6 * scale, (tensions, directions)
+            if params.markers:
+                assert J.markers.shape == marks.shape
+                assert np.abs(J.markers - marks).max() <= 1e-6 * np.abs(marks).max()
