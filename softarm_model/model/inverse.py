@@ -13,13 +13,14 @@ import math
 
 import numpy as np
 
-from softarm_model.model.jacobian import PoseModel, tendon_count
+from softarm_model.model.jacobian import pose_model, tendon_count
 from softarm_model.model.params import ArmParams
 
 DEFAULT_MAX_TENSION = 20.0      # N, per tendon, when no law gives a calibrated range
 STALL = 4                       # accepted iterations over which a stalled distance is judged
 RANK_RTOL = 1e-9                # singular values below this share of the largest: null space
 TARGET_ROWS = ('x', 'y', 'z', 'phi')
+ANGLE_ROWS = ('phi', 'tx', 'ty', 'tz')     # weighted by the length: an arc in m
 
 
 class InverseStatus(enum.IntEnum):
@@ -123,13 +124,27 @@ class InverseResult:
         return dict(zip(self.rows, (float(v) for v in self.pose)))
 
 
-def _target(params, target, phi):
+def _target(params, target, phi, direction=None):
     values = np.asarray(target, dtype=float).ravel()
-    if values.size not in (2, 3):
+    if params.spatial:
+        if values.size != 3:
+            raise ValueError(f'a 3-D arm takes a target (x, y, z) [m], got {values.size} values')
+        if phi is not None:
+            raise ValueError('phi is the planar tip angle; a 3-D arm takes direction=(tx, ty, '
+                             'tz)')
+    elif values.size not in (2, 3):
         raise ValueError(f'target must be (x, y) or (x, y, z) [m], got {values.size} values')
+    elif direction is not None:
+        raise ValueError('direction is for a 3-D arm; the planar arm takes phi')
     named = dict(zip(TARGET_ROWS, values))
     if phi is not None:
         named['phi'] = float(phi)
+    if direction is not None:
+        axis = np.asarray(direction, dtype=float).ravel()
+        norm = float(np.linalg.norm(axis)) if axis.size == 3 else math.nan
+        if not (math.isfinite(norm) and norm > 0.0):
+            raise ValueError('direction must be a finite non-zero (tx, ty, tz)')
+        named.update(zip(('tx', 'ty', 'tz'), (float(v) for v in axis / norm)))
     for name, value in named.items():
         if not math.isfinite(value):
             raise ValueError(f'target {name} must be finite, got {value}')
@@ -157,10 +172,10 @@ class _Problem:
         self.model = model
         self.names = tuple(named)
         self.target = np.array([named[k] for k in self.names])
-        self.weights = np.array([length if k == 'phi' else 1.0 for k in self.names])
+        self.weights = np.array([length if k in ANGLE_ROWS else 1.0 for k in self.names])
         rows = model.rows
         self.index = [rows.index(k) if k in rows else -1 for k in self.names]
-        self.position = np.array([k != 'phi' for k in self.names])
+        self.position = np.array([k not in ANGLE_ROWS for k in self.names])
 
     def __call__(self, tensions):
         ok, pose, jac = self.model(tensions)
@@ -174,6 +189,8 @@ class _Problem:
     def errors(self, r):
         pos = float(np.linalg.norm(r[self.position]))
         ang = r[~self.position] / self.weights[~self.position]
+        if ang.size == 3:       # a 3-D direction: the angle between the unit vectors
+            return pos, 2.0 * math.asin(min(1.0, 0.5 * float(np.linalg.norm(ang))))
         return pos, (float(abs(ang[0])) if ang.size else math.nan)
 
 
@@ -209,14 +226,15 @@ def _limit(T, d, lo, hi):
     return max(a, 0.0)
 
 
-def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=None,
-            tolerance=1e-9, max_iterations=100, restarts=True):
+def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=None,
+            directions=None, tolerance=1e-9, max_iterations=100, restarts=True):
     """
     Return the InverseResult of the tensions that put the tip at ``target``.
 
     ``target`` is (x, y) or (x, y, z) [m] in softarm_base; ``phi`` [rad], if given, asks for
-    the tip angle too. ``bounds`` is a TensionBounds (default: ``for_params``); ``initial`` a
-    previous InverseResult (or tensions) to start from; ``directions`` the friction signs per
+    the tip angle too (3-D: ``direction`` (tx, ty, tz), the tip tangent). ``bounds`` is a
+    TensionBounds (default: ``for_params``); ``initial`` a previous InverseResult (or
+    tensions) to start from; ``directions`` the friction signs per
     tendon, eq. (1). Among tensions reaching the target, the least total tension is chosen.
     ``tolerance`` [m] is the REACHED distance (an angle counts as its arc over the length).
     A target not reached from the start is retried from the grid tensions whose tips come
@@ -226,13 +244,13 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
     """
     if not isinstance(params, ArmParams):
         raise ValueError('params must be an ArmParams')
-    named = _target(params, target, phi)
+    named = _target(params, target, phi, direction)
     n = tendon_count(params)
     bounds = _bounds(params, bounds, n)
     if not (tolerance > 0 and math.isfinite(tolerance)):
         raise ValueError(f'tolerance must be a positive number of metres, got {tolerance}')
     lo, hi = bounds.lower, bounds.upper
-    model = PoseModel(params, directions)
+    model = pose_model(params, directions)
     problem = _Problem(model, named, params.length)
     if isinstance(initial, InverseResult):
         start = np.asarray(initial.tensions, dtype=float)
@@ -263,9 +281,11 @@ def inverse(params, target, *, phi=None, initial=None, bounds=None, directions=N
     return answer
 
 
-def _starts(problem, lo, hi, per_tendon=9, nearest=3):
+def _starts(problem, lo, hi, per_tendon=None, nearest=3):
     """Yield the grid tensions (corners included) whose poses come nearest the target."""
     n = lo.size
+    if per_tendon is None:
+        per_tendon = 9 if n <= 2 else 5
     axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
     grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
     # One compiled call per grid point, each warm from the last (faster than a batch solve

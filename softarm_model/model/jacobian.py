@@ -19,6 +19,8 @@ PLANAR_ROWS = ('x', 'y', 'phi')
 # 3-D rows: tip position and the tip frame's small rotation (base frame, rad), omega with
 # dR = [omega]x R; the tangent moves by omega x t.
 SPATIAL_ROWS = ('x', 'y', 'z', 'rx', 'ry', 'rz')
+# The inverse's 3-D rows: tip position and unit tangent (the tip direction).
+SPATIAL_POSE_ROWS = ('x', 'y', 'z', 'tx', 'ty', 'tz')
 N_TENDONS = _sensitivity.P_M0       # tendons the planar kernel carries (T1, T2)
 
 
@@ -44,8 +46,8 @@ def _inputs(params):
 def _planar_only(params):
     n = tendon_count(params)
     if params.spatial:
-        raise ValueError(f'the Jacobian kernel is planar ({N_TENDONS} tendons); a {n}-tendon '
-                         f'spatial arm needs the spatial sensitivity kernel (not written yet)')
+        raise ValueError(f'PoseModel is planar ({N_TENDONS} tendons); a {n}-tendon 3-D arm '
+                         f'uses SpatialPoseModel')
 
 
 @dataclass(frozen=True)
@@ -293,3 +295,65 @@ class PoseModel:
         else:
             self.m0 = math.nan
         return ok, tip, jac
+
+
+class SpatialPoseModel:
+    """
+    The 3-D forward map T -> (tip position and unit tangent, their derivatives d/dT).
+
+    Rows ``SPATIAL_POSE_ROWS``: the kernel's shooting, warm-started from the last m(0) it
+    converged to with the exact d m(L)/d m(0) of the tangent, then one tangent integration.
+    """
+
+    def __init__(self, params, directions=None):
+        """Compile the kernel inputs of ``params`` (``directions``: +1/-1 per tendon)."""
+        if not params.spatial:
+            raise ValueError('SpatialPoseModel takes 3-D params; planar ones use PoseModel')
+        self.params = params
+        self._c = compiled3d(params)
+        self.tendons = self._c['cth'].size
+        self.rows = SPATIAL_POSE_ROWS
+        self._dirs = np.ascontiguousarray(_directions(directions, (self.tendons,)),
+                                          dtype=float)
+        nodes = self._c['X'].size
+        self._curve = np.empty((nodes, _kernel3d.S_T + self.tendons + _kernel3d.N_EXTRA))
+        self._info = np.empty(_kernel3d.N_INFO)
+        self._last = np.array([nodes - 1])
+        self._zero = np.zeros((1, 3))
+        self._slope = np.full(9, np.nan)
+        self.m0 = math.nan
+
+    def __call__(self, tensions):
+        """Return (ok, pose (6,), jac (6, tendons)) at measured ``tensions``."""
+        p = self.params
+        tensions = np.asarray(tensions, dtype=float)
+        arm = np.maximum(tensions - p.tension_bias, 0.0)
+        guess = np.full(3, np.nan) if np.ndim(self.m0) == 0 else np.array(self.m0, float)
+        slope = self._slope if np.ndim(self.m0) else np.full(9, np.nan)
+        _kernel3d.shoot(arm, self._dirs, *self._c['args'], p.tolerance, p.max_iterations,
+                        guess, slope, self._curve, self._info)
+        nan = np.full(6, np.nan), np.full((6, self.tendons), np.nan)
+        if self._info[_kernel3d.I_STATUS] != _kernel3d.OK:
+            self.m0 = math.nan
+            return False, *nan
+        m0 = self._info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy()
+        out = spatial_tangent(self._c, arm, self._dirs, m0)
+        if out is None:
+            self.m0 = math.nan
+            return False, *nan
+        curve, total, f_m0 = out
+        self.m0 = m0
+        self._slope = f_m0.ravel().copy()
+        if p.tension_bias > 0.0:
+            total *= tensions - p.tension_bias >= 0.0
+        pos, dpos, omega, frames = spatial_outputs(curve, total, self._last, self._zero)
+        t = frames[0, :, 0]
+        dt = np.cross(omega[0], t, axis=0)
+        return True, np.concatenate([pos[0], t]), np.concatenate([dpos[0], dt])
+
+
+def pose_model(params, directions=None):
+    """Return the inverse's forward map for ``params``: PoseModel or SpatialPoseModel."""
+    if params.spatial:
+        return SpatialPoseModel(params, directions)
+    return PoseModel(params, directions)

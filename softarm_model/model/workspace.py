@@ -125,14 +125,16 @@ def workspace(params, *, bounds=None, directions=None, lines=161, samples=24):
     """
     Return the planar Workspace of the tip over ``bounds`` (default: for_params).
 
+    3-D params give a Workspace3D (``workspace3d``, its default resolution).
+
     The box is swept on ``lines`` drives d = T1 - T2 with ``samples`` summed tensions each
     (one batch solve) plus the folds on each line (bisected with the exact Jacobian). Raises
     ValueError for bad input.
     """
     if not isinstance(params, ArmParams):
         raise ValueError('params must be an ArmParams')
-    if tendon_count(params) != N_TENDONS:
-        raise NotImplementedError('workspace: only the planar two-tendon arm so far')
+    if params.spatial:
+        return workspace3d(params, bounds=bounds, directions=directions)
     bounds = bounds or TensionBounds.for_params(params)
     if not isinstance(bounds, TensionBounds) or len(bounds) != N_TENDONS:
         raise ValueError(f'bounds must be a TensionBounds for {N_TENDONS} tendons')
@@ -220,3 +222,79 @@ def _chain(segments):
         else:
             lines.append([a, b])
     return tuple(np.array(line) for line in lines)
+
+
+@dataclass(frozen=True)
+class Workspace3D:
+    """
+    Reachable tip positions over a tension box, 3-D: a sampled surface.
+
+    ``points`` (faces, s, s, 3) [m] are the tips on the faces of the tension box (one tendon
+    at its minimum or maximum, the others on an s x s grid; faces ordered tendon 1 min, max,
+    tendon 2 min, ...), the boundary of the reachable set lies on these sheets (and on folds
+    of the map inside the box, det(d tip / dT) = 0, not sampled). ``tensions`` matches
+    ``points``; ``shapes`` are a few tension sets to draw.
+    """
+
+    points: np.ndarray
+    tensions: np.ndarray
+    bounds: TensionBounds
+    shapes: np.ndarray
+
+    @property
+    def spacing(self):
+        """Largest distance [m] between neighbouring samples on a face."""
+        p = self.points
+        steps = [np.linalg.norm(np.diff(p, axis=a), axis=-1).max() for a in (1, 2)]
+        return float(max(steps))
+
+    def distance(self, points):
+        """Return the distance [m] of points (..., 3) to the nearest sampled surface point."""
+        p = np.asarray(points, dtype=float)
+        flat = p.reshape(-1, 1, 3)
+        cloud = self.points.reshape(1, -1, 3)
+        gap = np.sqrt(((flat - cloud) ** 2).sum(axis=-1)).min(axis=-1)
+        return gap.reshape(p.shape[:-1])
+
+
+def workspace3d(params, *, bounds=None, directions=None, samples=21):
+    """
+    Return the Workspace3D of a 3-D arm with three tendons over ``bounds``.
+
+    Each face of the tension box is sampled on ``samples`` x ``samples`` tensions (one batch
+    solve). Raises ValueError for bad input or a solve that fails inside the bounds.
+    """
+    n = tendon_count(params)
+    bounds = bounds or TensionBounds.for_params(params)
+    if not isinstance(bounds, TensionBounds) or len(bounds) != n:
+        raise ValueError(f'bounds must be a TensionBounds for {n} tendons')
+    if n != 3:
+        raise ValueError(f'workspace3d samples the faces of a 3-tendon box; this arm has {n} '
+                         f'tendons')
+    if not (isinstance(samples, int) and samples >= 2):
+        raise ValueError('samples must be an integer >= 2')
+    lo, hi = bounds.lower, bounds.upper
+    frac = np.linspace(0.0, 1.0, samples)
+    faces = []
+    for k in range(n):
+        others = [i for i in range(n) if i != k]
+        for end in (lo[k], hi[k]):
+            grid = np.empty((samples, samples, n))
+            grid[..., k] = end
+            a, b = np.meshgrid(lo[others[0]] + frac * (hi[others[0]] - lo[others[0]]),
+                               lo[others[1]] + frac * (hi[others[1]] - lo[others[1]]),
+                               indexing='ij')
+            grid[..., others[0]], grid[..., others[1]] = a, b
+            faces.append(grid)
+    tensions = np.stack(faces)
+    flat = tensions.reshape(-1, n)
+    dirs = None if directions is None else \
+        np.broadcast_to(np.asarray(directions, dtype=float), flat.shape)
+    result = solve(params, flat, directions=dirs)
+    if not result.ok.all():
+        raise ValueError(f'workspace: the solve fails at {int((~result.ok).sum())} tension '
+                         f'sets inside the bounds')
+    points = result.tip[:, :3].reshape(tensions.shape[:-1] + (3,))
+    shapes = np.array([lo] + [np.where(np.arange(n) == k, hi, lo) for k in range(n)] +
+                      [0.5 * (lo + hi)])
+    return Workspace3D(points, tensions, bounds, shapes)
