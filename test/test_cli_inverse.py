@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from softarm_model.model import ArmParams, solve
+from softarm_model.model import ArmParams, load_params, solve
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -69,3 +69,47 @@ def test_workspace_draws_and_summarises(tmp_path):
     assert doc['y_m'][1] == pytest.approx(bent[1], abs=1e-12)
     assert doc['x_m'][1] == pytest.approx(straight[0], abs=1e-12)
     assert len(doc['boundary_segments']) > 40
+
+
+I_SUPPORT = os.path.join(ROOT, 'config', 'i_support_3t.yaml')
+
+
+def test_inverse_3d_json_round_trip():
+    """3-D: tensions named by the file's tendons, tip x, y, z and the quaternion."""
+    params = load_params(I_SUPPORT)
+    result = solve(params, [3.0, 0.0, 1.5])
+    x, y, z = result.tip[:3]
+    out = run('inverse', '--x', repr(float(x)), '--y', repr(float(y)), '--z', repr(float(z)),
+              '--params', I_SUPPORT, '--json')
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc['status'] == 'REACHED' and doc['distance_m'] <= 1e-9
+    assert list(doc['tensions']) == ['tendon_1', 'tendon_2', 'tendon_3']
+    assert list(doc['tip']) == ['x', 'y', 'z', 'qw', 'qx', 'qy', 'qz']
+    back = solve(params, list(doc['tensions'].values())).tip
+    np.testing.assert_allclose([doc['tip'][k] for k in doc['tip']], back, atol=1e-12)
+    assert np.linalg.norm(back[:3] - result.tip[:3]) <= 1e-6
+    np.testing.assert_allclose(list(doc['tensions'].values()), [3.0, 0.0, 1.5], atol=1e-5)
+
+
+def test_inverse_3d_needs_z():
+    out = run('inverse', '--x', '0.14', '--y', '0', '--params', I_SUPPORT)
+    assert out.returncode == 1 and 'needs --z' in out.stderr
+    assert 'Traceback' not in out.stderr
+
+
+def test_workspace_3d_draws_the_surface(tmp_path):
+    """The 3-D figure is written; the extent spans the single-tendon bends and the hang."""
+    png = tmp_path / 'ws3.png'
+    out = run('workspace', '--params', I_SUPPORT, '--out', str(png), '--samples', '9',
+              '--json')
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert png.stat().st_size > 10000
+    assert doc['surface_points'] == 6 * 9 * 9
+    params = load_params(I_SUPPORT)
+    bent = solve(params, [11.0, 0.0, 0.0]).tip
+    straight = solve(params, [0.0, 0.0, 0.0]).tip
+    # Batch and single solves agree to the shooting tolerance.
+    assert doc['y_m'][1] == pytest.approx(bent[1], abs=1e-9)
+    assert doc['x_m'][1] >= straight[0] - 1e-9

@@ -2,11 +2,14 @@
 import math
 import sys
 
+import numpy as np
+
 from softarm_model.commands.common import (add_params_argument, CommandError, dump_json,
                                            params_from)
 from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
 from softarm_model.model.jacobian import tendon_count
 from softarm_model.model.params import read_ros_parameters
+from softarm_model.model.solver import solve
 
 
 def add_arguments(parser):
@@ -15,6 +18,8 @@ def add_arguments(parser):
     parser.add_argument('--y', type=float, required=True, help='target tip y [m]')
     parser.add_argument('--z', type=float, help='target tip z [m] (3-D arms)')
     parser.add_argument('--phi', type=float, help='target tip angle [rad] (optional)')
+    parser.add_argument('--direction', type=float, nargs=3, metavar=('TX', 'TY', 'TZ'),
+                        help='target tip direction (3-D arms, optional; normalised)')
     add_bounds_arguments(parser)
     add_params_argument(parser)
     parser.add_argument('--json', action='store_true', help='print the answer as JSON')
@@ -40,6 +45,8 @@ def bounds_from(args, params):
 
 def tendon_names(args, params):
     """Return the tendon names from the params file's ``tendon_names`` (default tendon_1, ...)."""
+    if params.spatial:
+        return list(params.tendon_names)
     names = None
     if args.params:
         names = read_ros_parameters(args.params).get('tendon_names')
@@ -49,11 +56,15 @@ def tendon_names(args, params):
     return list(names)
 
 
-def answer_dict(answer, names):
-    """Return the CONTRACT.md JSON form of an InverseResult."""
+def answer_dict(answer, names, params=None):
+    """Return the CONTRACT.md JSON form of an InverseResult (3-D: tip x, y, z, qw..qz)."""
+    tip = answer.tip
+    if params is not None and params.spatial:
+        pose = solve(params, answer.tensions).tip if answer.ok else np.full(7, np.nan)
+        tip = dict(zip(('x', 'y', 'z', 'qw', 'qx', 'qy', 'qz'), (float(v) for v in pose)))
     return {'status': answer.status.name,
             'tensions': dict(zip(names, (float(t) for t in answer.tensions))),
-            'tip': answer.tip,
+            'tip': tip,
             'distance_m': answer.distance,
             'angle_error_rad': answer.angle_error,
             'target': answer.target,
@@ -65,11 +76,13 @@ def run(args):
     """Solve the inverse and print it; exit code 2 if it FAILED."""
     params = params_from(args)
     bounds = bounds_from(args, params)
+    if params.spatial and args.z is None:
+        raise CommandError('a 3-D params file needs --z (target x, y, z)')
     target = [args.x, args.y] + ([args.z] if args.z is not None else [])
-    answer = inverse(params, target, phi=args.phi, bounds=bounds)
+    answer = inverse(params, target, phi=args.phi, direction=args.direction, bounds=bounds)
     names = tendon_names(args, params)
     if args.json:
-        dump_json(answer_dict(answer, names), sys.stdout, indent=1)
+        dump_json(answer_dict(answer, names, params), sys.stdout, indent=1)
         print()
     else:
         tensions = ' '.join(f'{n}={t:.6f} N' for n, t in zip(names, answer.tensions))

@@ -1,4 +1,4 @@
-"""The reachable tip region in the bending plane, with a few shapes."""
+"""The reachable tip region (planar: in the bending plane; 3-D: a surface), with shapes."""
 from matplotlib.collections import LineCollection, PolyCollection
 import matplotlib.pyplot as plt
 
@@ -22,6 +22,32 @@ def plot_workspace(ws, shapes, path):
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc='upper right')
     ax.set_title('Tip workspace over the tension bounds')
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_workspace3d(ws, shapes, path, names):
+    """Draw a Workspace3D's sampled surface (one sheet per box face) and ``shapes``."""
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection='3d')
+    colors = plt.get_cmap('tab10')
+    for f, sheet in enumerate(ws.points):
+        k, end = divmod(f, 2)
+        label = f'{names[k]} at its {"maximum" if end else "minimum"}'
+        ax.plot_surface(sheet[..., 1], sheet[..., 2], sheet[..., 0], color=colors(k),
+                        alpha=0.25 if end else 0.45, linewidth=0, label=label)
+    for i, tensions in enumerate(ws.shapes):
+        label = ', '.join(f'{t:g}' for t in tensions) + ' N'
+        ax.plot(shapes.y[i], shapes.z[i], shapes.x[i], lw=1.5, color='k' if i == 0 else None,
+                label=label)
+    ax.scatter([0], [0], [0], color='k', marker='s', label='base')
+    ax.set_xlabel('y [m]')
+    ax.set_ylabel('z [m]')
+    ax.set_zlabel('x [m] (along gravity)')
+    ax.invert_zaxis()
+    ax.legend(fontsize=6, loc='upper left')
+    ax.set_title('Tip workspace over the tension bounds (box faces)')
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
