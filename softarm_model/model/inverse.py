@@ -263,6 +263,8 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
     if start.shape != (n,) or not np.isfinite(start).all():
         raise ValueError(f'initial must give {n} finite tensions')
     answer = _iterate(problem, np.clip(start, lo, hi), lo, hi, tolerance, max_iterations)
+    if params.spatial and answer.status == InverseStatus.NEAREST:
+        answer = _release(problem, answer, lo, hi, tolerance, max_iterations)
     if answer.status == InverseStatus.REACHED or (
             initial is not None and answer.status == InverseStatus.NEAREST and not restarts):
         return answer
@@ -278,6 +280,28 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
                 1e-12 or (other.distance <= answer.distance + 1e-12 and
                           other.tensions.sum() < answer.tensions.sum())):
             answer = other
+    return answer
+
+
+def _release(problem, answer, lo, hi, tol, max_iterations, share=0.1):
+    """
+    Retry a NEAREST that rests on bounds from the tensions there moved ``share`` inward.
+
+    In 3-D the active set can pin a tendon at its bound on a branch that only nearly reaches
+    the target, while the target lies just beside, on the other side of a fold.
+    """
+    span = hi - lo
+    T = np.array(answer.tensions, dtype=float)
+    at_lo, at_hi = T <= lo + 1e-9 * span, T >= hi - 1e-9 * span
+    if not (at_lo | at_hi).any():
+        return answer
+    T[at_lo] += share * span[at_lo]
+    T[at_hi] -= share * span[at_hi]
+    problem.model.m0 = math.nan
+    other = _iterate(problem, T, lo, hi, tol, max_iterations)
+    if other.status == InverseStatus.REACHED or (
+            other.status == InverseStatus.NEAREST and other.distance < answer.distance):
+        return other
     return answer
 
 
