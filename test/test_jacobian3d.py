@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from softarm_model.model import load_params, solve
-from softarm_model.model.jacobian import jacobian, SPATIAL_ROWS
+from softarm_model.model.jacobian import jacobian, SPATIAL_ROWS, SpatialPoseModel
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 STEP = 1e-4       # N
@@ -69,3 +69,31 @@ def test_jacobian3d_matches_central_differences(name):
             if params.markers:
                 assert J.markers.shape == marks.shape
                 assert np.abs(J.markers - marks).max() <= 1e-6 * np.abs(marks).max()
+
+
+def test_pose_model_agrees_with_jacobian():
+    """The inverse's forward map: tip and tangent, d/dT from the same tangents (omega x t)."""
+    params = _params('i_support_3t.yaml', mu=0.1)
+    model = SpatialPoseModel(params, directions=(1, -1, 1))
+    for tensions in TENSIONS[3]:
+        ok, pose, jac = model(np.array(tensions))
+        J = jacobian(params, tensions, directions=(1, -1, 1))
+        t = J.result.rotation[-1][:, 0]
+        assert ok and model.rows == ('x', 'y', 'z', 'tx', 'ty', 'tz')
+        np.testing.assert_allclose(pose[:3], J.tip[:3], atol=1e-12)
+        np.testing.assert_allclose(pose[3:], t, atol=1e-9)
+        np.testing.assert_allclose(jac[:3], J.matrix[:3], rtol=1e-7, atol=1e-12)
+        np.testing.assert_allclose(jac[3:], np.cross(J.matrix[3:], t, axis=0), rtol=1e-7,
+                                   atol=1e-12)
+
+
+def test_reuses_a_result_and_refuses_arc_markers():
+    params = _params('soromox.yaml')
+    result = solve(params, (1.0, 0.5))
+    J = jacobian(params, (1.0, 0.5), result=result)
+    assert J.result is result and J.markers.shape == (4, 3, 2)
+    np.testing.assert_array_equal(J.matrix, jacobian(params, (1.0, 0.5)).matrix)
+    with pytest.raises(ValueError, match='marker_points'):
+        jacobian(params, (1.0, 0.5), markers=[0.1])
+    with pytest.raises(ValueError, match=r'shape \(3,\)'):
+        jacobian(_params('i_support_3t.yaml'), (1.0, 0.5))
