@@ -43,6 +43,18 @@ def _inputs(params):
     return entry[1]
 
 
+_LAST3D = [(None, None)]      # (params, compiled3d inputs), as _LAST
+
+
+def _inputs3d(params):
+    """Return ``compiled3d(params)``, remembering the last one by identity."""
+    entry = _LAST3D[0]
+    if entry[0] is not params:
+        entry = (params, compiled3d(params))
+        _LAST3D[0] = entry
+    return entry[1]
+
+
 def _planar_only(params):
     n = tendon_count(params)
     if params.spatial:
@@ -220,7 +232,7 @@ def spatial_outputs(curve, total, nodes_wanted, offsets):
 
 
 def _jacobian3d(params, measured, directions, markers, initial, result):
-    c = compiled3d(params)
+    c = _inputs3d(params)
     nt = c['cth'].size
     if np.size(markers):
         raise ValueError('a 3-D arm differentiates its marker_points (params); markers must '
@@ -234,15 +246,18 @@ def _jacobian3d(params, measured, directions, markers, initial, result):
     rows = len(SPATIAL_ROWS)
     arc = np.array([m.s for m in params.markers], dtype=float)
     k = arc.size
-    nan = TipJacobian(SPATIAL_ROWS, np.full(7, np.nan), np.full((rows, nt), np.nan), arc,
-                      np.full((k, 3), np.nan), np.full((k, 3, nt), np.nan), result)
+
+    def nan():
+        return TipJacobian(SPATIAL_ROWS, np.full(7, np.nan), np.full((rows, nt), np.nan), arc,
+                           np.full((k, 3), np.nan), np.full((k, 3, nt), np.nan), result)
+
     if not result.ok:
-        return nan
+        return nan()
     arm = np.maximum(measured - params.tension_bias, 0.0)
     passes = (measured - params.tension_bias >= 0.0).astype(float)
     out = spatial_tangent(c, arm, dirs, result.m0)
     if out is None:
-        return nan
+        return nan()
     curve, total, _ = out
     total *= passes
     last = c['X'].size - 1
@@ -310,7 +325,7 @@ class SpatialPoseModel:
         if not params.spatial:
             raise ValueError('SpatialPoseModel takes 3-D params; planar ones use PoseModel')
         self.params = params
-        self._c = compiled3d(params)
+        self._c = _inputs3d(params)
         self.tendons = self._c['cth'].size
         self.rows = SPATIAL_POSE_ROWS
         self._dirs = np.ascontiguousarray(_directions(directions, (self.tendons,)),
