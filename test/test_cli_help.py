@@ -40,3 +40,4 @@ def test_subcommand_help_shows_defaults():
     flat = ' '.join(_sub_help('play').split())
     assert '(default: 1.0)' in flat and '(default: 10.0)' in flat
     assert '(default: out/replay)' in ' '.join(_sub_help('replay').split())
+    assert '(default: 0.0)' in ' '.join(_sub_help('simulate').split())
