@@ -5,7 +5,8 @@ Inbound: a ``sensor_msgs/JointState`` (or one ``std_msgs/Float64`` per tendon) b
 tension array [N], or a ``RejectedInput`` naming the reason (``model.inputs``). Outbound:
 a solved curve (arrays, or a ``SolveResult``) becomes ``nav_msgs/Path``,
 ``geometry_msgs/PoseStamped`` and ``visualization_msgs/MarkerArray``. Orientations are
-the cross-section frame, a rotation by phi about z (MODEL.md). Stamps are
+the cross-section frame: a rotation by phi about z (MODEL.md), or for a 3-D result its
+section quaternion (docs/model3d.md), positions then with z. Stamps are
 ``builtin_interfaces/Time`` or integer nanoseconds. The node and the bag tools share
 these functions, so a replayed shape is built exactly like a live one.
 
@@ -33,7 +34,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 REJECT_REASONS = SAMPLE_REASONS + ('stamp_backwards',)
 
 BACKBONE_COLOR = (0.15, 0.55, 0.95, 1.0)
-TENDON_COLORS = ((0.95, 0.3, 0.2, 1.0), (0.2, 0.8, 0.3, 1.0))   # tendon_1 (+y), tendon_2
+TENDON_COLORS = ((0.95, 0.3, 0.2, 1.0), (0.2, 0.8, 0.3, 1.0),   # tendon_1 (+y), tendon_2
+                 (0.95, 0.75, 0.1, 1.0), (0.65, 0.35, 0.9, 1.0),  # more tendons (3-D), cycled
+                 (0.1, 0.8, 0.85, 1.0), (0.9, 0.4, 0.7, 1.0))
 
 
 # --- stamps -------------------------------------------------------------------------------
@@ -157,14 +160,18 @@ def tendon_paths(x, y, phi, tendon_offset):
             (x - tendon_offset * nx, y - tendon_offset * ny))
 
 
-def _line_strip(head, ns, marker_id, x, y, width, color):
+def _line_strip(head, ns, marker_id, x, y, width, color, z=None):
     r, g, b, a = (float(c) for c in np.float32(color))   # as float32 on the wire
     marker = Marker(header=head, ns=ns, id=marker_id, type=Marker.LINE_STRIP,
                     action=Marker.ADD, color=ColorRGBA(r=r, g=g, b=b, a=a))
     marker.pose.orientation.w = 1.0
     marker.scale.x = float(width)
     xs, ys = np.asarray(x, dtype=float).tolist(), np.asarray(y, dtype=float).tolist()
-    marker.points = [Point(x=px, y=py, z=0.0) for px, py in zip(xs, ys)]
+    if z is None:
+        marker.points = [Point(x=px, y=py, z=0.0) for px, py in zip(xs, ys)]
+    else:
+        zs = np.asarray(z, dtype=float).tolist()
+        marker.points = [Point(x=px, y=py, z=pz) for px, py, pz in zip(xs, ys, zs)]
     return marker
 
 
@@ -239,8 +246,12 @@ def pose_stamped_cdr(x, y, phi, stamp, frame_id):
 
 def path_cdr(x, y, phi, stamp, frame_id):
     """Return the serialized ``nav_msgs/Path`` of ``path_message``."""
+    return _path_rows_cdr(_pose_rows(x, y, phi), stamp, frame_id)
+
+
+def _path_rows_cdr(rows, stamp, frame_id):
+    """Serialize a ``nav_msgs/Path`` of pose rows (n, 7): x, y, z, qx, qy, qz, qw."""
     stamp = _time(stamp)
-    rows = _pose_rows(x, y, phi)
     out = _Cdr()
     out.header(stamp, frame_id)
     out.pack('I', 4, rows.shape[0])
@@ -260,7 +271,7 @@ def path_cdr(x, y, phi, stamp, frame_id):
     return bytes(out.buf) + block.tobytes()
 
 
-def _marker_cdr(out, stamp, frame_id, ns, marker_id, x, y, width, color):
+def _marker_cdr(out, stamp, frame_id, ns, marker_id, x, y, width, color, z=None):
     out.header(stamp, frame_id)
     out.string(ns)
     out.pack('iii', 4, marker_id, Marker.LINE_STRIP, Marker.ADD)
@@ -270,6 +281,8 @@ def _marker_cdr(out, stamp, frame_id, ns, marker_id, x, y, width, color):
     points = np.zeros((np.size(x), 3))
     points[:, 0] = np.asarray(x, dtype=float).ravel()
     points[:, 1] = np.asarray(y, dtype=float).ravel()
+    if z is not None:
+        points[:, 2] = np.asarray(z, dtype=float).ravel()
     out.pack('I', 4, points.shape[0])
     if points.size:
         out.doubles(points)
@@ -318,27 +331,163 @@ def curve_points(result, points=0):
 
 def path_from_result(result, stamp, frame_id, points=0, serialized=False):
     """
-    Return the ``nav_msgs/Path`` of a single-sample SolveResult.
+    Return the ``nav_msgs/Path`` of a single-sample SolveResult (planar or 3-D).
 
     ``points`` resamples the curve (0: one pose per solver node); ``serialized`` returns
     the CDR bytes instead of the message.
     """
+    if result.spatial:
+        rows = pose_rows3(*frames_at(result, _even_grid(result, points)))
+        return _path_rows_cdr(rows, stamp, frame_id) if serialized else \
+            _path_rows_message(rows, stamp, frame_id)
     build = path_cdr if serialized else path_message
     return build(*curve_points(result, points), stamp, frame_id)
 
 
 def tip_pose_from_result(result, stamp, frame_id, serialized=False):
     """Return the tip ``geometry_msgs/PoseStamped`` of a single-sample SolveResult."""
+    if result.spatial:
+        row = pose_rows3(*frames_at(result))[-1]
+        if serialized:
+            out = _Cdr()
+            out.header(_time(stamp), frame_id)
+            out.doubles(row)
+            return bytes(out.buf)
+        return _pose_row_message(row, header(stamp, frame_id))
     x, y, phi = float(result.x[-1]), float(result.y[-1]), float(result.phi[-1])
     build = pose_stamped_cdr if serialized else pose_stamped_message
     return build(x, y, phi, stamp, frame_id)
 
 
 def markers_from_result(result, tendon_offset, stamp, frame_id, points=0, line_width=0.004,
-                        serialized=False):
-    """Return the ``visualization_msgs/MarkerArray`` of a single-sample SolveResult."""
+                        serialized=False, tendons=None):
+    """
+    Return the ``visualization_msgs/MarkerArray`` of a single-sample SolveResult.
+
+    Planar results use ``tendon_offset``; 3-D results need ``tendons`` (the params'
+    ``arm_tendons``) and give one path per tendon (``spatial_markers``).
+    """
+    if result.spatial:
+        if tendons is None:
+            raise ValueError('a 3-D result needs the tendons (params.arm_tendons)')
+        return spatial_markers(result, tendons, stamp, frame_id, points, line_width,
+                               serialized)
     build = markers_cdr if serialized else markers_message
     return build(*curve_points(result, points), tendon_offset, stamp, frame_id, line_width)
+
+
+# --- 3-D (a spatial SolveResult) ----------------------------------------------------------
+
+def _even_grid(result, points):
+    """Return ``points`` arc lengths evenly spaced over the arm (None: the solver nodes)."""
+    if not points:
+        return None
+    if points < 2:
+        raise ValueError(f'points must be 0 or >= 2, got {points}')
+    grid = np.linspace(result.X[0], result.X[-1], int(points))
+    return None if np.array_equal(grid, result.X) else grid
+
+
+def frames_at(result, arc=None):
+    """
+    Return centroids (n, 3) and section quaternions (n, 4; w, x, y, z) of a 3-D result.
+
+    ``arc``: undeformed arc lengths (None: the solver nodes, exact). Positions between
+    nodes come from ``SolveResult.points_at``; quaternions are interpolated linearly
+    between neighbouring nodes and normalised.
+    """
+    if arc is None:
+        return np.stack([result.x, result.y, result.z], axis=-1), result.quaternion
+    arc = np.asarray(arc, dtype=float)
+    X, quat = result.X, result.quaternion
+    i = np.clip(np.searchsorted(X, arc, side='right') - 1, 0, X.size - 2)
+    u = ((arc - X[i]) / (X[i + 1] - X[i]))[:, None]
+    q0, q1 = quat[i], quat[i + 1]
+    q1 = np.where(np.sum(q0 * q1, axis=1, keepdims=True) < 0.0, -q1, q1)
+    q = (1.0 - u) * q0 + u * q1
+    return result.points_at(arc), q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def rotation_from_quaternion(q):
+    """Return rotation matrices (n, 3, 3) of unit quaternions (n, 4; w, x, y, z)."""
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def pose_rows3(positions, quaternions):
+    """Return (n, 7) rows (x, y, z, qx, qy, qz, qw) of 3-D poses (quaternions w first)."""
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    quaternions = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+    return np.concatenate([positions, quaternions[:, 1:], quaternions[:, :1]], axis=1)
+
+
+def _pose_row_message(row, head):
+    stamped = PoseStamped()
+    stamped.header = head
+    position, orientation = stamped.pose.position, stamped.pose.orientation
+    position.x, position.y, position.z, orientation.x, orientation.y, orientation.z, \
+        orientation.w = (float(v) for v in row)
+    return stamped
+
+
+def _path_rows_message(rows, stamp, frame_id):
+    head = header(stamp, frame_id)
+    return Path(header=head, poses=[_pose_row_message(row, head) for row in rows.tolist()])
+
+
+def tendon_path3(result, tendon, points=0):
+    """
+    Return the path (n, 3) of one tendon of a 3-D result, base to anchor.
+
+    A tendon at angle theta and offset d(s) runs at r + d (cos theta e_y + sin theta e_z),
+    e_y and e_z the section axes (docs/model3d.md); ``points`` as for ``shape``.
+    """
+    X = result.X
+    grid = _even_grid(result, points)
+    end = tendon.anchor * (1 + 1e-12)
+    if grid is None:
+        arc = X[X <= end]
+        positions, rotation = frames_at(result)[0][:arc.size], result.rotation[:arc.size]
+    else:
+        arc = grid[grid < tendon.anchor * (1 - 1e-12)]
+        arc = np.append(arc, min(tendon.anchor, X[-1]))
+        positions, quat = frames_at(result, arc)
+        rotation = rotation_from_quaternion(quat)
+    c, s = tendon.direction
+    offset = tendon.offset_at(arc)[:, None]
+    return positions + offset * (c * rotation[:, :, 1] + s * rotation[:, :, 2])
+
+
+def spatial_markers(result, tendons, stamp, frame_id, points=0, line_width=0.004,
+                    serialized=False):
+    """
+    Return the MarkerArray of a 3-D result: the backbone and one path per tendon.
+
+    Markers: ns ``backbone`` id 0 (width 2 * ``line_width``), ns ``tendons`` ids 1 ... N in
+    the params' tendon order, each from the base to its anchor. ``serialized``: CDR bytes.
+    """
+    grid = _even_grid(result, points)
+    centre = frames_at(result, grid)[0]
+    lines = [('backbone', 0, centre, 2.0 * line_width, BACKBONE_COLOR)]
+    for k, tendon in enumerate(tendons):
+        lines.append(('tendons', k + 1, tendon_path3(result, tendon, points), line_width,
+                      TENDON_COLORS[k % len(TENDON_COLORS)]))
+    if serialized:
+        stamp = _time(stamp)
+        out = _Cdr()
+        out.pack('I', 4, len(lines))
+        for ns, marker_id, xyz, width, color in lines:
+            _marker_cdr(out, stamp, frame_id, ns, marker_id, xyz[:, 0], xyz[:, 1], width,
+                        color, xyz[:, 2])
+        return bytes(out.buf)
+    head = header(stamp, frame_id)
+    return MarkerArray(markers=[
+        _line_strip(head, ns, marker_id, xyz[:, 0], xyz[:, 1], width, color, xyz[:, 2])
+        for ns, marker_id, xyz, width, color in lines])
 
 
 # --- back to arrays (tests, bag tools) ----------------------------------------------------
@@ -354,3 +503,17 @@ def path_to_arrays(path):
             for p in path.poses]
     return tuple(np.array(col, dtype=float) for col in zip(*rows)) if rows else \
         (np.empty(0), np.empty(0), np.empty(0))
+
+
+def pose_to_arrays(pose):
+    """Return the position (3,) and quaternion (4,; w, x, y, z) of a ``geometry_msgs/Pose``."""
+    p, q = pose.position, pose.orientation
+    return np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z])
+
+
+def path_to_poses(path):
+    """Return positions (n, 3) and quaternions (n, 4; w, x, y, z) of a ``nav_msgs/Path``."""
+    pairs = [pose_to_arrays(p.pose) for p in path.poses]
+    if not pairs:
+        return np.empty((0, 3)), np.empty((0, 4))
+    return np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])

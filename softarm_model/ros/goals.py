@@ -5,7 +5,8 @@ A small part the node owns (``ShapeNode`` calls it through three hooks): it publ
 exact Jacobian d(x, y, phi)/dT of each solved shape (``model.jacobian``) and, when
 ``goals.enabled``, answers each tip goal with the inverse statics (``model.inverse``),
 warm-started from the previous answer. Goals outside the workspace get the nearest
-reachable setpoint; bad goals are rejected and counted per reason.
+reachable setpoint; bad goals are rejected and counted per reason. For a 3-D arm both are
+off for now (``unsupported``, the one check to lift once the 3-D Jacobian is wired in).
 """
 from dataclasses import replace
 import math
@@ -89,6 +90,13 @@ def goal_target(msg, frame_id, now_ns, max_age, use_orientation):
     return (p.x, p.y, p.z), phi
 
 
+def unsupported(params):
+    """Return why the controller side cannot serve ``params`` yet ('' if it can)."""
+    if params.spatial:
+        return 'tip_jacobian and tip_goal serve planar arms only so far (3-D params file)'
+    return ''
+
+
 def setpoint_message(tensions, tendon_names, stamp):
     """Return the JointState setpoint: tendon names, efforts = tensions [N], goal stamp."""
     msg = JointState(name=list(tendon_names), effort=[float(t) for t in tensions])
@@ -103,15 +111,21 @@ class GoalServer:
         """Create ``tip_jacobian``, and ``tip_goal``/``tension_setpoint`` when enabled."""
         self._node = node
         kwargs = {} if event_callbacks is None else {'event_callbacks': event_callbacks}
-        self.jacobian_pub = node.create_publisher(Float64MultiArray, 'tip_jacobian', out_qos,
-                                                  **kwargs)
+        self.jacobian_pub = self.goal_sub = self.setpoint_pub = None
         self._previous = None           # last InverseResult (warm start), for _params
         self._params_seen = None
         self.counts = dict.fromkeys(('goals', 'reached', 'nearest', 'failed', 'skipped'), 0)
         self.rejected = dict.fromkeys(GOAL_REJECT_REASONS, 0)
         self._window = {'nearest': 0, 'max_distance': 0.0, 'time_max': 0.0}
         self._last = None               # (status, distance, tensions)
-        self.goal_sub = self.setpoint_pub = None
+        reason = unsupported(node._params)
+        if reason:
+            if node.get_parameter('goals.enabled').value:
+                node.get_logger().error(f'goals.enabled refused: {reason}; the shape is '
+                                        f'still published')
+            return
+        self.jacobian_pub = node.create_publisher(Float64MultiArray, 'tip_jacobian', out_qos,
+                                                  **kwargs)
         if node.get_parameter('goals.enabled').value:
             self.setpoint_pub = node.create_publisher(JointState, 'tension_setpoint', out_qos,
                                                       **kwargs)
@@ -134,7 +148,8 @@ class GoalServer:
 
     def on_shape(self, params, result, tensions, directions, tendon_names):
         """Publish the tip Jacobian of a solved shape (the solve is reused)."""
-        if not self._value('jacobian.enabled'):
+        if self.jacobian_pub is None or not self._value('jacobian.enabled') or \
+                result.spatial:         # gravity z set at run time makes a planar file 3-D
             return
         J = jacobian(params, tensions, directions=directions, result=result)
         if J.ok:
@@ -174,6 +189,11 @@ class GoalServer:
         node = self._node
         params = node._params
         settings = node._settings
+        if unsupported(params):
+            self.counts['failed'] += 1
+            node._throttled('error', 'goal failed', f'tip goal {target}: '
+                                                    f'{unsupported(params)}; no setpoint')
+            return
         if params is not self._params_seen:
             self._params_seen, self._previous = params, None
         high = self._value('goals.max_tension') or None

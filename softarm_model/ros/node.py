@@ -4,9 +4,11 @@ The ``softarm_shape`` node: the arm's predicted shape, live, from tendon tension
 A thin rclpy shell over ``softarm_model.model.solve``: messages become arrays in
 ``ros_convert``, the core solves, and the answer goes back out as ``shape`` (Path),
 ``tip_pose`` (PoseStamped), ``shape_markers`` (MarkerArray) and ``/diagnostics``.
-Each callback takes every pending input (so none is lost for counting or direction
-inference), keeps the newest valid one, and solves only that: the node skips to the
-newest input instead of building a backlog.
+A params file with a ``tendons:`` list (docs/model3d.md) runs the 3-D model: JointState
+carries one tension per listed tendon, and the outputs are 3-D (positions with z, the
+section quaternion). Each callback takes every pending input (so none is lost for
+counting or direction inference), keeps the newest valid one, and solves only that: the
+node skips to the newest input instead of building a backlog.
 """
 from dataclasses import dataclass
 import math
@@ -32,6 +34,7 @@ from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER
                                  read_ros_parameters, solve, Status, to_ros_parameters)
 from softarm_model.model.directions import DirectionTracker
 from softarm_model.model.inputs import FUTURE_TOLERANCE_S, NEGATIVE_TOLERANCE_N, TENDON_NAMES
+from softarm_model.model.params import _BODY_KEYS, _MARKER_KEYS, _TENDON_KEYS
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
 from softarm_model.ros import convert as ros_convert
 from softarm_model.ros import goals as ros_goals
@@ -56,8 +59,9 @@ QOS_CHOICES = {
 # setting it to its current value is accepted, so the whole params file can be re-loaded.
 NODE_PARAMETERS = {
     'frame_id': ('softarm_base', 'frame of every output', None, False),
-    'tendon_names': (['tendon_1', 'tendon_2'],
-                     'JointState names of tendon 1 (+y side) and tendon 2', None, False),
+    'tendon_names': (list(TENDON_NAMES),
+                     'JointState names of tendon 1 (+y side) and tendon 2 (3-D files: the '
+                     'tendons.names list, which this may only repeat)', None, False),
     'tendon_topics': (Parameter.Type.STRING_ARRAY,
                       'std_msgs/Float64 topics, one per tendon in tendon order; unset or '
                       'empty: one sensor_msgs/JointState on tendon_tensions', None, True),
@@ -115,13 +119,14 @@ class Settings:
     stamp_reset_count: int = 50
     stamp_future_tolerance: float = FUTURE_TOLERANCE_S
     stamp_jump: float = 1.0
+    tendon_count: int = len(TENDON_NAMES)   # the arm's (params.arm_tendons)
 
     def __post_init__(self):
         """Check what the parameter descriptors cannot express."""
         if not self.frame_id:
             raise ValueError('frame_id must not be empty')
         names = tuple(self.tendon_names)
-        count = len(TENDON_NAMES)
+        count = self.tendon_count
         if len(names) != count or len(set(names)) != count or not all(names):
             raise ValueError(f'tendon_names must be {count} distinct non-empty names, got '
                              f'{list(names)}')
@@ -130,7 +135,7 @@ class Settings:
             raise ValueError(f'path_points must be 0 or >= 2, got {self.path_points}')
 
     @classmethod
-    def from_values(cls, values):
+    def from_values(cls, values, tendon_count=len(TENDON_NAMES)):
         """Build from flat parameter values (missing keys keep their defaults)."""
         keys = {'frame_id': 'frame_id', 'tendon_names': 'tendon_names',
                 'path_points': 'path_points', 'markers.enabled': 'markers_enabled',
@@ -138,7 +143,25 @@ class Settings:
                 'input_timeout': 'input_timeout', 'negative_tolerance': 'negative_tolerance',
                 'stamp_reset_count': 'stamp_reset_count',
                 'stamp_future_tolerance': 'stamp_future_tolerance', 'stamp_jump': 'stamp_jump'}
-        return cls(**{field: values[name] for name, field in keys.items() if name in values})
+        return cls(**{field: values[name] for name, field in keys.items() if name in values},
+                   tendon_count=tendon_count)
+
+    @classmethod
+    def for_params(cls, values, params):
+        """Build for ``params``: its tendon count, and tendon_names equal to its tendon list."""
+        problem = tendon_names_problem(values.get('tendon_names'), params)
+        if problem:
+            raise ValueError(problem)
+        return cls.from_values(values, len(params.arm_tendons))
+
+
+def tendon_names_problem(names, params):
+    """Return why ``tendon_names`` contradicts the params' ``tendons:`` list ('' if not)."""
+    if not params.tendons or names is None or list(names) == list(params.tendon_names):
+        return ''
+    return (f'tendon_names {list(names)} contradicts tendons.names '
+            f'{list(params.tendon_names)}: drop tendon_names or list the same names in the '
+            f'same order')
 
 
 def qos_profile(reliability, history, depth, durability='volatile'):
@@ -197,11 +220,13 @@ class ShapeNode(Node):
         Raises ValueError (or an rclpy ParameterException) for an invalid configuration.
         """
         super().__init__(NODE_NAME, **kwargs)
-        self._values = self._declare_parameters()
+        spatial = self._declare_spatial()
+        self._values = self._declare_parameters(spatial.get('tendons.names'))
+        self._values.update(spatial)
         self._params = from_ros_parameters(self._values)
-        self._settings = Settings.from_values(self._values)
-        self._refuse_spatial()
-        self._tracker = DirectionTracker(self._params.direction_threshold)
+        self._settings = Settings.for_params(self._values, self._params)
+        self._tracker = DirectionTracker(self._params.direction_threshold,
+                                         len(self._params.arm_tendons))
         self._previous = None           # last OK SolveResult (warm start)
         self._pending = None            # newest valid input not solved yet
         self._last_stamp_ns = None
@@ -219,6 +244,7 @@ class ShapeNode(Node):
         self._last_result = None        # (status, iterations, residual, tensions, directions)
         self._last_log = {}
         self._last_markers = -math.inf
+        self._tension_window = None     # per-tendon (min, max) of accepted tensions in period
 
         out_qos = qos_profile(*(self._values[f'qos.output.{key}'] for key in
                                 ('reliability', 'history', 'depth', 'durability')))
@@ -263,11 +289,15 @@ class ShapeNode(Node):
 
     # --- parameters -----------------------------------------------------------------------
 
-    def _declare_parameters(self):
+    def _declare_parameters(self, tendon_list=None):
+        # tendon_names defaults to the file's tendons.names (a 3-D arm), else the planar pair.
         defaults = to_ros_parameters(ArmParams())
         specs = [(name, defaults[name], *MODEL_PARAMETERS[name], False)
                  for name in MODEL_PARAMETER_NAMES]
         specs += [(name, *spec) for name, spec in NODE_PARAMETERS.items()]
+        if tendon_list:
+            specs = [(n, list(tendon_list), *rest) if n == 'tendon_names' else (n, d, *rest)
+                     for n, d, *rest in specs]
         values, self._types = {}, {}
         for name, default, description, value_range, startup in specs:
             parameter = self.declare_parameter(
@@ -277,20 +307,36 @@ class ShapeNode(Node):
                 Parameter.Type.from_parameter_value(default)
         return values
 
-    def _refuse_spatial(self):
-        # The 3-D model (docs/model3d.md) is not wired into the node yet: a 3-D params file
-        # is refused at startup instead of being run as the planar arm.
-        for name, kind in (('tendons.names', Parameter.Type.STRING_ARRAY),
-                           ('body.stations', Parameter.Type.DOUBLE_ARRAY),
-                           ('marker_points.names', Parameter.Type.STRING_ARRAY)):
-            descriptor = ParameterDescriptor(description='3-D arm (not supported by the '
-                                                         'node yet)', read_only=True)
-            if self.declare_parameter(name, kind, descriptor).value:
-                raise ValueError(f'{name}: shape_node solves planar arms only so far; this '
-                                 f'params file describes a 3-D arm (use softarm solve)')
-        if self._params.spatial:
-            raise ValueError('shape_node solves planar arms only so far (gravity z, '
-                             'tendons, body or markers given)')
+    def _declare_spatial(self):
+        """
+        Declare the 3-D arm keys the params file gives (docs/model3d.md); return their values.
+
+        ``tendons.names`` and ``marker_points.names`` name the per-item keys; ``body.*`` is
+        a fixed set. All are read at startup (``_proposal`` refuses changing them) and typed
+        by the file; ``from_ros_parameters`` judges the values.
+        """
+        values, self._spatial_names = {}, []
+        description = '3-D arm (docs/model3d.md; read at startup: restart the node to change it)'
+
+        def declare(name):
+            descriptor = ParameterDescriptor(name=name, description=description,
+                                             dynamic_typing=True)
+            value = self.declare_parameter(name, None, descriptor).value
+            self._spatial_names.append(name)
+            if value is not None:
+                values[name] = value
+            return value
+
+        for group, keys in (('tendons', _TENDON_KEYS), ('marker_points', _MARKER_KEYS)):
+            names = declare(f'{group}.names')
+            if isinstance(names, (list, tuple)):
+                for item in dict.fromkeys(n for n in names if isinstance(n, str) and n):
+                    for key in keys:
+                        declare(f'{group}.{item}.{key}')
+        for key in _BODY_KEYS:
+            declare(f'body.{key}')
+        self._spatial_names = frozenset(self._spatial_names)
+        return values
 
     def _coerce_parameters(self, parameters):
         # Lossless fixes before validation: an integer for a double (`ros2 param set mu 0`),
@@ -301,16 +347,18 @@ class ShapeNode(Node):
         values = dict(self._values)
         for parameter in parameters:
             name, value = parameter.name, parameter.value
-            if name not in PARAMETER_NAMES:
+            spatial = name in self._spatial_names
+            if name not in PARAMETER_NAMES and not spatial:
                 continue
-            if name in STARTUP_NAMES:
+            if name in STARTUP_NAMES or spatial:
                 if not _same(value, values[name]):
                     raise ValueError(f'{name} is read at startup only: restart the node '
                                      f'with the new value')
             elif parameter.type_ == Parameter.Type.NOT_SET:
                 raise ValueError(f'{name} cannot be unset')
             values[name] = value
-        return values, from_ros_parameters(values), Settings.from_values(values)
+        params = from_ros_parameters(values)
+        return values, params, Settings.for_params(values, params)
 
     def _validate_parameters(self, parameters):
         # Validate the proposal merged with the current values; get_parameter would still
@@ -440,6 +488,12 @@ class ShapeNode(Node):
         self._last_stamp_ns = stamp_ns
         self._last_input = (time.monotonic(), stamp_ns)
         directions = self._tracker.update(tensions)
+        window = self._tension_window
+        if window is None:
+            self._tension_window = (tensions.copy(), tensions.copy())
+        else:
+            np.minimum(window[0], tensions, out=window[0])
+            np.maximum(window[1], tensions, out=window[1])
         if self._pending is not None:
             self._counts['skipped'] += 1
         self._pending = (tensions, directions, stamp)
@@ -481,7 +535,7 @@ class ShapeNode(Node):
         if settings.markers_enabled and self._markers_due(settings.markers_max_rate):
             self._markers_pub.publish(ros_convert.markers_from_result(
                 result, params.tendon_offset, stamp, frame, settings.path_points,
-                settings.line_width, serialized=True))
+                settings.line_width, serialized=True, tendons=params.arm_tendons))
         self._goals.on_shape(params, result, tensions, directions, settings.tendon_names)
         self._counts['published'] += 1
         self._window['output'].add(time.perf_counter() - solved)
@@ -502,12 +556,14 @@ class ShapeNode(Node):
 
     def _warm_up(self):
         """Compile the solver (numba, cached on disk) and the output path before input."""
-        result = solve(self._params, [1.0, 0.0])
+        tensions = np.zeros(len(self._params.arm_tendons))
+        tensions[0] = 1.0
+        result = solve(self._params, tensions)
         if result.ok:
             ros_convert.tip_pose_from_result(result, 0, 'warm_up', serialized=True)
             ros_convert.path_from_result(result, 0, 'warm_up', serialized=True)
             ros_convert.markers_from_result(result, self._params.tendon_offset, 0, 'warm_up',
-                                            serialized=True)
+                                            serialized=True, tendons=self._params.arm_tendons)
 
     # --- diagnostics ----------------------------------------------------------------------
 
@@ -523,6 +579,7 @@ class ShapeNode(Node):
         self._window_counts = dict(self._counts, rejected=sum(self._rejected.values()))
         self._window_failures = {}
         self._window_out_of_range = 0
+        self._tension_window = None
         for window in self._window.values():
             window.reset()
 
@@ -550,6 +607,12 @@ class ShapeNode(Node):
                        'tip residual [N m]': residual,
                        'tensions [N]': np.asarray(tensions).tolist(),
                        'directions': np.asarray(directions).astype(int).tolist()})
+        for name, tension, direction in zip(self._settings.tendon_names, tensions, directions):
+            values[f'{name} tension [N]'] = float(tension)
+            values[f'{name} direction'] = 'pulling' if direction > 0 else 'releasing'
+        if self._tension_window is not None:
+            for name, low, high in zip(self._settings.tendon_names, *self._tension_window):
+                values[f'{name} tension range in period [N]'] = [float(low), float(high)]
         if self._window_failures:
             failures = ', '.join(f'{k}: {n}' for k, n in sorted(self._window_failures.items()))
             return self._status('solver', DiagnosticStatus.ERROR,
@@ -620,11 +683,17 @@ class ShapeNode(Node):
 
     def _model_status(self):
         params = self._params
-        values = {'ei calibrated range [N]': list(params.ei.calibrated_range),
-                  'ae calibrated range [N]': list(params.ae.calibrated_range),
-                  'outside calibrated range (solves)': self._counts['out_of_range'],
-                  'outside calibrated range in period': self._window_out_of_range,
-                  'mu': params.mu, 'direction_threshold [N]': params.direction_threshold}
+        values = {'model': 'spatial' if params.spatial else 'planar',
+                  'tendons': list(self._settings.tendon_names)}
+        if params.body is None:
+            values.update({'ei calibrated range [N]': list(params.ei.calibrated_range),
+                           'ae calibrated range [N]': list(params.ae.calibrated_range)})
+        else:
+            values['body'] = f'{params.body.kind} at stations {list(params.body.stations)} m'
+        values.update({'outside calibrated range (solves)': self._counts['out_of_range'],
+                       'outside calibrated range in period': self._window_out_of_range,
+                       'mu': params.mu,
+                       'direction_threshold [N]': params.direction_threshold})
         if self._window_out_of_range:
             return self._status('model', DiagnosticStatus.WARN,
                                 'stiffness law evaluated outside its calibrated tension '
@@ -707,9 +776,12 @@ def params_file_problem(args):
         if empty:
             return f'params file {path}: {empty[0]} has no value'
         try:
-            from_ros_parameters(values)
+            params = from_ros_parameters(values)
         except (ValueError, TypeError) as err:
             return f'params file {path}: {str(err).splitlines()[0]}'
+        problem = tendon_names_problem(values.get('tendon_names'), params)
+        if problem:
+            return f'params file {path}: {problem}'
     return ''
 
 
