@@ -14,6 +14,7 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from softarm_model.model import load_params
+from softarm_model.model.directions import infer_directions
 from softarm_model.ros import convert as ros_convert
 from softarm_model.ros.node import ShapeNode
 from std_msgs.msg import Float64
@@ -101,6 +102,28 @@ def test_equal_tensions_hang_straight_and_one_tendon_bends_toward_its_azimuth(ha
         azimuth = math.atan2(position[2], position[1])
         assert abs(math.remainder(azimuth - tendon.angle, 2 * math.pi)) < 1e-9
         assert_tip3(tip, expected(params, tensions))
+
+
+def test_friction_follows_each_tendons_direction_of_motion(harness):
+    """Pull tendon_2 up and release it while the others sit still (mu > 0, eq. 1)."""
+    h = harness(mu=0.2)
+    params = load_params(THREE).replace(mu=0.2)
+    ramp = np.concatenate([np.linspace(1.0, 7.0, 6), np.linspace(7.0, 2.0, 6)])
+    series = np.column_stack([np.full(ramp.size, 0.5), ramp, np.full(ramp.size, 1.5)])
+    directions = infer_directions(series, params.direction_threshold)
+    assert (directions[:, 1] == -1).any() and (directions[:, [0, 2]] == 1).all()
+    base = h.now_ns()
+    released = None
+    for i, (tensions, dirs) in enumerate(zip(series, directions)):
+        tip, shape = h.solve_one(tensions, base + i * 1000, NAMES)
+        want = expected(params, tensions, dirs)
+        assert_tip3(tip, want)
+        assert_path3(shape, want)
+        if dirs[1] < 0:
+            released = (tip, expected(params, tensions))
+    # the release branch differs from the pulling one by more than the tolerance
+    position, _ = ros_convert.pose_to_arrays(released[0].pose)
+    assert np.abs(position - released[1].tip[:3]).max() > 1e-6
 
 
 def test_wrong_missing_and_extra_names_are_rejected_and_counted(harness):

@@ -5,17 +5,18 @@ The node's pure pieces without a ROS graph: message <-> array conversion, CDR tw
 twins must agree exactly; the parameter table the node declares must agree with ArmParams.
 """
 import math
+import os
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
-from node_helpers import CONFIG
+from node_helpers import CONFIG, ROOT
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
-from softarm_model.model import (ArmParams, from_ros_parameters, MODEL_PARAMETER_NAMES,
-                                 read_ros_parameters, solve)
+from softarm_model.model import (ArmParams, from_ros_parameters, load_params,
+                                 MODEL_PARAMETER_NAMES, read_ros_parameters, solve)
 from softarm_model.ros import convert as ros_convert
 from softarm_model.ros.node import MODEL_PARAMETERS, NODE_PARAMETERS, qos_profile, Settings
 from visualization_msgs.msg import MarkerArray
@@ -57,6 +58,62 @@ def test_cdr_twins_deserialize_to_the_same_messages(result, frame, points):
         assert isinstance(data, bytes)
         assert deserialize_message(data, kind) == build(*args)
         store.deserialize_cdr(data, name)          # strict: exact length, alignment
+
+
+@pytest.fixture(scope='module')
+def result3d():
+    """Return one 3-D shape: the tentacle (taper, tendons anchored short of the tip)."""
+    params = load_params(os.path.join(ROOT, 'config', 'soromox.yaml'))
+    return params, solve(params, [1.2, 0.4])
+
+
+@pytest.mark.parametrize('frame', ['', 'abc', 'softarm_base'])
+@pytest.mark.parametrize('points', [0, 2, 7, 41])
+def test_3d_cdr_twins_deserialize_to_the_same_messages(result3d, frame, points):
+    """The CDR twins are exact for 3-D results too (z, full quaternions, N tendon paths)."""
+    params, result = result3d
+    stamp = 1_797_157_000_123_456_789
+    store = get_typestore(Stores.ROS2_JAZZY)
+    cases = [(ros_convert.path_from_result, (result, stamp, frame, points), Path,
+              'nav_msgs/msg/Path'),
+             (ros_convert.tip_pose_from_result, (result, stamp, frame), PoseStamped,
+              'geometry_msgs/msg/PoseStamped'),
+             (lambda *a, **k: ros_convert.markers_from_result(*a, **k,
+                                                              tendons=params.arm_tendons),
+              (result, 0.03, stamp, frame, points, 0.002), MarkerArray,
+              'visualization_msgs/msg/MarkerArray')]
+    for build, args, kind, name in cases:
+        data = build(*args, serialized=True)
+        assert deserialize_message(data, kind) == build(*args)
+        store.deserialize_cdr(data, name)
+
+
+def test_3d_frames_resample_on_the_curve_with_unit_quaternions(result3d):
+    params, result = result3d
+    grid = np.linspace(0.0, params.length, 13)
+    positions, quaternions = ros_convert.frames_at(result, grid)
+    np.testing.assert_allclose(positions, result.points_at(grid), atol=0)
+    np.testing.assert_allclose(np.linalg.norm(quaternions, axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(positions[-1], result.tip[:3], atol=1e-15)
+    np.testing.assert_allclose(quaternions[-1], result.tip[3:], atol=1e-15)
+    # at the nodes the interpolated frames are the solver's
+    rotation = ros_convert.rotation_from_quaternion(result.quaternion)
+    np.testing.assert_allclose(rotation, result.rotation, atol=1e-12)
+
+
+def test_planar_file_through_the_3d_path_gives_the_planar_messages():
+    """softarm.yaml solved by the 3-D rod: the same poses as the planar builders (1e-9 m)."""
+    params = ArmParams()
+    planar, spatial = solve(params, [6.0, 1.5]), solve(params, [6.0, 1.5], model='spatial')
+    a = ros_convert.path_to_poses(ros_convert.path_from_result(planar, 1, 'f'))
+    b = ros_convert.path_to_poses(ros_convert.path_from_result(spatial, 1, 'f'))
+    for got, want in zip(b, a):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    tendons = ros_convert.markers_from_result(spatial, 0.03, 1, 'f', tendons=params.arm_tendons)
+    reference = ros_convert.markers_from_result(planar, 0.03, 1, 'f')
+    for got, want in zip(tendons.markers, reference.markers):
+        np.testing.assert_allclose([(p.x, p.y, p.z) for p in got.points],
+                                   [(p.x, p.y, p.z) for p in want.points], atol=1e-9)
 
 
 def test_path_starts_at_the_base_and_ends_at_the_tip(result):

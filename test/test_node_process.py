@@ -27,8 +27,8 @@ from softarm_model.ros.locate import find_executable
 EXE = find_executable('shape_node')
 
 
-def _command(prefix, *extra):
-    cmd = [EXE, '--ros-args', '--params-file', CONFIG]
+def _command(prefix, *extra, config=CONFIG):
+    cmd = [EXE, '--ros-args', '--params-file', config]
     for topic in ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics'):
         cmd += ['-r', f'{topic}:={prefix}/{topic.lstrip("/")}']
     return cmd + list(extra)
@@ -94,6 +94,62 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
             out, err = proc.communicate()
     assert proc.returncode == 0, err
     assert 'Traceback' not in err and 'Traceback' not in out, err
+
+
+def test_three_tendon_file_starts_and_answers_in_3d(probe):
+    """shape_node --ros-args --params-file config/i_support_3t.yaml: 3-D tip and shape."""
+    node, executor = probe
+    prefix = unique_namespace()
+    config = os.path.join(os.path.dirname(CONFIG), 'i_support_3t.yaml')
+    tips, shapes = [], []
+    node.create_subscription(PoseStamped, f'{prefix}/tip_pose', tips.append, qos(True, 100))
+    node.create_subscription(Path, f'{prefix}/shape', shapes.append, qos(True, 100))
+    pub = node.create_publisher(JointState, f'{prefix}/tendon_tensions', qos(True, 10))
+    names = ('tendon_3', 'tendon_1', 'tendon_2')
+    proc = subprocess.Popen(_command(prefix, config=config), env=ros_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        params = load_params(config)
+        deadline = time.monotonic() + 60.0
+        stamp = node.get_clock().now().nanoseconds
+        want = ros_convert.stamp_from_ns(stamp)
+        while not (any(m.header.stamp == want for m in tips) and
+                   any(m.header.stamp == want for m in shapes)):
+            assert proc.poll() is None and time.monotonic() < deadline, 'no answer'
+            pub.publish(joint_state((1.0, 6.0, 2.0), stamp, names))
+            executor.spin_once(timeout_sec=0.05)
+        result = expected(params, (6.0, 2.0, 1.0))
+        tip = next(m for m in tips if m.header.stamp == want)
+        position, quaternion = ros_convert.pose_to_arrays(tip.pose)
+        assert abs(position - result.tip[:3]).max() < 1e-9 and abs(position[2]) > 1e-3
+        assert abs(quaternion - result.tip[3:]).max() < 1e-9
+        positions, _ = ros_convert.path_to_poses(next(m for m in shapes
+                                                      if m.header.stamp == want))
+        assert abs(positions[:, 2] - result.z).max() < 1e-9
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'Traceback' not in out, err
+
+
+def test_tendon_names_contradicting_the_tendon_list_exit_1_naming_the_field(tmp_path):
+    config = os.path.join(os.path.dirname(CONFIG), 'i_support_3t.yaml')
+    text = open(config, encoding='utf-8').read().replace(
+        '    frame_id: softarm_base', '    frame_id: softarm_base\n'
+        '    tendon_names: [tendon_1, tendon_2]')
+    (tmp_path / 'bad.yaml').write_text(text, encoding='utf-8')
+    for cmd in (_command(unique_namespace(), config=str(tmp_path / 'bad.yaml')),
+                _command(unique_namespace(), '-p', 'tendon_names:=[a, b, c]', config=config)):
+        proc = subprocess.run(cmd, env=ros_env(), capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 1, proc.stderr
+        lines = [line for line in proc.stderr.splitlines() if 'invalid configuration' in line]
+        assert len(lines) == 1 and 'tendon_names' in lines[0] and 'tendons.names' in lines[0]
+        assert 'Traceback' not in proc.stderr
 
 
 @pytest.mark.parametrize('extra, reason', [
