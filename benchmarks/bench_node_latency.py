@@ -1,14 +1,19 @@
 """
 Benchmark the shape node across two processes: tensions in, tip_pose out, end to end.
 
-Starts ``shape_node`` (the installed entry point) with config/softarm.yaml as a second
-process, publishes JointState tensions from this process at each rate, and times each
-``tip_pose`` from the publish (its input's stamp, echoed) to its receipt here. Prints, per
-rate: latency p50 / p99 / max, outputs per input, latency at the start and the end of the
-run (a backlog would show as growth), the node's CPU use and its own solve time. Run:
+Starts ``shape_node`` (the installed entry point) with each params file (default
+config/softarm.yaml) as a second process, publishes JointState tensions (one per tendon of
+the file) from this process at each rate, and times each ``tip_pose`` from the publish (its
+input's stamp, echoed) to its receipt here. Prints, per file and rate: latency p50 / p99 /
+max, outputs per input, latency at the start and the end of the run (a backlog would show
+as growth), the node's CPU use and its own solve time. Run:
 
     .venv/bin/python benchmarks/bench_node_latency.py                  # 60 s per rate
     .venv/bin/python benchmarks/bench_node_latency.py --duration 10 --rates 1000
+    .venv/bin/python benchmarks/bench_node_latency.py --three --rates 1000   # 3 tendons
+
+``--three`` runs config/i_support_3t.yaml (three tendons, the 3-D model) after the planar
+file, which is the baseline of the same run.
 """
 import argparse
 import math
@@ -28,17 +33,19 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from softarm_model.model import from_ros_parameters, read_ros_parameters
 from softarm_model.ros.locate import find_executable
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOPICS = ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics')
 
 
-def node_command(prefix, extra, exe=None):
+def node_command(prefix, extra, exe=None, config=None):
     """Return the command line of the node under test, its topics under ``prefix``."""
     exe = exe or find_executable('shape_node')
     cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.ros.node']
-    cmd += ['--ros-args', '--params-file', os.path.join(ROOT, 'config', 'softarm.yaml')]
+    config = config or os.path.join(ROOT, 'config', 'softarm.yaml')
+    cmd += ['--ros-args', '--params-file', config]
     for topic in TOPICS:
         cmd += ['-r', f'{topic}:={prefix}/{topic.lstrip("/")}']
     for item in extra:
@@ -56,7 +63,7 @@ def cpu_seconds(pid):
 class Bench(Node):
     """Publisher of tensions and listener of tip_pose and diagnostics."""
 
-    def __init__(self, prefix, publisher_qos):
+    def __init__(self, prefix, publisher_qos, tendon_names=('tendon_1', 'tendon_2')):
         """Create the publisher and the subscriptions under ``prefix``."""
         # Lean on purpose: no parameter services or rosout, so this process's own executor
         # overhead (it shares the two cores with the node) stays small.
@@ -73,6 +80,7 @@ class Bench(Node):
         self.latencies = []          # (receipt ns, latency ns)
         self.diagnostics = []
         self.clock = self.get_clock()
+        self.names = list(tendon_names)
 
     def on_tip(self, data):
         """Record the latency from the echoed input stamp (CDR header.stamp) to now."""
@@ -90,10 +98,14 @@ class Bench(Node):
             self.diagnostics.append(values)
 
     def publish_tensions(self, t):
-        """Publish a slowly varying tension pair stamped now."""
-        msg = JointState(name=['tendon_1', 'tendon_2'],
-                         effort=[4.0 + 3.0 * math.sin(math.pi * t),
-                                 1.0 + 0.5 * math.cos(math.pi * t)])
+        """Publish slowly varying tensions (a pair: as before; more: phases 2 pi k / n)."""
+        n = len(self.names)
+        if n == 2:
+            efforts = [4.0 + 3.0 * math.sin(math.pi * t), 1.0 + 0.5 * math.cos(math.pi * t)]
+        else:
+            efforts = [3.0 + 2.5 * math.sin(math.pi * t + 2.0 * math.pi * k / n)
+                       for k in range(n)]
+        msg = JointState(name=self.names, effort=efforts)
         msg.header.stamp = self.clock.now().to_msg()
         self.pub.publish(msg)
 
@@ -153,32 +165,17 @@ def run_rate(bench, executor, rate, duration, node_pid):
             'solve_ms': float(np.mean(solve_ms)) if solve_ms else math.nan, 'node': node}
 
 
-def main():
-    """Start the node, run each rate, print a table; return the exit code."""
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--duration', type=float, default=60.0, help='seconds per rate')
-    parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0],
-                        help='input rates [Hz]')
-    parser.add_argument('--domain-id', type=int, default=60 + os.getpid() % 20,
-                        help='ROS_DOMAIN_ID for both processes')
-    parser.add_argument('--publisher-qos', choices=('reliable', 'best_effort'),
-                        default='reliable', help='reliability of the tension publisher')
-    parser.add_argument('--exe', help='node executable (default: the installed shape_node)')
-    parser.add_argument('-p', dest='params', action='append', default=[],
-                        metavar='NAME:=VALUE', help='extra node parameter (repeatable)')
-    args = parser.parse_args()
-
-    prefix = f'/bench_{os.getpid()}'
-    load_before = ', '.join(f'{v:.2f}' for v in os.getloadavg())
-    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.Popen(node_command(prefix, args.params, args.exe), env=env,
+def run_config(config, args, prefix, env):
+    """Start the node on ``config``, run every rate; return (results, exit code, names)."""
+    values = read_ros_parameters(config)
+    names = values.get('tendon_names') or from_ros_parameters(values).tendon_names
+    proc = subprocess.Popen(node_command(prefix, args.params, args.exe, config), env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    rclpy.init(domain_id=args.domain_id)
-    bench = Bench(prefix, args.publisher_qos)
+    bench = Bench(prefix, args.publisher_qos, names)
     executor = SingleThreadedExecutor()
     executor.add_node(bench)
     results = []
+    code = None
     try:
         deadline = time.monotonic() + 30.0
         while not bench.latencies and time.monotonic() < deadline:   # node up and answering
@@ -186,10 +183,10 @@ def main():
             executor.spin_once(timeout_sec=0.1)
             if proc.poll() is not None:
                 print(proc.stderr.read(), file=sys.stderr)
-                return 1
+                return None, proc.returncode, names
         if not bench.latencies:
             print('the node did not answer within 30 s', file=sys.stderr)
-            return 1
+            return None, None, names
         run_rate(bench, executor, 100.0, 1.0, proc.pid)                   # settle
         for rate in args.rates:
             results.append(run_rate(bench, executor, rate, args.duration, proc.pid))
@@ -202,12 +199,11 @@ def main():
             code = proc.wait()
         executor.shutdown()
         bench.destroy_node()
-        rclpy.try_shutdown()
-    load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
-    print(f'shape_node latency, publish -> tip_pose receipt, two processes, '
-          f'{args.duration:g} s per rate, {os.cpu_count()} cores (load average before: '
-          f'{load_before}, after: {load}), publisher {args.publisher_qos}, node from '
-          f'config/softarm.yaml {" ".join(args.params)}'.rstrip())
+    return results, code, names
+
+
+def print_results(results):
+    """Print one row per rate (and the node's own counts)."""
     print(f'{"rate Hz":>8} {"inputs":>7} {"out/in":>7} {"p50 ms":>7} {"p99 ms":>7} '
           f'{"max ms":>7} {"p50 first/last 10% ms":>22} {"node CPU":>9} {"bench CPU":>9} '
           f'{"solve ms":>9}')
@@ -227,7 +223,54 @@ def main():
         if r['slots'] > r['sent']:
             print(f'{"":8} (this process missed {r["slots"] - r["sent"]} of {r["slots"]} '
                   f'publish slots; they were dropped, not sent late)')
-    print(f'node exit code on SIGINT: {code}')
+
+
+def main():
+    """Start the node per params file, run each rate, print a table; return the exit code."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--duration', type=float, default=60.0, help='seconds per rate')
+    parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0],
+                        help='input rates [Hz]')
+    parser.add_argument('--config', nargs='+', default=[os.path.join('config', 'softarm.yaml')],
+                        help='params files, one node run each (default: config/softarm.yaml)')
+    parser.add_argument('--three', action='store_true',
+                        help='also run config/i_support_3t.yaml (three tendons, 3-D)')
+    parser.add_argument('--domain-id', type=int, default=60 + os.getpid() % 20,
+                        help='ROS_DOMAIN_ID for both processes')
+    parser.add_argument('--publisher-qos', choices=('reliable', 'best_effort'),
+                        default='reliable', help='reliability of the tension publisher')
+    parser.add_argument('--exe', help='node executable (default: the installed shape_node)')
+    parser.add_argument('-p', dest='params', action='append', default=[],
+                        metavar='NAME:=VALUE', help='extra node parameter (repeatable)')
+    args = parser.parse_args()
+    configs = list(args.config)
+    if args.three:
+        configs.append(os.path.join('config', 'i_support_3t.yaml'))
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    rclpy.init(domain_id=args.domain_id)
+    runs = []
+    try:
+        for i, config in enumerate(configs):
+            path = config if os.path.isabs(config) else os.path.join(ROOT, config)
+            load_before = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+            results, code, names = run_config(path, args, f'/bench_{os.getpid()}_{i}', env)
+            if results is None:
+                return 1
+            load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+            runs.append((config, results, code, names, load_before, load))
+    finally:
+        rclpy.try_shutdown()
+    for config, results, code, names, load_before, load in runs:
+        print(f'shape_node latency, publish -> tip_pose receipt, two processes, '
+              f'{args.duration:g} s per rate, {os.cpu_count()} cores (load average before: '
+              f'{load_before}, after: {load}), publisher {args.publisher_qos}, node from '
+              f'{config} ({len(names)} tendons {list(names)}) '
+              f'{" ".join(args.params)}'.rstrip())
+        print_results(results)
+        print(f'node exit code on SIGINT: {code}')
+        print()
     return 0
 
 
