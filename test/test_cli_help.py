@@ -39,4 +39,4 @@ def test_subcommand_help_shows_defaults():
         assert not re.search(r'\(default: [^)]*\)\s*\(default:', out)
     flat = ' '.join(_sub_help('play').split())
     assert '(default: 1.0)' in flat and '(default: 10.0)' in flat
-    assert '(default: 0.0)' in ' '.join(_sub_help('solve').split())
+    assert '(default: 0.0)' in ' '.join(_sub_help('simulate').split())

@@ -97,7 +97,7 @@ BAD_PARAMS_FILES = {
     'syntax': ('softarm_shape:\n  ros__parameters:\n    length: [\n', 'not valid YAML'),
     'list': ('- softarm_shape\n- 1\n', 'must map node names'),
     'no_value': ('softarm_shape:\n  ros__parameters:\n    length:\n', 'length has no value'),
-    'empty': ('', 'has no "softarm_shape: ros__parameters:" section'),
+    'empty': ('', 'is empty'),
     'other_node': ('other:\n  ros__parameters:\n    length: 0.2\n', 'section'),
     'other_namespace': ('/ns/softarm_shape:\n  ros__parameters:\n    length: 0.2\n',
                         'section'),

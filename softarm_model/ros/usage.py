@@ -61,6 +61,9 @@ def help_text(node_parameters, model_names):
     lines += ['', 'model parameters (all live; shared with every softarm command):']
     lines += textwrap.wrap(', '.join(key) + f'; also {rest}', 96, initial_indent='  ',
                            subsequent_indent='  ')
+    lines += ['', '3-D arms (config/i_support_3t.yaml, config/soromox.yaml): tendons.*, body.*,',
+              '  marker_points.* [startup]; JointState names = tendons.names, outputs with z',
+              '  and the cross-section quaternion (docs/model3d.md)']
     lines += ['', 'example: shape_node --ros-args --params-file config/softarm.yaml '
               '-p mu:=0.08', '         -r tendon_tensions:=/softarm/tendon_tensions',
               'details: docs/node.md (installed in share/softarm_model/docs/)']
