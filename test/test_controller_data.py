@@ -170,7 +170,7 @@ def test_cli_end_to_end_with_faults(tmp_path, capsys):
                     '--effect', 'tendon_friction=0.1', '--outliers', '0.02', '--dropout', '2',
                     '--duplicates', '0.01', '--tracker-noise', '0.0006', '--seed', '2')
     out = tmp_path / 'disc'
-    assert main(['discover', bag, '--out', str(out), '--no-plots']) == 0
+    assert main(['discover', bag, '--out', str(out), '--no-plots', '--write-unexplained']) == 0
     text = capsys.readouterr().out
     assert 'SYNTHETIC' in text and 'outlier' in text
     report = json.loads((out / 'report.json').read_text())
@@ -178,8 +178,10 @@ def test_cli_end_to_end_with_faults(tmp_path, capsys):
     _account_adds_up(messages)
     tracker = messages['topics']['/tracker/tip_pose']
     assert tracker['rejected']['outlier'] == report['tracker_faults']['outliers'] > 10
-    assert tracker['rejected']['duplicate_stamp'] > 0      # the reader drops repeats
+    assert tracker['rejected']['duplicate'] > 0      # the reader drops repeats
     assert [e['name'] for e in report['selected_effects']] == ['tendon_friction']
+    assert report['selected_effects'][0]['parameters']['mu'] == pytest.approx(0.1, rel=0.1)
+    assert report['after']['heldout_rmse_m'] <= 1.1 * report['noise_floor_m']
     replay_out = tmp_path / 'replay'
     assert main(['replay', bag, '--params', str(out / 'params_updated.yaml'), '--out',
                  str(replay_out), '--no-plots']) == 0

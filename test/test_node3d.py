@@ -222,6 +222,10 @@ def test_3d_keys_are_read_at_startup_and_tendon_names_must_repeat_the_list(harne
     assert not result.successful and 'startup' in result.reason
     (result,) = h.set_parameters(**{'tendons__tendon_1__angle': 0.0})      # same value: ok
     assert result.successful, result.reason
+    (result,) = h.set_parameters(**{'tendons__tendon_1__offset_slope': 0.01})   # unset
+    assert not result.successful and 'startup' in result.reason
+    (result,) = h.call_set_parameters([Parameter('body.radius', Parameter.Type.NOT_SET)])
+    assert result.successful, result.reason                 # unset stays unset
     (result,) = h.set_parameters(tendon_names=['tendon_1', 'tendon_2'])
     assert not result.successful and 'tendon_names' in result.reason
     (result,) = h.set_parameters(mu=0.1)                    # model values stay live

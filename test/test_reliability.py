@@ -294,7 +294,7 @@ def test_recording_rejects_nothing_it_should_keep(recording, tmp_path):
 
 def test_through_node_agrees_when_both_sides_fail_on_the_same_inputs(tmp_path):
     # AE = 10 N: lambda^2 = 1 + 2 N / AE < 0 once T1 + T2 > 5 N, live and offline alike.
-    stamps, tensions = hold_profile([2.0, 7.0, 3.0], hold_s=0.15, ramp_s=0.15)
+    stamps, tensions = hold_profile([2.0, 7.0, 3.0], hold_s=0.6, ramp_s=0.15)
     params = ArmParams(ae=dataclasses.replace(ArmParams().ae, coefficients=(10.0,)))
     rec = simulate(ArmParams(), stamps, tensions, seed=6, start_time=START)
     bag = write_recording(rec, str(tmp_path / 'bag'))

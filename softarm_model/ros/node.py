@@ -351,9 +351,11 @@ class ShapeNode(Node):
             if name not in PARAMETER_NAMES and not spatial:
                 continue
             if name in STARTUP_NAMES or spatial:
-                if not _same(value, values[name]):
+                if not _same(value, values.get(name)):
                     raise ValueError(f'{name} is read at startup only: restart the node '
                                      f'with the new value')
+                if value is None:           # an unset 3-D key, left unset
+                    continue
             elif parameter.type_ == Parameter.Type.NOT_SET:
                 raise ValueError(f'{name} cannot be unset')
             values[name] = value
