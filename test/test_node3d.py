@@ -212,10 +212,10 @@ def test_float64_topics_carry_three_tendons(harness):
 def test_3d_keys_are_read_at_startup_and_tendon_names_must_repeat_the_list(harness):
     h = harness(**{'goals.enabled': True})
     params = load_params(THREE)
-    # No controller side on a 3-D file yet: no tip_jacobian, no tip_goal; shapes still flow.
+    # The controller side serves the 3-D file too (test_node_goals checks its answers).
     topics = {name for name, _ in h.node.get_topic_names_and_types()}
-    assert not any(t.endswith(('/tip_jacobian', '/tip_goal', '/tension_setpoint'))
-                   for t in topics), topics
+    assert all(any(t.endswith(end) for t in topics)
+               for end in ('/tip_jacobian', '/tip_goal', '/tension_setpoint')), topics
     tip, _ = h.solve_one((1.0, 0.0, 2.0), names=NAMES)
     assert_tip3(tip, expected(params, (1.0, 0.0, 2.0)))
     (result,) = h.set_parameters(**{'tendons__tendon_1__angle': 0.5})

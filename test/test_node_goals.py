@@ -16,9 +16,10 @@ from std_msgs.msg import Float64MultiArray
 class GoalHarness(Harness):
     """A Harness that also talks to tip_goal, tension_setpoint and tip_jacobian."""
 
-    def __init__(self, overrides=None):
+    def __init__(self, overrides=None, cli_args=None):
         """Start the node with goals enabled and the probe's extra endpoints."""
-        super().__init__(overrides={'goals.enabled': True, **(overrides or {})})
+        super().__init__(overrides={'goals.enabled': True, **(overrides or {})},
+                         cli_args=cli_args)
         self.setpoints, self.jacobians = [], []
         out = qos(reliable=True, depth=100000)
         self.probe.create_subscription(JointState, 'tension_setpoint', self.setpoints.append,
@@ -117,3 +118,25 @@ def test_bad_goals_are_rejected_per_reason(goal_harness):
     assert (got['rejected nan'], got['rejected wrong_frame'], got['rejected stale']) == \
         ('1', '1', '1')
     assert len(h.setpoints) == 1
+
+
+def test_three_tendon_node_serves_the_jacobian_and_3d_goals(goal_harness, tmp_path):
+    """config/i_support_3t.yaml: 6 x 3 tip_jacobian; 3-D goals give setpoints reaching them."""
+    from softarm_model.model import load_params
+    from test_node3d import any_namespace, THREE
+    h = goal_harness(cli_args=['--ros-args', '--params-file', any_namespace(THREE, tmp_path)],
+                     overrides={'goals.min_tension': 0.1})
+    params = load_params(THREE)
+    names = tuple(t.name for t in params.arm_tendons)
+    h.solve_one((4.0, 1.0, 0.5), names=names)
+    h.spin_until(lambda: len(h.jacobians) >= 1)
+    matrix, rows, tendons = jacobian_from_message(h.jacobians[-1])
+    assert rows == ('x', 'y', 'z', 'rx', 'ry', 'rz') and tendons == names
+    np.testing.assert_allclose(matrix, jacobian(params, (4.0, 1.0, 0.5)).matrix, rtol=1e-9,
+                               atol=1e-12)
+    for tensions in ((3.0, 0.1, 0.1), (0.1, 5.0, 2.0)):
+        target = solve(params, tensions).tip[:3]
+        msg = h.setpoint_for(h.goal(*target))
+        assert tuple(msg.name) == names and min(msg.effort) >= 0.1 - 1e-12
+        reached = solve(params, np.array(msg.effort)).tip[:3]
+        assert np.linalg.norm(reached - target) <= 1e-6

@@ -2,11 +2,12 @@
 The node's controller side: ``tip_jacobian`` with each shape, ``tip_goal`` -> ``tension_setpoint``.
 
 A small part the node owns (``ShapeNode`` calls it through three hooks): it publishes the
-exact Jacobian d(x, y, phi)/dT of each solved shape (``model.jacobian``) and, when
+exact Jacobian of each solved shape (``model.jacobian``: rows x, y, phi, or in 3-D
+x, y, z and the tip rotation rx, ry, rz) and, when
 ``goals.enabled``, answers each tip goal with the inverse statics (``model.inverse``),
 warm-started from the previous answer. Goals outside the workspace get the nearest
-reachable setpoint; bad goals are rejected and counted per reason. For a 3-D arm both are
-off for now (``unsupported``, the one check to lift once the 3-D Jacobian is wired in).
+reachable setpoint; bad goals are rejected and counted per reason. A 3-D goal is a tip
+position (``goals.use_orientation``, a tip angle, serves planar files only).
 """
 from dataclasses import replace
 import math
@@ -90,10 +91,10 @@ def goal_target(msg, frame_id, now_ns, max_age, use_orientation):
     return (p.x, p.y, p.z), phi
 
 
-def unsupported(params):
-    """Return why the controller side cannot serve ``params`` yet ('' if it can)."""
-    if params.spatial:
-        return 'tip_jacobian and tip_goal serve planar arms only so far (3-D params file)'
+def unsupported(params, use_orientation=False):
+    """Return why the controller side cannot serve ``params`` ('' if it can)."""
+    if params.spatial and use_orientation:
+        return 'goals.use_orientation serves planar params files only (a tip angle phi)'
     return ''
 
 
@@ -118,7 +119,7 @@ class GoalServer:
         self.rejected = dict.fromkeys(GOAL_REJECT_REASONS, 0)
         self._window = {'nearest': 0, 'max_distance': 0.0, 'time_max': 0.0}
         self._last = None               # (status, distance, tensions)
-        reason = unsupported(node._params)
+        reason = unsupported(node._params, node.get_parameter('goals.use_orientation').value)
         if reason:
             if node.get_parameter('goals.enabled').value:
                 node.get_logger().error(f'goals.enabled refused: {reason}; the shape is '
@@ -139,7 +140,7 @@ class GoalServer:
         # Compile the sensitivity kernels (numba, cached on disk) before the first input.
         warm = jacobian(node._params, np.ones(len(node._settings.tendon_names)))
         if self.goal_sub is not None and warm.ok:
-            inverse(node._params, warm.tip[:2])
+            inverse(node._params, warm.tip[:3] if node._params.spatial else warm.tip[:2])
 
     def _value(self, name):
         return self._node.get_parameter(name).value
@@ -148,8 +149,7 @@ class GoalServer:
 
     def on_shape(self, params, result, tensions, directions, tendon_names):
         """Publish the tip Jacobian of a solved shape (the solve is reused)."""
-        if self.jacobian_pub is None or not self._value('jacobian.enabled') or \
-                result.spatial:         # gravity z set at run time makes a planar file 3-D
+        if self.jacobian_pub is None or not self._value('jacobian.enabled'):
             return
         J = jacobian(params, tensions, directions=directions, result=result)
         if J.ok:
@@ -189,10 +189,10 @@ class GoalServer:
         node = self._node
         params = node._params
         settings = node._settings
-        if unsupported(params):
+        if unsupported(params, self._value('goals.use_orientation')):
             self.counts['failed'] += 1
             node._throttled('error', 'goal failed', f'tip goal {target}: '
-                                                    f'{unsupported(params)}; no setpoint')
+                                                    f'{unsupported(params, True)}; no setpoint')
             return
         if params is not self._params_seen:
             self._params_seen, self._previous = params, None
@@ -263,7 +263,7 @@ class GoalServer:
 
 def params_is_spatial(params):
     """Return True for params of the 3-D model (tip z is a model output)."""
-    return getattr(params, 'tendon_angles', None) is not None
+    return bool(params.spatial)
 
 
 def _with_z_error(answer, z):
