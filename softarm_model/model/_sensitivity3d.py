@@ -14,17 +14,7 @@ import numpy as np
 
 from softarm_model.model._kernel3d import (C_EIS, C_GX, C_GY, C_GZ, C_MU, FAST, S_M, S_P,
                                            S_R, S_T)
-
-
-@numba.njit(cache=True, fastmath=FAST, inline='always')
-def _horner_d(coeffs, t):
-    """Return p(t) and p'(t)."""
-    p = 0.0
-    dp = 0.0
-    for c in coeffs:
-        dp = dp * t + p
-        p = p * t + c
-    return p, dp
+from softarm_model.model._sensitivity import _horner_d
 
 
 @numba.njit(cache=True, fastmath=FAST)
