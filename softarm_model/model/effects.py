@@ -191,8 +191,7 @@ class TendonEffect:
         if tendons == arm.tendons and self.tendon not in arm.tendon_names:
             raise ValueError(f'{self.name}: no tendon {self.tendon!r} in '
                              f'{list(arm.tendon_names)}')
-        changed = arm.replace(tendons=tendons)
-        return params.replace(tendons=tendons) if isinstance(params, SensorFrame) else changed
+        return params.replace(tendons=tendons)     # a SensorFrame forwards it to its arm
 
     def value(self, params):
         """Return this effect's current value in ``params``."""
