@@ -24,8 +24,12 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
+
+RESEND_NS = 500_000_000     # a command unanswered this long [ns] is sent again
 
 
 class TipController(Node):
@@ -50,9 +54,15 @@ class TipController(Node):
         self.timer = self.create_timer(0.1, self.send_goal)
 
     def send_goal(self):
-        """Send the goal (again) until the first setpoint arrives."""
-        if self.tensions is not None:
+        """Send the goal (again) until the first setpoint; resend an unanswered command."""
+        if self.result is not None:
             self.timer.cancel()
+            return
+        if self.tensions is not None:
+            # A command sent before the plant's subscription matched is lost: send it again.
+            age = self.get_clock().now() - Time.from_msg(self.last_command)
+            if age.nanoseconds > RESEND_NS:
+                self.command()
             return
         msg = PoseStamped()
         msg.header.stamp = self.get_clock().now().to_msg()
