@@ -28,7 +28,7 @@ def test_tracker_matches_series():
     """Feeding samples one by one (the node) equals the series (replay)."""
     rng = np.random.default_rng(1)
     series = np.cumsum(rng.normal(0, 0.2, size=(400, 2)), axis=0) + 5
-    tracker = DirectionTracker(0.5)
+    tracker = DirectionTracker(0.5, 2)
     one_by_one = np.array([tracker.update(s) for s in series])
     np.testing.assert_array_equal(one_by_one, infer_directions(series, 0.5))
 
@@ -36,6 +36,6 @@ def test_tracker_matches_series():
 def test_bad_threshold():
     """A negative or non-finite threshold is rejected."""
     with pytest.raises(ValueError, match='threshold'):
-        DirectionTracker(-1.0)
+        DirectionTracker(-1.0, 2)
     with pytest.raises(ValueError, match='threshold'):
         infer_directions(np.zeros((3, 2)), float('nan'))

@@ -45,7 +45,7 @@ def _check_threshold(threshold):
 class DirectionTracker:
     """Stateful direction inference for a live stream of tension samples."""
 
-    def __init__(self, threshold, tendons=2):
+    def __init__(self, threshold, tendons):
         """Start with every tendon pulling (a slack arm is loaded first)."""
         self.threshold = _check_threshold(threshold)
         self.direction = np.ones(tendons)
