@@ -12,8 +12,8 @@ tendon and read as 0; the default, 0.15 N, is five sigma of a load cell that rea
 0 +/- 0.03 N at slack. The tendon names (and so their number) come from the settings.
 """
 import numpy as np
+from softarm_model.names import TENDON_NAMES
 
-TENDON_NAMES = ('tendon_1', 'tendon_2')
 NEGATIVE_TOLERANCE_N = 0.15     # 5 sigma of a load cell at slack (0 +/- 0.03 N)
 FUTURE_TOLERANCE_S = 1.0        # a stamp this far after the reference time is rejected
 

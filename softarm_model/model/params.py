@@ -6,9 +6,10 @@ import re
 
 import numpy as np
 from softarm_model.model.arm import Body, check_arm, Marker, Tendon
+from softarm_model.names import NODE_NAME, TENDON_NAMES
 import yaml
 
-NODE_NAME = 'softarm_shape'
+PLANAR_TENDON_ANGLES = (0.0, math.pi)   # the paper's opposed pair, both in the x-y plane
 
 
 @dataclass(frozen=True)
@@ -227,8 +228,8 @@ class ArmParams:
         """Return the tendons the solver uses: the list, or the planar pair (angles 0 and pi)."""
         if self.tendons:
             return self.tendons
-        return (Tendon('tendon_1', 0.0, self.tendon_offset, self.length),
-                Tendon('tendon_2', math.pi, self.tendon_offset, self.length))
+        return tuple(Tendon(name, angle, self.tendon_offset, self.length)
+                     for name, angle in zip(TENDON_NAMES, PLANAR_TENDON_ANGLES))
 
     @property
     def tendon_names(self):
