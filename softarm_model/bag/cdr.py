@@ -210,6 +210,18 @@ def decode(msgtype, data):
     return _decode(msgtype, data)[0]
 
 
+def padding(msgtype, data):
+    """Return the positions of the bytes of ``data`` that belong to no field (alignment)."""
+    _, layout, _ = _decode(msgtype, data)
+    used = np.zeros(len(data), dtype=bool)
+    for start, end in layout.spans:
+        used[start:end] = True
+    for entries in layout.leaves.values():
+        for leaf in entries:
+            used[leaf.offset:leaf.offset + _size(leaf.fmt) * leaf.count] = True
+    return np.flatnonzero(~used)
+
+
 def _column_shape(layout, path, k):
     in_sequence, is_array = layout.shapes[path]
     entries = layout.leaves[path]
@@ -268,6 +280,77 @@ def decode_many(msgtype, payloads, max_layouts=16):
     return groups
 
 
+class Plan:
+    """
+    One message structure compiled to byte offsets: encode by writing numbers in place.
+
+    ``template`` (a dict, as for ``encode``) fixes strings and sequence lengths and gives
+    every field not written later. A column is a numeric field path (``'effort'``,
+    ``'poses.pose.position.x'``, shapes as ``decode_many`` gives them) or a prefix of
+    several of one type (``'poses.pose'``: every double under it in message order).
+    """
+
+    def __init__(self, msgtype, template):
+        data, self.layout = _encode(msgtype, template)
+        self.msgtype = msgtype
+        self.data = np.frombuffer(data, dtype=np.uint8)
+        self._columns = {}
+
+    def _column(self, path):
+        """Return (byte positions, dtype, shape of one message) of a column."""
+        column = self._columns.get(path)
+        if column is not None:
+            return column
+        leaves = self.layout.leaves
+        if path in leaves:
+            entries = leaves[path]
+            shape = _column_shape(self.layout, path, 1)[1:]
+        else:
+            entries = [leaf for key, found in leaves.items() if key.startswith(path + '.')
+                       for leaf in found]
+            if not entries:
+                raise ValueError(f'{self.msgtype} template has no numeric field {path!r}')
+            shape = (sum(leaf.count for leaf in entries),)
+        fmts = {leaf.fmt for leaf in entries}
+        if len(fmts) != 1:
+            raise ValueError(f'{self.msgtype}: the fields under {path!r} differ in type')
+        fmt = fmts.pop()
+        size = _size(fmt)
+        starts = np.sort([leaf.offset + size * i for leaf in entries
+                          for i in range(leaf.count)]).astype(np.int64)
+        positions = (starts[:, None] + np.arange(size)).ravel()
+        column = self._columns[path] = (positions, np.dtype('<' + fmt), shape)
+        return column
+
+    def encode(self, columns):
+        """Return the bytes of one message: the template with ``columns`` written in."""
+        buf = self.data.copy()
+        for path, values in columns.items():
+            positions, dtype, shape = self._column(path)
+            raw = np.asarray(values, dtype=dtype)
+            if raw.size != positions.size // dtype.itemsize:
+                try:
+                    raw = np.broadcast_to(raw, shape)
+                except ValueError:
+                    raise ValueError(f'{path}: expected shape {shape}, got {raw.shape}') \
+                        from None
+            buf[positions] = np.ascontiguousarray(raw).view(np.uint8).ravel()
+        return buf.tobytes()
+
+    def encode_rows(self, columns):
+        """Return one message per row of ``columns`` (first axis: the message) as bytes."""
+        k = len(next(iter(columns.values()))) if columns else 0
+        rows = np.tile(self.data, (k, 1))
+        for path, values in columns.items():
+            positions, dtype, shape = self._column(path)
+            values = np.asarray(values)
+            if values.shape != (k,) + shape:
+                raise ValueError(f'{path}: expected shape {(k,) + shape}, got {values.shape}')
+            raw = np.ascontiguousarray(values, dtype=dtype)
+            rows[:, positions] = raw.view(np.uint8).reshape(k, -1)
+        return [row.tobytes() for row in rows]
+
+
 def encode_many(msgtype, template, columns):
     """
     Encode one message per row of ``columns`` with the structure of ``template``.
@@ -276,20 +359,29 @@ def encode_many(msgtype, template, columns):
     (``'pose.position.x'``, ``'effort'``, ``'poses.pose.position.x'``) to arrays whose first
     axis is the message; shapes follow ``decode_many``. Returns a list of bytes.
     """
-    data, layout = _encode(msgtype, template)
-    k = len(next(iter(columns.values()))) if columns else 0
-    rows = np.tile(np.frombuffer(data, dtype=np.uint8), (k, 1))
-    for path, values in columns.items():
-        if path not in layout.leaves:
-            raise ValueError(f'{msgtype} template has no numeric field {path!r}')
-        entries = layout.leaves[path]
-        shape = _column_shape(layout, path, k)
-        values = np.asarray(values)
-        if values.shape != shape:
-            raise ValueError(f'{path}: expected shape {shape}, got {values.shape}')
-        values = values.reshape(k, len(entries), -1)
-        for e, leaf in enumerate(entries):
-            width = _size(leaf.fmt) * leaf.count
-            raw = np.ascontiguousarray(values[:, e], dtype=np.dtype('<' + leaf.fmt))
-            rows[:, leaf.offset:leaf.offset + width] = raw.view(np.uint8).reshape(k, width)
-    return [row.tobytes() for row in rows]
+    return Plan(msgtype, template).encode_rows(columns)
+
+
+# ---------------------------------------------------------------------------- stamps
+
+def header_stamp_ns(data):
+    """Return the header stamp [ns] of a serialized stamped message (its first field)."""
+    order = _ENCAPSULATIONS.get(bytes(data[:2]))
+    if order is None or len(data) < 12:
+        raise ValueError('not a stamped CDR message (bad header or too short)')
+    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def header_stamps_ns(payloads):
+    """Return the header stamps [ns] of serialized stamped messages as an int64 array."""
+    return np.array([header_stamp_ns(raw) for raw in payloads], dtype=np.int64)
+
+
+def with_header_stamp(data, nanoseconds):
+    """Return ``data`` (a little-endian stamped message) with its header stamp replaced."""
+    if bytes(data[:2]) != ENCAPSULATION_LE[:2] or len(data) < 12:
+        raise ValueError('not a little-endian stamped CDR message')
+    buf = bytearray(data)
+    struct.pack_into('<iI', buf, 4, *divmod(int(nanoseconds), 1_000_000_000))
+    return bytes(buf)

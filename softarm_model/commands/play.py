@@ -1,5 +1,4 @@
 """Play a bag's tendon tensions into a running shape_node, at recorded speed (no ros2 bag)."""
-import struct
 import sys
 import time
 
@@ -86,19 +85,6 @@ def _select(args, topic):
     return times, payloads
 
 
-def _stamp(raw, stamp_ns):
-    """Return ``raw`` with its header stamp set to ``stamp_ns`` (sec, nanosec after CDR)."""
-    buf = bytearray(raw)
-    struct.pack_into('<iI', buf, 4, *divmod(int(stamp_ns), 1_000_000_000))
-    return bytes(buf)
-
-
-def _recorded_stamps(payloads):
-    """Return the header stamps [ns] of the messages."""
-    stamps = [struct.unpack_from('<iI', raw, 4) for raw in payloads]
-    return np.array([sec * 1_000_000_000 + nanosec for sec, nanosec in stamps], dtype=np.int64)
-
-
 def _wait_until(clock, target_ns):
     """Sleep until the clock reaches ``target_ns``; return the clock then [ns]."""
     while True:
@@ -126,7 +112,11 @@ def run(args):
         names = _tendon_names(args.params)
         if list(names[:len(TENDONS)]) != list(TENDONS):
             payloads = _rename(payloads, names)
-    stamps = _recorded_stamps(payloads)
+    try:
+        stamps = cdr.header_stamps_ns(payloads)
+    except ValueError as err:
+        raise CommandError(f'{args.bag}: a message on {topic.name} has no header stamp: '
+                           f'{err}') from None
     period = int(np.median(np.diff(times))) if times.size > 1 else 0
     shift_per_pass = int(stamps.max() - stamps.min()) + period
     out_topic = args.topic or topic.name
@@ -158,9 +148,9 @@ def run(args):
                 for i, raw in enumerate(payloads):
                     now = _wait_until(clock, start + (times[i] - times[0]) / args.rate)
                     if args.restamp:
-                        raw = _stamp(raw, now)
+                        raw = cdr.with_header_stamp(raw, now)
                     elif passes:
-                        raw = _stamp(raw, stamps[i] + passes * shift_per_pass)
+                        raw = cdr.with_header_stamp(raw, stamps[i] + passes * shift_per_pass)
                     publisher.publish(raw)
                     sent += 1
                     stage(f'pass {passes + 1}, {i + 1}/{len(payloads)} messages, '

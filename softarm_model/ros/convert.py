@@ -10,19 +10,20 @@ section quaternion (docs/model3d.md), positions then with z. Stamps are
 ``builtin_interfaces/Time`` or integer nanoseconds. The node and the bag tools share
 these functions, so a replayed shape is built exactly like a live one.
 
-Each outbound builder also has a ``*_cdr`` twin that returns the serialized message
-(little-endian plain CDR with its encapsulation header, as rmw_fastrtps writes it):
-``Publisher.publish`` accepts those bytes as they are, and a bag writer can store them.
-They are some ten times faster than building the Python message objects, which is what
-lets the node keep up at 1 kHz; tests check that they deserialize to the same messages.
+Each outbound builder also has a ``*_cdr`` twin that returns the serialized message, built
+by the one codec (``bag.cdr.Plan``: a cached template of the structure, numbers written in
+place): ``Publisher.publish`` accepts those bytes as they are, and a bag writer can store
+them. They are several times faster than building the Python message objects
+(benchmarks/bench_codec.py); tests check they equal rclpy's serialization byte for byte.
 """
+import functools
 import math
-import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from nav_msgs.msg import Path
 import numpy as np
+from softarm_model.bag import cdr
 from softarm_model.model.inputs import (check_tension_sample, clip_noise, FUTURE_TOLERANCE_S,
                                         NEGATIVE_TOLERANCE_N, REASONS, RejectedInput,
                                         SAMPLE_REASONS, value_reasons)
@@ -194,35 +195,36 @@ def markers_message(x, y, phi, tendon_offset, stamp, frame_id, line_width=0.004)
 
 # --- serialized (CDR) twins ---------------------------------------------------------------
 
-class _Cdr:
-    """Little-endian plain CDR (XCDR1): primitives aligned to their size after the header."""
+PATH = 'nav_msgs/msg/Path'
+POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
+MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 
-    ENCAPSULATION = b'\x00\x01\x00\x00'      # CDR_LE
 
-    def __init__(self):
-        self.buf = bytearray(self.ENCAPSULATION)
+@functools.lru_cache(maxsize=64)
+def _plan(msgtype, frame_id, poses=None, lines=None):
+    """
+    The codec's ``Plan`` of one output structure (cached: it changes only with the settings).
 
-    def align(self, size):
-        pad = -(len(self.buf) - 4) % size
-        if pad:
-            self.buf += bytes(pad)
+    ``poses``: the pose count of a Path; ``lines``: (ns, id, width, rgba, points) per marker.
+    """
+    head = {'frame_id': frame_id}
+    if msgtype == PATH:
+        template = {'header': head, 'poses': [{'header': head}] * poses}
+    elif msgtype == POSE_STAMPED:
+        template = {'header': head}
+    else:
+        template = {'markers': [
+            {'header': head, 'ns': ns, 'id': marker_id, 'type': Marker.LINE_STRIP,
+             'action': Marker.ADD, 'pose': {'orientation': {'w': 1.0}},
+             'scale': {'x': width}, 'color': dict(zip('rgba', color)), 'points': [{}] * n}
+            for ns, marker_id, width, color, n in lines]}
+    return cdr.Plan(msgtype, template)
 
-    def pack(self, fmt, align, *values):
-        self.align(align)
-        self.buf += struct.pack('<' + fmt, *values)
 
-    def string(self, text):
-        data = text.encode('utf-8') + b'\x00'
-        self.pack('I', 4, len(data))
-        self.buf += data
-
-    def header(self, stamp, frame_id):
-        self.pack('iI', 4, stamp.sec, stamp.nanosec)
-        self.string(frame_id)
-
-    def doubles(self, values):
-        self.align(8)
-        self.buf += np.ascontiguousarray(values, dtype='<f8').tobytes()
+def _stamp_columns(prefix, stamp):
+    sec, nanosec = divmod(stamp_to_ns(stamp) if isinstance(stamp, Time) else int(stamp),
+                          1_000_000_000)
+    return {prefix + 'sec': sec, prefix + 'nanosec': nanosec}
 
 
 def _pose_rows(x, y, phi):
@@ -236,12 +238,15 @@ def _pose_rows(x, y, phi):
     return rows
 
 
+def _pose_row_cdr(row, stamp, frame_id):
+    """Serialize a ``geometry_msgs/PoseStamped`` of one pose row (x, y, z, qx, qy, qz, qw)."""
+    return _plan(POSE_STAMPED, frame_id).encode(
+        {**_stamp_columns('header.stamp.', stamp), 'pose': row})
+
+
 def pose_stamped_cdr(x, y, phi, stamp, frame_id):
     """Return the serialized ``geometry_msgs/PoseStamped`` of ``pose_stamped_message``."""
-    out = _Cdr()
-    out.header(_time(stamp), frame_id)
-    out.doubles(_pose_rows(x, y, phi))
-    return bytes(out.buf)
+    return _pose_row_cdr(_pose_rows(x, y, phi), stamp, frame_id)
 
 
 def path_cdr(x, y, phi, stamp, frame_id):
@@ -251,64 +256,39 @@ def path_cdr(x, y, phi, stamp, frame_id):
 
 def _path_rows_cdr(rows, stamp, frame_id):
     """Serialize a ``nav_msgs/Path`` of pose rows (n, 7): x, y, z, qx, qy, qz, qw."""
-    stamp = _time(stamp)
-    out = _Cdr()
-    out.header(stamp, frame_id)
-    out.pack('I', 4, rows.shape[0])
-    if not rows.shape[0]:
-        return bytes(out.buf)
-    name = frame_id.encode('utf-8') + b'\x00'
-    head = np.frombuffer(struct.pack('<iII', stamp.sec, stamp.nanosec, len(name)) + name,
-                         dtype=np.uint8)
-    # The first pose starts 4-aligned; it ends 8-aligned (doubles), so every later pose has
-    # the same layout: header, padding to 8, seven doubles. Fill those as one block.
-    out.buf += head.tobytes()
-    out.doubles(rows[0])
-    pad = -head.size % 8
-    block = np.zeros((rows.shape[0] - 1, head.size + pad + 56), dtype=np.uint8)
-    block[:, :head.size] = head
-    block[:, head.size + pad:] = rows[1:].astype('<f8').view(np.uint8).reshape(-1, 56)
-    return bytes(out.buf) + block.tobytes()
+    columns = {**_stamp_columns('header.stamp.', stamp), 'poses.pose': rows}
+    if rows.shape[0]:
+        columns.update(_stamp_columns('poses.header.stamp.', stamp))
+    return _plan(PATH, frame_id, poses=rows.shape[0]).encode(columns)
 
 
-def _marker_cdr(out, stamp, frame_id, ns, marker_id, x, y, width, color, z=None):
-    out.header(stamp, frame_id)
-    out.string(ns)
-    out.pack('iii', 4, marker_id, Marker.LINE_STRIP, Marker.ADD)
-    out.doubles([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, float(width), 0.0, 0.0])  # pose, scale
-    out.pack('4f', 4, *color)
-    out.pack('iI?', 4, 0, 0, False)                 # lifetime (forever), frame_locked
+def _markers_cdr(lines, stamp, frame_id):
+    """Serialize a MarkerArray of line strips: (ns, id, xyz (n, 3), width, rgba) each."""
+    key = tuple((ns, marker_id, float(width), tuple(float(c) for c in color), len(xyz))
+                for ns, marker_id, xyz, width, color in lines)
+    columns = {'markers.points': np.concatenate([np.zeros((0, 3))] +
+                                                [line[2] for line in lines])}
+    if lines:
+        columns.update(_stamp_columns('markers.header.stamp.', stamp))
+    return _plan(MARKER_ARRAY, frame_id, lines=key).encode(columns)
+
+
+def _xyz(x, y, z=None):
     points = np.zeros((np.size(x), 3))
     points[:, 0] = np.asarray(x, dtype=float).ravel()
     points[:, 1] = np.asarray(y, dtype=float).ravel()
     if z is not None:
         points[:, 2] = np.asarray(z, dtype=float).ravel()
-    out.pack('I', 4, points.shape[0])
-    if points.size:
-        out.doubles(points)
-    out.pack('I', 4, 0)                             # colors
-    out.string('')                                  # texture_resource
-    out.header(Time(), '')                          # texture: header, format, data
-    out.string('')
-    out.pack('I', 4, 0)
-    out.pack('I', 4, 0)                             # uv_coordinates
-    out.string('')                                  # text
-    out.string('')                                  # mesh_resource
-    out.string('')                                  # mesh_file: filename, data
-    out.pack('I', 4, 0)
-    out.pack('?', 1, False)                         # mesh_use_embedded_materials
+    return points
 
 
 def markers_cdr(x, y, phi, tendon_offset, stamp, frame_id, line_width=0.004):
     """Return the serialized ``visualization_msgs/MarkerArray`` of ``markers_message``."""
-    stamp = _time(stamp)
     (x1, y1), (x2, y2) = tendon_paths(x, y, phi, tendon_offset)
-    out = _Cdr()
-    out.pack('I', 4, 3)
-    _marker_cdr(out, stamp, frame_id, 'backbone', 0, x, y, 2.0 * line_width, BACKBONE_COLOR)
-    _marker_cdr(out, stamp, frame_id, 'tendons', 1, x1, y1, line_width, TENDON_COLORS[0])
-    _marker_cdr(out, stamp, frame_id, 'tendons', 2, x2, y2, line_width, TENDON_COLORS[1])
-    return bytes(out.buf)
+    return _markers_cdr([
+        ('backbone', 0, _xyz(x, y), 2.0 * line_width, BACKBONE_COLOR),
+        ('tendons', 1, _xyz(x1, y1), line_width, TENDON_COLORS[0]),
+        ('tendons', 2, _xyz(x2, y2), line_width, TENDON_COLORS[1])], stamp, frame_id)
 
 
 # --- from a SolveResult (single solve) ----------------------------------------------------
@@ -349,10 +329,7 @@ def tip_pose_from_result(result, stamp, frame_id, serialized=False):
     if result.spatial:
         row = pose_rows3(*frames_at(result))[-1]
         if serialized:
-            out = _Cdr()
-            out.header(_time(stamp), frame_id)
-            out.doubles(row)
-            return bytes(out.buf)
+            return _pose_row_cdr(row, stamp, frame_id)
         return _pose_row_message(row, header(stamp, frame_id))
     x, y, phi = float(result.x[-1]), float(result.y[-1]), float(result.phi[-1])
     build = pose_stamped_cdr if serialized else pose_stamped_message
@@ -477,13 +454,7 @@ def spatial_markers(result, tendons, stamp, frame_id, points=0, line_width=0.004
         lines.append(('tendons', k + 1, tendon_path3(result, tendon, points), line_width,
                       TENDON_COLORS[k % len(TENDON_COLORS)]))
     if serialized:
-        stamp = _time(stamp)
-        out = _Cdr()
-        out.pack('I', 4, len(lines))
-        for ns, marker_id, xyz, width, color in lines:
-            _marker_cdr(out, stamp, frame_id, ns, marker_id, xyz[:, 0], xyz[:, 1], width,
-                        color, xyz[:, 2])
-        return bytes(out.buf)
+        return _markers_cdr(lines, stamp, frame_id)
     head = header(stamp, frame_id)
     return MarkerArray(markers=[
         _line_strip(head, ns, marker_id, xyz[:, 0], xyz[:, 1], width, color, xyz[:, 2])

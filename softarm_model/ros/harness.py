@@ -1,21 +1,15 @@
 """A shape_node subprocess in its own ROS domain, and our end of its topics (rclpy)."""
 import os
 import signal
-import struct
 import subprocess
 import time
 
+from softarm_model.bag import cdr
 from softarm_model.commands.common import CommandError
 from softarm_model.ros.locate import find_executable
 
 START_S = 60.0          # the node warms its solver up before it subscribes
 ANSWER_S = 5.0          # wait at most this long for the node's answer to one input
-
-
-def stamp_ns(raw):
-    """Header stamp [ns] of a serialized stamped message (sec, nanosec after the header)."""
-    sec, nanosec = struct.unpack_from('<iI', raw, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class NodeRun:
@@ -70,7 +64,7 @@ class NodeRun:
 
     def _store(self, topic):
         def store(raw):
-            self.answers[topic][stamp_ns(raw)] = bytes(raw)
+            self.answers[topic][cdr.header_stamp_ns(raw)] = bytes(raw)
         return store
 
     def spin_until(self, done, timeout):
