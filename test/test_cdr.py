@@ -49,7 +49,7 @@ def assert_same_as_rclpy(msgtype, ours):
 
 @pytest.fixture(scope='module')
 def recording():
-    """A short SYNTHETIC recording with markers (what the bag writer stores)."""
+    """Simulate a short SYNTHETIC recording with markers (what the bag writer stores)."""
     stamps, tensions = hold_profile([1.0, 6.0, 3.0], hold_s=0.2, ramp_s=0.1)
     return simulate(ArmParams(), stamps, tensions, seed=4, start_time=1767225600.0, markers=3)
 
@@ -70,7 +70,7 @@ def test_bag_writer_bytes_equal_rclpy(recording):
 
 @pytest.mark.parametrize('names', [['tendon_1', 'tendon_2'], ['a', 'bb', 'tendon_3']])
 def test_joint_state_bytes_equal_rclpy(names):
-    """JointState with 2 and 3 tendons, names of every length modulo 4."""
+    """Encode JointState with 2 and 3 tendons, names of every length modulo 4."""
     effort = [1.5, -0.25, 3.0][:len(names)]
     ours = cdr.encode('sensor_msgs/msg/JointState', {
         'header': {'stamp': {'sec': 5, 'nanosec': 7}, 'frame_id': 'x'}, 'name': names,

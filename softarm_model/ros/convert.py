@@ -203,7 +203,7 @@ MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 @functools.lru_cache(maxsize=64)
 def _plan(msgtype, frame_id, poses=None, lines=None):
     """
-    The codec's ``Plan`` of one output structure (cached: it changes only with the settings).
+    Return the codec's ``Plan`` of one output structure (cached: it follows the settings).
 
     ``poses``: the pose count of a Path; ``lines``: (ns, id, width, rgba, points) per marker.
     """
