@@ -19,7 +19,7 @@ from softarm_model.bag import cdr, read_bag, read_recording
 from softarm_model.bag.recording_io import TENSIONS
 from softarm_model.model import ArmParams, save_params
 from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N
-from softarm_model.ros.harness import NodeRun, stamp_ns
+from softarm_model.ros.harness import NodeRun
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BAG = os.path.join(ROOT, 'bags', 'sweep_friction')
@@ -49,7 +49,8 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
         run.spin_until(lambda: play.poll() is not None, 60.0)
         out, err = play.communicate(timeout=10)
         assert play.returncode == 0, err
-        played = [stamp_ns(p) for p in read_bag(BAG).topics[TENSIONS].payloads[:MESSAGES]]
+        played = [cdr.header_stamp_ns(p)
+                  for p in read_bag(BAG).topics[TENSIONS].payloads[:MESSAGES]]
         run.spin_until(lambda: played[-1] in run.answers['tip_pose'], 10.0)
     finally:
         run.close()
@@ -143,4 +144,4 @@ def test_loop_keeps_one_time_line_and_stops_on_ctrl_c():
 
 def played_stamps(count):
     """Return the header stamps [ns] of the bag's first ``count`` tension messages."""
-    return [stamp_ns(p) for p in read_bag(BAG).topics[TENSIONS].payloads[:count]]
+    return [cdr.header_stamp_ns(p) for p in read_bag(BAG).topics[TENSIONS].payloads[:count]]

@@ -11,6 +11,7 @@ share that layout, so whole columns are read or written with numpy at once.
 """
 from collections import namedtuple
 import struct
+import threading
 
 import numpy as np
 
@@ -280,6 +281,23 @@ def decode_many(msgtype, payloads, max_layouts=16):
     return groups
 
 
+Column = namedtuple('Column', 'positions dtype shape elements blocks')
+
+
+def _blocks(elements):
+    """Return (start, stride, n, width) if ``elements`` are n equal runs at one stride."""
+    gaps = np.flatnonzero(np.diff(elements) != 1)
+    width = int(gaps[0]) + 1 if gaps.size else elements.size
+    n = elements.size // width
+    if not width or n * width != elements.size:
+        return None
+    runs = elements.reshape(n, width)
+    stride = int(runs[1, 0] - runs[0, 0]) if n > 1 else width
+    if np.array_equal(runs, runs[0, 0] + stride * np.arange(n)[:, None] + np.arange(width)):
+        return int(runs[0, 0]), stride, n, width
+    return None
+
+
 class Plan:
     """
     One message structure compiled to byte offsets: encode by writing numbers in place.
@@ -294,10 +312,17 @@ class Plan:
         data, self.layout = _encode(msgtype, template)
         self.msgtype = msgtype
         self.data = np.frombuffer(data, dtype=np.uint8)
+        # One message, 4 bytes in: every CDR-aligned number is then aligned in memory (CDR
+        # aligns relative to the end of the header), so columns are written through typed
+        # views; the slack lets a strided block view run past the last field.
+        self.size = len(data)
+        self._padded = np.zeros(-(-(2 * self.size + 8) // 8) * 8, dtype=np.uint8)
+        self._padded[4:4 + self.size] = self.data
         self._columns = {}
+        self._writers = {}
 
     def _column(self, path):
-        """Return (byte positions, dtype, shape of one message) of a column."""
+        """Return the ``Column`` of a field path or prefix (where its numbers sit)."""
         column = self._columns.get(path)
         if column is not None:
             return column
@@ -319,35 +344,65 @@ class Plan:
         starts = np.sort([leaf.offset + size * i for leaf in entries
                           for i in range(leaf.count)]).astype(np.int64)
         positions = (starts[:, None] + np.arange(size)).ravel()
-        column = self._columns[path] = (positions, np.dtype('<' + fmt), shape)
+        elements = (starts + 4) // size
+        column = self._columns[path] = Column(positions, np.dtype('<' + fmt), shape,
+                                              elements, _blocks(elements))
         return column
 
+    def _writer(self, paths):
+        """Return a buffer of its own for this set of columns, with typed views onto each."""
+        buf = self._padded.copy()
+        targets = []
+        for path in paths:
+            column = self._column(path)
+            view = buf.view(column.dtype)
+            if column.blocks is None:
+                targets.append((path, column, view, column.elements))
+                continue
+            start, stride, n, width = column.blocks
+            targets.append((path, column, view[start:start + stride * n].reshape(n, stride)
+                            [:, :width], None))
+        return buf[4:4 + self.size], targets, threading.Lock()
+
     def encode(self, columns):
-        """Return the bytes of one message: the template with ``columns`` written in."""
-        buf = self.data.copy()
-        for path, values in columns.items():
-            positions, dtype, shape = self._column(path)
-            raw = np.asarray(values, dtype=dtype)
-            if raw.size != positions.size // dtype.itemsize:
+        """
+        Return the bytes of one message: the template with ``columns`` written in.
+
+        Values broadcast (a scalar fills a whole column). Each set of column names keeps a
+        buffer of its own, in which every call rewrites all of them, so nothing goes stale.
+        """
+        key = tuple(columns)
+        writer = self._writers.get(key)
+        if writer is None:
+            writer = self._writers.setdefault(key, self._writer(key))
+        out, targets, lock = writer
+        with lock:
+            for (path, column, target, elements), values in zip(targets, columns.values()):
                 try:
-                    raw = np.broadcast_to(raw, shape)
-                except ValueError:
-                    raise ValueError(f'{path}: expected shape {shape}, got {raw.shape}') \
-                        from None
-            buf[positions] = np.ascontiguousarray(raw).view(np.uint8).ravel()
-        return buf.tobytes()
+                    if elements is not None:
+                        target[elements] = np.ravel(values)
+                        continue
+                    try:
+                        target[...] = values
+                    except ValueError:      # one flat run of values for several blocks
+                        target[...] = np.reshape(values, target.shape)
+                except (ValueError, TypeError):
+                    raise ValueError(f'{path}: expected shape {column.shape}, got '
+                                     f'{np.shape(values)}') from None
+            return out.tobytes()
 
     def encode_rows(self, columns):
         """Return one message per row of ``columns`` (first axis: the message) as bytes."""
         k = len(next(iter(columns.values()))) if columns else 0
         rows = np.tile(self.data, (k, 1))
         for path, values in columns.items():
-            positions, dtype, shape = self._column(path)
+            column = self._column(path)
             values = np.asarray(values)
-            if values.shape != (k,) + shape:
-                raise ValueError(f'{path}: expected shape {(k,) + shape}, got {values.shape}')
-            raw = np.ascontiguousarray(values, dtype=dtype)
-            rows[:, positions] = raw.view(np.uint8).reshape(k, -1)
+            if values.shape != (k,) + column.shape:
+                raise ValueError(f'{path}: expected shape {(k,) + column.shape}, got '
+                                 f'{values.shape}')
+            raw = np.ascontiguousarray(values, dtype=column.dtype)
+            rows[:, column.positions] = raw.view(np.uint8).reshape(k, -1)
         return [row.tobytes() for row in rows]
 
 
