@@ -10,9 +10,10 @@ poses, a MarkerArray of 3 line strips of 50 points), messages per second for:
 - rosbags: ``serialize_cdr`` + ``deserialize_cdr`` (message objects built beforehand);
 - rclpy: ``serialize_message`` + ``deserialize_message`` (the baseline any node has).
 
-Then the node's output per input (Path of 50 poses + tip PoseStamped, from a solved shape):
-our ``Plan`` path (``ros_convert.*_from_result(serialized=True)``), rclpy message objects
-plus ``serialize_message``, and rosbags objects plus ``serialize_cdr``. Run:
+Then the node's outputs per input (Path of 16, 41 and 50 poses, tip PoseStamped, MarkerArray,
+from a solved shape): our ``Plan`` path (``ros_convert.*_from_result(serialized=True)``),
+rclpy message objects (alone and with ``serialize_message``), and for the Path and tip
+rosbags objects plus ``serialize_cdr``. Run:
 
     .venv/bin/python benchmarks/bench_codec.py
 """
@@ -137,37 +138,29 @@ def _rosbags_outputs(result, points):
             JAZZY.serialize_cdr(poses[-1], 'geometry_msgs/msg/PoseStamped'))
 
 
-def node_table(points=50):
-    """Print the cost of one node output payload (Path + tip PoseStamped) three ways."""
+def node_table(points_list=(16, 41, 50)):
+    """Print the cost of the node's output payloads per input, as bytes and as objects."""
     result = solve(ArmParams(), [6.0, 1.5])
+    print('\nnode output per input [us]: ours = ros_convert.*_from_result(serialized=True) '
+          '(cdr.Plan);\nobjects = rclpy messages built (+ serialize_message: what '
+          'publish(msg) adds); rosbags = its objects + serialize_cdr')
+    print(f'{"poses":>5} {"Path ours":>10} {"objects":>9} {"+serial.":>9} {"rosbags":>9} '
+          f'{"tip ours":>9} {"Markers ours":>13} {"objects":>9} {"+serial.":>9}')
+    for points in points_list:
+        def path(serialized=False):
+            return ros_convert.path_from_result(result, STAMP, FRAME, points, serialized)
 
-    def ours():
-        return (ros_convert.path_from_result(result, STAMP, FRAME, points, serialized=True),
-                ros_convert.tip_pose_from_result(result, STAMP, FRAME, serialized=True))
-
-    def rclpy():
-        return (serialize_message(ros_convert.path_from_result(result, STAMP, FRAME, points)),
-                serialize_message(ros_convert.tip_pose_from_result(result, STAMP, FRAME)))
-
-    def rosbags():
-        return _rosbags_outputs(result, points)
-
-    assert ours()[0] == rosbags()[0] and ours()[1] == rosbags()[1]
-
-    def markers():
-        return ros_convert.markers_from_result(result, 0.03, STAMP, FRAME, points,
-                                               serialized=True)
-
-    def markers_rclpy():
-        return serialize_message(ros_convert.markers_from_result(result, 0.03, STAMP, FRAME,
-                                                                 points))
-
-    print(f'\nnode output per input, Path {points} poses + tip PoseStamped [us]:')
-    for label, fn in (('ours (cdr.Plan)', ours), ('rclpy objects + serialize', rclpy),
-                      ('rosbags objects + serialize_cdr', rosbags),
-                      ('MarkerArray ours (cdr.Plan)', markers),
-                      ('MarkerArray rclpy + serialize', markers_rclpy)):
-        print(f'  {label:34} {1e6 / _rate(fn):8.1f}')
+        def markers(serialized=False):
+            return ros_convert.markers_from_result(result, 0.03, STAMP, FRAME, points,
+                                                   serialized=serialized)
+        assert path(True) == _rosbags_outputs(result, points)[0]
+        costs = [1e6 / _rate(fn) for fn in (
+            lambda: path(True), path, lambda: serialize_message(path()),
+            lambda: _rosbags_outputs(result, points),
+            lambda: ros_convert.tip_pose_from_result(result, STAMP, FRAME, serialized=True),
+            lambda: markers(True), markers, lambda: serialize_message(markers()))]
+        print(f'{points:5d} ' + ' '.join(f'{c:{w}.1f}' for c, w in
+                                         zip(costs, (10, 9, 9, 9, 9, 13, 9, 9))))
 
 
 def main():

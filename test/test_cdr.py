@@ -137,6 +137,21 @@ def test_plan_equals_encode():
             for m in many] == [rows[2, 1]] * 2
 
 
+def test_columns_round_trip_every_field():
+    """decode_many then encode_many gives the bytes back, empty sequences included."""
+    payloads = [cdr.encode('sensor_msgs/msg/JointState', {
+        'header': {'stamp': {'sec': k, 'nanosec': 7 * k}}, 'name': ['a', 'b'],
+        'effort': [0.5 * k, -k]}) for k in range(5)]
+    (group,) = cdr.decode_many('sensor_msgs/msg/JointState', payloads)
+    assert group.columns['position'].shape == (5, 0)
+    assert cdr.encode_many('sensor_msgs/msg/JointState', group.template,
+                           group.columns) == payloads
+    plan = cdr.Plan('sensor_msgs/msg/JointState', group.template)
+    assert plan.encode({'position': [], 'effort': [1.0, -1.0], 'header.stamp.sec': 4,
+                        'header.stamp.nanosec': 28}) == payloads[4][:-16] + \
+        np.array([1.0, -1.0]).tobytes()
+
+
 def test_plan_refuses_what_the_template_does_not_hold():
     plan = cdr.Plan('sensor_msgs/msg/JointState', {'name': ['a', 'b'], 'effort': [0.0] * 2})
     with pytest.raises(ValueError, match="no numeric field 'position.x'"):

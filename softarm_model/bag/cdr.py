@@ -286,10 +286,12 @@ Column = namedtuple('Column', 'positions dtype shape elements blocks')
 
 def _blocks(elements):
     """Return (start, stride, n, width) if ``elements`` are n equal runs at one stride."""
+    if not elements.size:
+        return None
     gaps = np.flatnonzero(np.diff(elements) != 1)
     width = int(gaps[0]) + 1 if gaps.size else elements.size
     n = elements.size // width
-    if not width or n * width != elements.size:
+    if n * width != elements.size:
         return None
     runs = elements.reshape(n, width)
     stride = int(runs[1, 0] - runs[0, 0]) if n > 1 else width

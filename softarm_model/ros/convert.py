@@ -14,7 +14,7 @@ Each outbound builder also has a ``*_cdr`` twin that returns the serialized mess
 by the one codec (``bag.cdr.Plan``: a cached template of the structure, numbers written in
 place): ``Publisher.publish`` accepts those bytes as they are, and a bag writer can store
 them. They are several times faster than building the Python message objects
-(benchmarks/bench_codec.py); tests check they equal rclpy's serialization byte for byte.
+(benchmarks/bench_codec.py); tests check their bytes against rclpy's serialization.
 """
 import functools
 import math
