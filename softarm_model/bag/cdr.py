@@ -11,6 +11,7 @@ share that layout, so whole columns are read or written with numpy at once.
 """
 from collections import namedtuple
 import struct
+import threading
 
 import numpy as np
 
@@ -210,6 +211,18 @@ def decode(msgtype, data):
     return _decode(msgtype, data)[0]
 
 
+def padding(msgtype, data):
+    """Return the positions of the bytes of ``data`` that belong to no field (alignment)."""
+    _, layout, _ = _decode(msgtype, data)
+    used = np.zeros(len(data), dtype=bool)
+    for start, end in layout.spans:
+        used[start:end] = True
+    for entries in layout.leaves.values():
+        for leaf in entries:
+            used[leaf.offset:leaf.offset + _size(leaf.fmt) * leaf.count] = True
+    return np.flatnonzero(~used)
+
+
 def _column_shape(layout, path, k):
     in_sequence, is_array = layout.shapes[path]
     entries = layout.leaves[path]
@@ -268,6 +281,133 @@ def decode_many(msgtype, payloads, max_layouts=16):
     return groups
 
 
+Column = namedtuple('Column', 'positions dtype shape elements blocks')
+
+
+def _blocks(elements):
+    """Return (start, stride, n, width) if ``elements`` are n equal runs at one stride."""
+    if not elements.size:
+        return None
+    gaps = np.flatnonzero(np.diff(elements) != 1)
+    width = int(gaps[0]) + 1 if gaps.size else elements.size
+    n = elements.size // width
+    if n * width != elements.size:
+        return None
+    runs = elements.reshape(n, width)
+    stride = int(runs[1, 0] - runs[0, 0]) if n > 1 else width
+    if np.array_equal(runs, runs[0, 0] + stride * np.arange(n)[:, None] + np.arange(width)):
+        return int(runs[0, 0]), stride, n, width
+    return None
+
+
+class Plan:
+    """
+    One message structure compiled to byte offsets: encode by writing numbers in place.
+
+    ``template`` (a dict, as for ``encode``) fixes strings and sequence lengths and gives
+    every field not written later. A column is a numeric field path (``'effort'``,
+    ``'poses.pose.position.x'``, shapes as ``decode_many`` gives them) or a prefix of
+    several of one type (``'poses.pose'``: every double under it in message order).
+    """
+
+    def __init__(self, msgtype, template):
+        data, self.layout = _encode(msgtype, template)
+        self.msgtype = msgtype
+        self.data = np.frombuffer(data, dtype=np.uint8)
+        # One message, 4 bytes in: every CDR-aligned number is then aligned in memory (CDR
+        # aligns relative to the end of the header), so columns are written through typed
+        # views; the slack lets a strided block view run past the last field.
+        self.size = len(data)
+        self._padded = np.zeros(-(-(2 * self.size + 8) // 8) * 8, dtype=np.uint8)
+        self._padded[4:4 + self.size] = self.data
+        self._columns = {}
+        self._writers = {}
+
+    def _column(self, path):
+        """Return the ``Column`` of a field path or prefix (where its numbers sit)."""
+        column = self._columns.get(path)
+        if column is not None:
+            return column
+        leaves = self.layout.leaves
+        if path in leaves:
+            entries = leaves[path]
+            shape = _column_shape(self.layout, path, 1)[1:]
+        else:
+            entries = [leaf for key, found in leaves.items() if key.startswith(path + '.')
+                       for leaf in found]
+            if not entries:
+                raise ValueError(f'{self.msgtype} template has no numeric field {path!r}')
+            shape = (sum(leaf.count for leaf in entries),)
+        fmts = {leaf.fmt for leaf in entries}
+        if len(fmts) != 1:
+            raise ValueError(f'{self.msgtype}: the fields under {path!r} differ in type')
+        fmt = fmts.pop()
+        size = _size(fmt)
+        starts = np.sort([leaf.offset + size * i for leaf in entries
+                          for i in range(leaf.count)]).astype(np.int64)
+        positions = (starts[:, None] + np.arange(size)).ravel()
+        elements = (starts + 4) // size
+        column = self._columns[path] = Column(positions, np.dtype('<' + fmt), shape,
+                                              elements, _blocks(elements))
+        return column
+
+    def _writer(self, paths):
+        """Return a buffer of its own for this set of columns, with typed views onto each."""
+        buf = self._padded.copy()
+        targets = []
+        for path in paths:
+            column = self._column(path)
+            view = buf.view(column.dtype)
+            if column.blocks is None:
+                targets.append((path, column, view, column.elements))
+                continue
+            start, stride, n, width = column.blocks
+            targets.append((path, column, view[start:start + stride * n].reshape(n, stride)
+                            [:, :width], None))
+        return buf[4:4 + self.size], targets, threading.Lock()
+
+    def encode(self, columns):
+        """
+        Return the bytes of one message: the template with ``columns`` written in.
+
+        Values broadcast (a scalar fills a whole column). Each set of column names keeps a
+        buffer of its own, in which every call rewrites all of them, so nothing goes stale.
+        """
+        key = tuple(columns)
+        writer = self._writers.get(key)
+        if writer is None:
+            writer = self._writers.setdefault(key, self._writer(key))
+        out, targets, lock = writer
+        with lock:
+            for (path, column, target, elements), values in zip(targets, columns.values()):
+                try:
+                    if elements is not None:
+                        target[elements] = np.ravel(values)
+                        continue
+                    try:
+                        target[...] = values
+                    except ValueError:      # one flat run of values for several blocks
+                        target[...] = np.reshape(values, target.shape)
+                except (ValueError, TypeError):
+                    raise ValueError(f'{path}: expected shape {column.shape}, got '
+                                     f'{np.shape(values)}') from None
+            return out.tobytes()
+
+    def encode_rows(self, columns):
+        """Return one message per row of ``columns`` (first axis: the message) as bytes."""
+        k = len(next(iter(columns.values()))) if columns else 0
+        rows = np.tile(self.data, (k, 1))
+        for path, values in columns.items():
+            column = self._column(path)
+            values = np.asarray(values)
+            if values.shape != (k,) + column.shape:
+                raise ValueError(f'{path}: expected shape {(k,) + column.shape}, got '
+                                 f'{values.shape}')
+            raw = np.ascontiguousarray(values, dtype=column.dtype)
+            rows[:, column.positions] = raw.view(np.uint8).reshape(k, -1)
+        return [row.tobytes() for row in rows]
+
+
 def encode_many(msgtype, template, columns):
     """
     Encode one message per row of ``columns`` with the structure of ``template``.
@@ -276,20 +416,29 @@ def encode_many(msgtype, template, columns):
     (``'pose.position.x'``, ``'effort'``, ``'poses.pose.position.x'``) to arrays whose first
     axis is the message; shapes follow ``decode_many``. Returns a list of bytes.
     """
-    data, layout = _encode(msgtype, template)
-    k = len(next(iter(columns.values()))) if columns else 0
-    rows = np.tile(np.frombuffer(data, dtype=np.uint8), (k, 1))
-    for path, values in columns.items():
-        if path not in layout.leaves:
-            raise ValueError(f'{msgtype} template has no numeric field {path!r}')
-        entries = layout.leaves[path]
-        shape = _column_shape(layout, path, k)
-        values = np.asarray(values)
-        if values.shape != shape:
-            raise ValueError(f'{path}: expected shape {shape}, got {values.shape}')
-        values = values.reshape(k, len(entries), -1)
-        for e, leaf in enumerate(entries):
-            width = _size(leaf.fmt) * leaf.count
-            raw = np.ascontiguousarray(values[:, e], dtype=np.dtype('<' + leaf.fmt))
-            rows[:, leaf.offset:leaf.offset + width] = raw.view(np.uint8).reshape(k, width)
-    return [row.tobytes() for row in rows]
+    return Plan(msgtype, template).encode_rows(columns)
+
+
+# ---------------------------------------------------------------------------- stamps
+
+def header_stamp_ns(data):
+    """Return the header stamp [ns] of a serialized stamped message (its first field)."""
+    order = _ENCAPSULATIONS.get(bytes(data[:2]))
+    if order is None or len(data) < 12:
+        raise ValueError('not a stamped CDR message (bad header or too short)')
+    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def header_stamps_ns(payloads):
+    """Return the header stamps [ns] of serialized stamped messages as an int64 array."""
+    return np.array([header_stamp_ns(raw) for raw in payloads], dtype=np.int64)
+
+
+def with_header_stamp(data, nanoseconds):
+    """Return ``data`` (a little-endian stamped message) with its header stamp replaced."""
+    if bytes(data[:2]) != ENCAPSULATION_LE[:2] or len(data) < 12:
+        raise ValueError('not a little-endian stamped CDR message')
+    buf = bytearray(data)
+    struct.pack_into('<iI', buf, 4, *divmod(int(nanoseconds), 1_000_000_000))
+    return bytes(buf)
