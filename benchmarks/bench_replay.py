@@ -48,7 +48,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         write_s, _ = _best(lambda: write_recording(
             recording, os.path.join(tmp, 'predictions'), compression='zstd',
-            predictions=replay._prediction_arrays(recording, **arrays)), repeat=1)
+            predictions=replay._prediction_arrays(recording, arrays['prediction'],
+                                                  arrays['errors'])), repeat=1)
     rows = [('read bag (decode by offsets)', read_s, account['read'], 'messages'),
             ('solve (batch shooting)', solve_s, n, 'poses'),
             ('predict (directions + solve)', predict_s, n, 'poses'),
