@@ -25,7 +25,8 @@ class Recording:
     Time series of one experiment, stamps in seconds (header stamps), sorted.
 
     ``tip`` is the tracker sensor position (x, y, z) in softarm_base and ``tip_phi`` its
-    orientation angle about z. ``markers`` (optional) holds positions along the arm.
+    orientation angle about z; ``tip_quaternion`` (optional, (n, 4) x y z w) its full 3-D
+    orientation. ``markers`` (optional) holds positions along the arm.
     """
 
     tension_stamps: np.ndarray          # (m,)
@@ -38,6 +39,7 @@ class Recording:
     synthetic: bool = False
     description: str = ''
     metadata: dict = field(default_factory=dict)
+    tip_quaternion: np.ndarray = None   # (n, 4) x y z w, 3-D trackers
 
     def __post_init__(self):
         """Check shapes and ordering (readers sort; this guards the arrays' contract)."""
@@ -56,7 +58,8 @@ class Recording:
         """Return the recording restricted to the tracker samples where ``mask`` is True."""
         return Recording(self.tension_stamps, self.tensions, self.tracker_stamps[mask],
                          self.tip[mask], self.tip_phi[mask], self.marker_stamps, self.markers,
-                         self.synthetic, self.description, self.metadata)
+                         self.synthetic, self.description, self.metadata,
+                         None if self.tip_quaternion is None else self.tip_quaternion[mask])
 
 
 def tensions_at(recording, stamps):

@@ -14,6 +14,7 @@ from softarm_model.analysis.recording import PLATEAU_S, Recording, register, sol
     turning_directions
 from softarm_model.model import solve
 from softarm_model.model.effects import arm_params, registration
+from softarm_model.model.inputs import TENDON_NAMES
 
 
 @dataclass(frozen=True)
@@ -37,23 +38,30 @@ def hold_profile(levels, hold_s=3.0, ramp_s=1.0, rate_hz=200.0, second=None):
     """
     levels = np.asarray(levels, dtype=float)
     second = np.zeros_like(levels) if second is None else np.asarray(second, dtype=float)
-    knots_t, knots_1, knots_2 = [0.0], [levels[0]], [second[0]]
+    return staircase(np.stack([levels, second], axis=-1), hold_s, ramp_s, rate_hz)
+
+
+def staircase(levels, hold_s=3.0, ramp_s=1.0, rate_hz=200.0):
+    """
+    Piecewise-linear tensions through the rows of ``levels`` (k, tendons) [N].
+
+    Hold the first row, ramp to the next, hold it, ... Returns (stamps (m,),
+    tensions (m, tendons)).
+    """
+    levels = np.atleast_2d(np.asarray(levels, dtype=float))
+    knots_t, rows = [0.0, hold_s], [levels[0], levels[0]]
     t = hold_s
-    knots_t.append(t)
-    knots_1.append(levels[0])
-    knots_2.append(second[0])
-    for a, b in zip(levels[1:], second[1:]):
+    for row in levels[1:]:
         t += ramp_s
         knots_t.append(t)
-        knots_1.append(a)
-        knots_2.append(b)
+        rows.append(row)
         t += hold_s
         knots_t.append(t)
-        knots_1.append(a)
-        knots_2.append(b)
+        rows.append(row)
+    rows = np.array(rows)
     stamps = np.arange(0.0, t + 0.5 / rate_hz, 1.0 / rate_hz)
-    tensions = np.stack([np.interp(stamps, knots_t, knots_1),
-                         np.interp(stamps, knots_t, knots_2)], axis=-1)
+    tensions = np.stack([np.interp(stamps, knots_t, rows[:, j]) for j in range(rows.shape[1])],
+                        axis=-1)
     return stamps, tensions
 
 
@@ -69,14 +77,21 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     """
     Record a SYNTHETIC experiment of the arm ``truth`` driven by true base tensions.
 
-    ``stamps``/``tensions`` describe the true tensions (fine sampling). ``tip_disturbance``
-    is an optional callable (tracker stamps, true arm tensions, result) -> (n, 2) added to
-    the true sensor position: a way to put effects outside the catalog into test data.
-    ``markers`` > 0 also records that many positions along the arm (flanges).
+    ``stamps``/``tensions`` describe the true tensions (fine sampling), one column per
+    tendon of ``truth`` in its order. ``tip_disturbance`` is an optional callable (tracker
+    stamps, true arm tensions, result) -> (n, 2) (or (n, 3) for a 3-D arm) added to the
+    true sensor position: a way to put effects outside the catalog into test data.
+    ``markers`` > 0 also records that many positions along the arm (flanges); a 3-D arm
+    whose params define ``marker_points`` records those instead (docs/replay.md layout).
     """
     rng = np.random.default_rng(seed)
     stamps = np.asarray(stamps, dtype=float)
     tensions = np.asarray(tensions, dtype=float)
+    names = arm_params(truth).tendon_names
+    if tensions.ndim != 2 or tensions.shape[1] != len(names):
+        raise ValueError(f'tensions must have one column per tendon {list(names)}, got shape '
+                         f'{tensions.shape}')
+    count = len(names)
     duration = stamps[-1] - stamps[0]
 
     def grid(rate):
@@ -87,7 +102,7 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     # Tension stream: the measured value is what reaches the arm plus the bias and noise.
     tension_stamps = grid(noise.tension_rate_hz)
     true_at_sensor = np.stack([np.interp(tension_stamps, stamps, tensions[:, j])
-                               for j in range(2)], axis=-1)
+                               for j in range(count)], axis=-1)
     measured = true_at_sensor + truth.tension_bias + \
         rng.normal(0.0, noise.tension_n, true_at_sensor.shape)
 
@@ -96,7 +111,8 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     tracker_stamps = tracker_stamps[(tracker_stamps - truth.time_offset >= stamps[0]) &
                                     (tracker_stamps - truth.time_offset <= stamps[-1])]
     arm_time = tracker_stamps - truth.time_offset
-    arm = np.stack([np.interp(arm_time, stamps, tensions[:, j]) for j in range(2)], axis=-1)
+    arm = np.stack([np.interp(arm_time, stamps, tensions[:, j]) for j in range(count)],
+                   axis=-1)
     # The true arm's friction follows the direction of motion: it flips at turning points.
     fine = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0
     true_dirs = turning_directions(tensions, truth.direction_threshold,
@@ -106,6 +122,13 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     result = solve_batch(arm_params(truth).replace(tension_bias=0.0), arm, true_dirs[index])
     if not np.all(result.ok):
         raise ValueError(f'simulated arm did not solve: {result.message}')
+    metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
+    if result.spatial:
+        metadata['tendon_names'] = list(names)
+        spatial = _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
+                                   tip_disturbance, metadata)
+        return _recording(stamps, start_time, tension_stamps, measured, tracker_stamps,
+                          description, metadata, *spatial)
     sensor = result.sensor.copy()
     angle = registration(truth)[0]
     if tip_disturbance is not None:
@@ -117,7 +140,6 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     tip_phi = result.phi[:, -1] + angle + rng.normal(0.0, noise.tracker_rad, n)
 
     marker_stamps = marker_positions = None
-    metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
     if markers:
         # Flanges equally spaced along the undeformed arm, the last at the tip.
         arc = truth.length * np.arange(1, markers + 1) / markers
@@ -128,12 +150,72 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
         # Where the markers sit along the undeformed arm, for replay.
         metadata['marker_arc_positions'] = arc.tolist()
 
+    return _recording(stamps, start_time, tension_stamps, measured, tracker_stamps,
+                      description, metadata, tip, tip_phi, marker_stamps, marker_positions)
+
+
+def _recording(stamps, start_time, tension_stamps, measured, tracker_stamps, description,
+               metadata, tip, tip_phi, marker_stamps, marker_positions, quaternion=None):
     shift = start_time - stamps[0]
     return Recording(tension_stamps=tension_stamps + shift, tensions=measured,
                      tracker_stamps=tracker_stamps + shift, tip=tip, tip_phi=tip_phi,
                      marker_stamps=None if marker_stamps is None else marker_stamps + shift,
                      markers=marker_positions, synthetic=True, description=description,
-                     metadata=metadata)
+                     metadata=metadata, tip_quaternion=quaternion)
+
+
+def _quaternion_product(a, b):
+    """Hamilton product of quaternions (..., 4) stored (w, x, y, z)."""
+    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+
+
+def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
+                     tip_disturbance, metadata):
+    """
+    Tracker streams of a 3-D arm: tip position, full orientation and markers, with noise.
+
+    The tip orientation is the section frame R(L) (eq. 14-15), turned by a random rotation
+    vector of ``noise.tracker_rad`` per axis in the section frame. Markers: the params'
+    ``marker_points`` (all but the last, the tip tracker) or ``markers`` flanges on the axis.
+    """
+    if any(registration(truth)):
+        raise ValueError('tracker_registration is a planar effect (a turn about z of the '
+                         'planar tracker frame): it is not simulated for a 3-D arm')
+    n = tracker_stamps.size
+    sensor = result.sensor.copy()
+    if tip_disturbance is not None:
+        extra = np.asarray(tip_disturbance(tracker_stamps, arm, result), dtype=float)
+        sensor[:, :extra.shape[1]] += extra
+    tip = sensor + rng.normal(0.0, noise.tracker_m, sensor.shape)
+    turn = rng.normal(0.0, noise.tracker_rad, (n, 3))
+    angle = np.linalg.norm(turn, axis=1)
+    axis = turn / np.where(angle > 0, angle, 1.0)[:, None]
+    delta = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axis],
+                           axis=1)
+    wxyz = _quaternion_product(result.quaternion[:, -1], delta)
+    quaternion = wxyz[:, [1, 2, 3, 0]]
+    x, y, z, w = quaternion.T
+    tip_phi = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    defined = arm_params(truth).markers
+    marker_stamps = positions = None
+    if defined and markers:
+        raise ValueError(f'the params define markers {[m.name for m in defined]} '
+                         f'(marker_points): they are recorded; drop --markers')
+    if len(defined) > 1:
+        positions = result.markers[:, :-1].copy()
+    elif markers:
+        arc = truth.length * np.arange(1, markers + 1) / markers
+        positions = result.points_at(arc)
+        metadata['marker_arc_positions'] = arc.tolist()
+    if positions is not None:
+        marker_stamps = tracker_stamps
+        positions += rng.normal(0.0, noise.tracker_m, positions.shape)
+    return tip, tip_phi, marker_stamps, positions, quaternion
 
 
 # Effects OUTSIDE the catalog (model.effects.EFFECTS), for testing that discovery does not
@@ -194,38 +276,42 @@ def out_of_plane(recording, fraction):
                      tip, recording.tip_phi, recording.marker_stamps, recording.markers,
                      recording.synthetic,
                      f'{recording.description}; out-of-plane deflection z = {fraction:g} y',
-                     dict(recording.metadata, out_of_plane_fraction=fraction))
+                     dict(recording.metadata, out_of_plane_fraction=fraction),
+                     recording.tip_quaternion)
 
 
 def antagonistic_profile(high=8.0, pretension=1.0, steps=4, hold_s=3.0, ramp_s=1.0,
-                         rate_hz=200.0):
+                         rate_hz=200.0, tendons=len(TENDON_NAMES)):
     """
-    Staircases bending both ways with both tendons under ``pretension`` [N].
+    Staircases bending every way with all ``tendons`` under ``pretension`` [N].
 
-    tendon_1 climbs from the pretension to ``high`` in ``steps`` levels and back (bending to
-    one side), then tendon_2 does the same (the other side). Returns (stamps, tensions).
+    tendon_1 climbs from the pretension to ``high`` in ``steps`` levels and back (bending
+    toward its side), then tendon_2 does the same, and so on. Returns (stamps, tensions).
     """
     up = np.linspace(pretension, high, steps + 1)
     side = np.concatenate([up, up[-2::-1]])
-    rest = np.full(side.size - 1, pretension)
-    one = np.concatenate([side, rest])
-    two = np.concatenate([np.full(side.size, pretension), side[1:]])
-    return hold_profile(one, hold_s=hold_s, ramp_s=ramp_s, rate_hz=rate_hz, second=two)
+    columns = []
+    for j in range(tendons):
+        parts = [side if k == j else np.full(side.size, pretension) for k in range(tendons)]
+        columns.append(np.concatenate([parts[0]] + [p[1:] for p in parts[1:]]))
+    return staircase(np.stack(columns, axis=-1), hold_s=hold_s, ramp_s=ramp_s,
+                     rate_hz=rate_hz)
 
 
 def controller_profile(duration_s=120.0, low=1.0, high=8.0, band_hz=(0.05, 0.25), seed=0,
-                       rate_hz=200.0):
+                       rate_hz=200.0, tendons=len(TENDON_NAMES)):
     """
     Smooth band-limited tensions as a controller tracking a moving target makes: no holds.
 
-    Each tendon independently follows a random sum of sines with frequencies in ``band_hz``,
-    scaled to [``low``, ``high``] N, so both are active (``low`` is the pretension) and each
-    reverses its direction of motion every few seconds. Returns (stamps, tensions).
+    Each of ``tendons`` independently follows a random sum of sines with frequencies in
+    ``band_hz``, scaled to [``low``, ``high``] N, so all are active (``low`` is the
+    pretension) and each reverses its direction of motion every few seconds. Returns
+    (stamps, tensions).
     """
     rng = np.random.default_rng(seed)
     stamps = np.arange(0.0, duration_s + 0.5 / rate_hz, 1.0 / rate_hz)
-    tensions = np.empty((stamps.size, 2))
-    for j in range(2):
+    tensions = np.empty((stamps.size, tendons))
+    for j in range(tendons):
         freqs = rng.uniform(band_hz[0], band_hz[1], 8)
         phases = rng.uniform(0.0, 2 * np.pi, 8)
         amps = rng.uniform(0.5, 1.0, 8)
@@ -282,7 +368,9 @@ def add_faults(recording, faults, seed=0):
         index = np.sort(np.concatenate([index, twice]), kind='stable')
         info['duplicates'] = int(twice.size)
     info['removed_by_dropouts'] = int(n - np.count_nonzero(keep))
+    quaternion = recording.tip_quaternion
     return Recording(recording.tension_stamps, recording.tensions, stamps[index], tip[index],
                      phi[index], recording.marker_stamps, recording.markers,
                      recording.synthetic, recording.description,
-                     dict(recording.metadata, faults=dict(vars(faults), **info)))
+                     dict(recording.metadata, faults=dict(vars(faults), **info)),
+                     None if quaternion is None else quaternion[index])

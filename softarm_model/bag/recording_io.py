@@ -350,9 +350,12 @@ def _written_phi(recording):
 def recording_topics(recording):
     """Return the recorded topics of ``recording`` as ``Topic`` lists of CDR messages."""
     phi, _ = _written_phi(recording)
+    if recording.tip_quaternion is not None:
+        phi = np.asarray(recording.tip_quaternion, dtype=float)
+    names = list(recording.metadata.get('tendon_names') or TENDONS)
     topics = [
         _topic(TENSIONS, recording.tension_stamps,
-               {'name': list(TENDONS), 'effort': [0.0] * len(TENDONS)},
+               {'name': names, 'effort': [0.0] * len(names)},
                {**_header_columns(recording.tension_stamps), 'effort': recording.tensions}),
         _topic(TRACKER, recording.tracker_stamps,
                {'header': {'frame_id': BASE_FRAME}},

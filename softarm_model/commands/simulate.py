@@ -5,10 +5,12 @@ import os
 import numpy as np
 
 from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
-    controller_profile, Faults, hold_profile, Noise, simulate, sweep_levels
+    controller_profile, Faults, hold_profile, Noise, simulate, staircase, sweep_levels
 from softarm_model.bag import write_recording
 from softarm_model.commands.common import add_params_argument, params_from
 from softarm_model.model import EFFECTS
+from softarm_model.model.effects import arm_params
+from softarm_model.model.inputs import TENDON_NAMES
 
 START_TIME = 1767225600.0   # 2026-01-01T00:00:00Z: a fixed epoch keeps output reproducible
 MAX_RATE_HZ = 100000.0      # per stream
@@ -69,6 +71,16 @@ def _effect(text):
     return name, values[0] if len(parts) == 1 else tuple(values)
 
 
+def _tension(text):
+    name, sep, value = text.partition('=')
+    try:
+        if not sep or not name.strip():
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected NAME=TENSION, got {text!r}') from None
+
+
 def _levels(text):
     try:
         levels = [float(v) for v in text.split(',') if v.strip()]
@@ -84,7 +96,7 @@ def add_arguments(parser):
     parser.add_argument('--out', metavar='DIR', default=os.path.join('out', 'simulated'),
                         help='bag directory to write (default: out/simulated)')
     add_params_argument(parser)
-    profile = parser.add_argument_group('tension profile (tendon_1)')
+    profile = parser.add_argument_group('tension profile (--tendon, default the first)')
     profile.add_argument('--profile',
                          choices=('sweep', 'steps', 'ramp', 'antagonistic', 'controller'),
                          default='sweep',
@@ -108,6 +120,14 @@ def add_arguments(parser):
                          help='tendon_2: slack (0 N), constant (--t2) or mirror (an '
                               'antagonist: high when tendon_1 is low, T2 = min + max - T1)')
     profile.add_argument('--t2', type=float, default=0.0, help='tendon_2 tension [N]')
+    profile.add_argument('--tendon', metavar='NAME',
+                         help='sweep/steps/ramp: the tendon that follows the profile (default: '
+                              "the params file's first tendon); --second then means the "
+                              'other tendon of a two-tendon file')
+    profile.add_argument('--tension', type=_tension, action='append', default=[],
+                         metavar='NAME=T',
+                         help='sweep/steps/ramp: hold tendon NAME at T [N] (the others are '
+                              'slack); repeatable, for files with any number of tendons')
     truth = parser.add_argument_group('the simulated arm and its measurement')
     truth.add_argument('--effect', type=_effect, action='append', default=[],
                        metavar='NAME=VALUE',
@@ -146,23 +166,48 @@ def add_arguments(parser):
     parser.add_argument('--description', default='', help='text stored with the bag')
 
 
-def profile_from(args):
-    """Return the true tension profile (stamps, tensions (m, 2)) the options describe."""
+def _columns(args, names):
+    """Return (index of the driven tendon, {index: constant tension}) of the options."""
+    driven = args.tendon or names[0]
+    if driven not in names:
+        raise ValueError(f'--tendon {driven}: not a tendon of the params file {list(names)}')
+    held = {}
+    for name, value in args.tension:
+        if name not in names or name == driven:
+            raise ValueError(f'--tension {name}: give another tendon of the params file '
+                             f'{[n for n in names if n != driven]}')
+        held[names.index(name)] = value
+    if (args.second != 'slack' or args.t2) and len(names) != len(TENDON_NAMES):
+        raise ValueError(f'--second/--t2 name the other tendon of a two-tendon file; this one '
+                         f'has {len(names)} {list(names)}: use --tension NAME=T')
+    if held and args.second != 'slack':
+        raise ValueError('--tension and --second both set the other tendon: give one')
+    return names.index(driven), held
+
+
+def profile_from(args, names=TENDON_NAMES):
+    """Return the true tension profile (stamps, tensions (m, tendons)) the options describe."""
+    names = list(names)
     if args.profile in ('antagonistic', 'controller'):
+        if args.tendon or args.tension:
+            raise ValueError(f'--tendon/--tension shape the sweep, steps and ramp profiles, not '
+                             f'{args.profile} (every tendon moves)')
         if not 0 <= args.pretension < args.high:
             raise ValueError('--pretension must be >= 0 N and below --high')
         if args.profile == 'controller':
             duration = args.duration or 120.0
             if duration < 5:
                 raise ValueError('--duration must be >= 5 s for the controller profile')
-            profile = controller_profile(duration, args.pretension, args.high, seed=args.seed)
+            profile = controller_profile(duration, args.pretension, args.high, seed=args.seed,
+                                         tendons=len(names))
             return profile, np.zeros(0)
         hold, ramp = args.hold, args.ramp
         if args.duration:
-            levels = 4 * args.steps - 3
+            levels = 2 * len(names) * (args.steps - 1) + 1
             scale = args.duration / (hold * levels + ramp * (levels - 1))
             hold, ramp = hold * scale, ramp * scale
-        profile = antagonistic_profile(args.high, args.pretension, args.steps - 1, hold, ramp)
+        profile = antagonistic_profile(args.high, args.pretension, args.steps - 1, hold, ramp,
+                                       tendons=len(names))
         return profile, np.zeros(0)
     if args.profile == 'steps':
         if not args.levels:
@@ -181,15 +226,26 @@ def profile_from(args):
         hold, ramp = hold * scale, ramp * scale
     if hold < 0 or ramp <= 0:
         raise ValueError('hold must be >= 0 s and ramp > 0 s')
+    driven, held = _columns(args, names)
     second = {'slack': None, 'constant': np.full(levels.size, args.t2),
               'mirror': levels.min() + levels.max() - levels}[args.second]
-    if np.any(levels < 0) or (second is not None and np.any(second < 0)):
+    if np.any(levels < 0) or (second is not None and np.any(second < 0)) or \
+            any(v < 0 for v in held.values()):
         raise ValueError('tensions must be >= 0 N (a tendon cannot push)')
-    return hold_profile(levels, hold_s=hold, ramp_s=ramp, second=second), levels
+    if driven == 0 and not held and len(names) == len(TENDON_NAMES):
+        return hold_profile(levels, hold_s=hold, ramp_s=ramp, second=second), levels
+    rows = np.zeros((levels.size, len(names)))
+    rows[:, driven] = levels
+    if second is not None:
+        rows[:, 1 - driven] = second
+    for j, value in held.items():
+        rows[:, j] = value
+    return staircase(rows, hold_s=hold, ramp_s=ramp), levels
 
 
-def describe(args, levels, effects):
+def describe(args, levels, effects, names=TENDON_NAMES):
     """One line saying what was simulated (stored in the bag)."""
+    names = list(names)
     shape = {'sweep': f'sweep {args.low:g}-{args.high:g} N in {args.steps} levels up and '
                       f'down x{args.cycles}',
              'steps': f'holds at {", ".join(f"{v:g}" for v in levels)} N',
@@ -197,10 +253,19 @@ def describe(args, levels, effects):
              'antagonistic': f'staircases {args.pretension:g}-{args.high:g} N bending both ways',
              'controller': f'controller-like smooth tensions {args.pretension:g}-{args.high:g} '
                            'N, no holds'}[args.profile]
-    second = {'slack': 'tendon_2 slack', 'constant': f'tendon_2 at {args.t2:g} N',
-              'mirror': 'tendon_2 mirrored'}[args.second]
+    driven = args.tendon or names[0]
+    other = ([n for n in names if n != driven] or ['tendon_2'])[0]
+    second = {'slack': f'{other} slack', 'constant': f'{other} at {args.t2:g} N',
+              'mirror': f'{other} mirrored'}[args.second]
+    if len(names) != len(TENDON_NAMES) or args.tension:
+        held = dict(args.tension)
+        second = ', '.join(f'{n} at {held[n]:g} N' if n in held else f'{n} slack'
+                           for n in names if n != driven)
+    if driven != names[0] or len(names) != len(TENDON_NAMES):
+        shape = f'{driven}: {shape}'
     if args.profile in ('antagonistic', 'controller'):
-        second = 'both tendons active'
+        second = 'both tendons active' if len(names) == len(TENDON_NAMES) else \
+            f'all {len(names)} tendons active'
     faults = [f'{label} {value:g}' for label, value in (
         ('outliers', args.outliers), ('dropouts s', args.dropout),
         ('duplicates', args.duplicates)) if value]
@@ -222,14 +287,15 @@ def run(args):
     truth = params
     for name, value in effects.items():
         truth = EFFECTS[name].apply(truth, value)
-    (stamps, tensions), levels = profile_from(args)
+    names = arm_params(params).tendon_names
+    (stamps, tensions), levels = profile_from(args, names)
     _check_size(args, stamps)
     noise = Noise(tension_n=args.tension_noise, tracker_m=args.tracker_noise,
                   tracker_rad=args.tracker_angle_noise, jitter_s=args.jitter,
                   tension_rate_hz=args.tension_rate, tracker_rate_hz=args.tracker_rate)
     if not (0 <= args.outliers <= 1 and 0 <= args.duplicates <= 1 and args.dropout >= 0):
         raise ValueError('--outliers and --duplicates must lie in [0, 1], --dropout >= 0')
-    description = describe(args, levels, effects)
+    description = describe(args, levels, effects, names)
     recording = simulate(truth, stamps, tensions, noise=noise, seed=args.seed,
                          start_time=args.start_time, description=description,
                          markers=args.markers)
@@ -243,6 +309,9 @@ def run(args):
     recording.metadata['profile'] = {'kind': args.profile, 'levels_n': levels.tolist(),
                                      'second': args.second, 't2_n': args.t2,
                                      'pretension_n': args.pretension}
+    if args.tendon or args.tension or len(names) != len(TENDON_NAMES):
+        recording.metadata['profile'].update(tendon=args.tendon or names[0],
+                                             tensions_n=dict(args.tension))
     compression = None if args.compression == 'none' else args.compression
     path = write_recording(recording, args.out, compression=compression)
     print(f'wrote {path}: {recording.tension_stamps.size} tension samples, '
