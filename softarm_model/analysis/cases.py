@@ -7,6 +7,11 @@ the tip alone. Each case is one static shape: its mean marker positions are the 
 errors are 3-D Euclidean per sample (as the SoRoMoX authors report them). Every held-out
 figure comes from leave-one-case-out: case k is predicted by parameters fitted on the
 other cases only.
+
+A time-series recording of a 3-D arm (no ``cases`` in its metadata) is fitted the same way
+on its static holds (``analysis.holds.find_holds``): each hold becomes a case, with the
+hold's mean tensions and its tendon directions (friction, eq. 1); the data are the tip
+tracker and the params' markers, or the tip alone when the params define none.
 """
 from dataclasses import dataclass, replace
 import math
@@ -15,8 +20,9 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from softarm_model.analysis.recording import tensions_at
-from softarm_model.model import solve
+from softarm_model.analysis.holds import find_holds
+from softarm_model.analysis.recording import directions_at, tensions_at
+from softarm_model.model import solve, StiffnessLaw
 from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, tendon_effects
 
 FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
@@ -26,6 +32,10 @@ CLAIM_Z = 1.5               # paired z over the cases: the gain is not one case'
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
 # Catalog effects that act on a static 3-D arm (time, friction and registration do not).
 STATIC_EFFECTS = ('base_tilt',)
+# ... and on the holds of a time series (loading and unloading holds carry friction).
+HOLD_EFFECTS = ('base_tilt', 'sensor_offset', 'tip_payload', 'tendon_friction',
+                'tension_offset')
+TIP = 'tip'                 # the one marker of params without marker_points: the tip tracker
 
 
 @dataclass(frozen=True)
@@ -37,6 +47,7 @@ class Case:
     tensions: np.ndarray    # (tendons,) [N]
     samples: np.ndarray     # (n, markers, 3): the PoseArray markers, then the tip tracker
     mean: np.ndarray        # (markers, 3)
+    directions: np.ndarray = None   # (tendons,) of a hold; None: pulling (static cases)
 
 
 def case_index(recording, start=None):
@@ -54,8 +65,49 @@ def case_index(recording, start=None):
     return out
 
 
+def marker_names(params):
+    """Return the names of the fitted points: the params' markers, or the tip tracker."""
+    return [m.name for m in arm_params(params).markers] or [TIP]
+
+
+def from_holds(recording):
+    """Return True when the recording lists no static cases: its holds are the cases."""
+    return not recording.metadata.get('cases')
+
+
+def hold_cases(recording, params):
+    """Return the static holds of a time-series recording as ``Case`` s (at least 3)."""
+    arm = arm_params(params)
+    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
+    if count != max(len(arm.markers), 1):
+        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
+                         f'/tracker/markers), the params define {len(arm.markers)}')
+    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
+        raise ValueError('the markers must share the tip tracker stamps to fit the holds')
+    cases = []
+    for hold in find_holds(recording):
+        idx = hold.tracker_index
+        samples = np.concatenate([recording.markers[idx], recording.tip[idx, None]], axis=1) \
+            if count > 1 else recording.tip[idx, None]
+        keep = np.all(np.isfinite(samples), axis=(1, 2))
+        idx, samples = idx[keep], samples[keep]
+        if not idx.size:
+            continue
+        middle = np.array([0.5 * (hold.start + hold.end)]) - params.time_offset
+        directions = directions_at(recording, middle, params.direction_threshold,
+                                   lag_free=True)[0]
+        cases.append(Case(f'hold{len(cases) + 1}', idx, np.maximum(hold.tensions, 0.0),
+                          samples, samples.mean(axis=0), directions.astype(float)))
+    if len(cases) < 3:
+        raise ValueError(f'the recording has {len(cases)} static holds with tracker samples; '
+                         f'at least 3 are needed to fit a 3-D arm on its holds')
+    return cases
+
+
 def static_cases(recording, params):
     """Return the ``Case`` list of a static recording (ValueError when it has none)."""
+    if from_holds(recording):
+        return hold_cases(recording, params)
     arm = arm_params(params)
     if not arm.markers:
         raise ValueError('the params define no markers (marker_points): nothing to fit')
@@ -83,12 +135,15 @@ def static_cases(recording, params):
     return cases
 
 
-def predict_cases(params, tensions):
+def predict_cases(params, tensions, directions=None):
     """Predicted markers (cases, markers, 3): defined markers, the last as the tip tracker."""
     arm = arm_params(params)
-    result = solve(arm, np.asarray(tensions, dtype=float))
-    points = np.array(result.markers, dtype=float)
-    points[:, -1] = result.sensor
+    result = solve(arm, np.asarray(tensions, dtype=float), directions=directions)
+    if result.markers is None or not arm.markers:
+        points = np.array(result.sensor, dtype=float)[:, None]
+    else:
+        points = np.array(result.markers, dtype=float)
+        points[:, -1] = result.sensor
     # A converged shape farther out than twice the arm is a non-physical branch.
     wild = np.any(np.linalg.norm(points, axis=-1) > 2.0 * arm.length, axis=1)
     points[~result.ok | wild] = np.nan
@@ -127,6 +182,44 @@ KNOBS = {
 CALIBRATE_KNOBS = ('ae_scale', 'ei_scale', 'ei_slope')
 
 
+def _ei_coefficient(params, power, value):
+    law = params.ei
+    if len(law.coefficients) != 2:
+        raise ValueError(f'calibrating a 3-D arm without a body needs a linear ei law (2 '
+                         f'coefficients, eq. 35), the params give {len(law.coefficients)}')
+    coefficients = list(law.coefficients)
+    coefficients[1 - power] = float(value)
+    return params.replace(ei=StiffnessLaw(tuple(coefficients), law.calibrated_range))
+
+
+def _scale_ae_law(params, factor):
+    law = params.ae
+    return params.replace(ae=StiffnessLaw(tuple(c * factor for c in law.coefficients),
+                                          law.calibrated_range))
+
+
+# Knobs of an arm described by the laws of eq. (35)-(36) (no body): the linear EI law's
+# coefficients and a factor on the whole AE law (its drive, the tension sum, moves the tip
+# along the axis only).
+LAW_KNOBS = {
+    'ei_coef_1': ('EI law slope a of EI = a T_bend + b (ei.coefficients[0]) [N m^2/N]',
+                  lambda p: p.ei.coefficients[0], (-0.05, 0.05),
+                  lambda p, v: _ei_coefficient(p, 1, v)),
+    'ei_coef_0': ('EI law intercept b of EI = a T_bend + b (ei.coefficients[1]) [N m^2]',
+                  lambda p: p.ei.coefficients[-1], (1e-4, 1.0),
+                  lambda p, v: _ei_coefficient(p, 0, v)),
+    'ae_law_scale': ('AE law (eq. 36) multiplied: ae.coefficients scaled', 0.0,
+                     (math.log(0.1), math.log(10.0)),
+                     lambda p, v: _scale_ae_law(p, math.exp(v))),
+}
+LOG_KNOBS = ('ae_scale', 'ei_scale', 'ae_law_scale')
+
+
+def default_knobs(params):
+    """Knobs calibrated by default: the body's (``CALIBRATE_KNOBS``) or the laws'."""
+    return CALIBRATE_KNOBS if arm_params(params).body is not None else tuple(LAW_KNOBS)
+
+
 def _effect_knob(effect):
     lo, hi = effect.bounds
     return (effect.meaning, effect.null, (lo, hi), effect.apply)
@@ -137,9 +230,11 @@ class Fitter:
 
     def __init__(self, params, cases, knobs, extra=None):
         self.params, self.cases = params, cases
-        self.table = dict(KNOBS, **(extra or {}))
+        self.table = dict(KNOBS, **LAW_KNOBS, **(extra or {}))
         self.knobs = tuple(knobs)
         self.tensions = np.array([c.tensions for c in cases])
+        self.directions = None if any(c.directions is None for c in cases) else \
+            np.array([c.directions for c in cases])
         self.means = np.array([c.mean for c in cases])
         self.evaluations = 0
 
@@ -153,6 +248,8 @@ class Fitter:
                 out.append(law[0] if len(law) == 2 else 0.0)
             elif k in KNOBS:
                 out.append(KNOBS[k][1])
+            elif callable(self.table[k][1]):
+                out.append(self.table[k][1](self.params))
             else:
                 out.append(self.table[k][1])
         return np.array(out, dtype=float)
@@ -173,7 +270,8 @@ class Fitter:
         case stays held out.
         """
         self.evaluations += 1
-        return predict_cases(self.apply(values), self.tensions)[np.asarray(rows)]
+        return predict_cases(self.apply(values), self.tensions,
+                             self.directions)[np.asarray(rows)]
 
     def residual(self, values, rows):
         diff = self.predict(values, rows) - self.means[rows]
@@ -267,7 +365,7 @@ def _describe(fitter, values, ci):
     for k, (name, value) in enumerate(zip(fitter.knobs, values)):
         meaning = fitter.table[name][0]
         half = ci[k] if ci else None
-        if name in ('ae_scale', 'ei_scale'):
+        if name in LOG_KNOBS:
             out[name] = {'value': math.exp(value), 'meaning': meaning,
                          'ci95': None if half is None else
                          [math.exp(value - half), math.exp(value + half)]}
@@ -277,40 +375,47 @@ def _describe(fitter, values, ci):
     return out
 
 
-def calibrate_cases(recording, params, knobs=CALIBRATE_KNOBS):
+def calibrate_cases(recording, params, knobs=None):
     """
     Fit the body's stiffness laws on every marker of a static recording.
+
+    ``knobs`` default to ``default_knobs``: the body's, or the EI/AE laws' for an arm
+    without a body (a time series fitted on its holds).
 
     Returns (fitted params, report): parameters with 95 % intervals, in-sample and
     leave-one-case-out per-marker errors (``heldout``), per case, and the fold estimates.
     """
     started = time.perf_counter()
+    knobs = default_knobs(params) if knobs is None else tuple(knobs)
     cases = static_cases(recording, params)
     arm = arm_params(params)
-    names = [m.name for m in arm.markers]
+    names = marker_names(params)
     fitter = Fitter(params, cases, knobs)
     rows = np.arange(len(cases))
-    before = predict_cases(params, fitter.tensions)
+    before = predict_cases(params, fitter.tensions, fitter.directions)
     values, fit = fitter.fit_all()
     fitted = fitter.apply(values)
     inside = fitter.predict(values, rows)
     held, folds = fitter.heldout(values)
     body = arm_params(fitted).body
+    result = {'ei_scale': arm_params(fitted).ei_scale,
+              'ei_coefficients': list(fitted.ei.coefficients),
+              'ae_coefficients': list(fitted.ae.coefficients)} if body is None else \
+        {'youngs_modulus_pa': body.youngs_modulus, 'ei_scale': arm_params(fitted).ei_scale,
+         'ei_law': list(body.ei_law), 'ae_law': list(body.ae_law)}
     report = {
-        'kind': 'static_cases',
+        'kind': 'holds' if from_holds(recording) else 'static_cases',
         'cases': [c.name for c in cases],
         'markers': names,
         'knobs': list(knobs),
         'parameters': _describe(fitter, values, _ci95(fit)),
-        'result': {'youngs_modulus_pa': body.youngs_modulus,
-                   'ei_scale': arm_params(fitted).ei_scale,
-                   'ei_law': list(body.ei_law), 'ae_law': list(body.ae_law)},
+        'result': result,
         'start_error_m': marker_stats(names, cases, before, arm.length),
         'fitted_error_m': marker_stats(names, cases, inside, arm.length),
         'heldout_error_m': marker_stats(names, cases, held, arm.length),
         'heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
                                for c, row in zip(cases, case_errors(cases, held))},
-        'fold_parameters': {k: (np.exp(folds[:, i]) if k in ('ae_scale', 'ei_scale')
+        'fold_parameters': {k: (np.exp(folds[:, i]) if k in LOG_KNOBS
                                 else folds[:, i]).tolist() for i, k in enumerate(knobs)},
         'solves': fitter.evaluations,
         'time_s': time.perf_counter() - started,
@@ -318,12 +423,16 @@ def calibrate_cases(recording, params, knobs=CALIBRATE_KNOBS):
     return fitted, report
 
 
-def candidate_knobs(params, effects=None):
-    """Effects a static 3-D recording can test: per-tendon ones and the static catalog."""
+def candidate_knobs(params, effects=None, holds=False):
+    """
+    Effects a static 3-D recording can test: per-tendon ones and the static catalog.
+
+    ``holds``: the cases are holds of a time series (``HOLD_EFFECTS``).
+    """
     out = {e.parameter: _effect_knob(e) for e in tendon_effects(params, effects)}
     if effects is None or 'marker_mount' in effects:
         out.update({e.parameter: _effect_knob(e) for e in marker_effects(params)})
-    for name in STATIC_EFFECTS:
+    for name in HOLD_EFFECTS if holds else STATIC_EFFECTS:
         if effects is None or name in effects:
             e = EFFECTS[name]
             out[e.parameter] = _effect_knob(e)
@@ -350,7 +459,7 @@ def _screen(fold_params, cases, name, table):
     return points
 
 
-def discover_cases(recording, params, knobs=CALIBRATE_KNOBS, effects=None, max_effects=2):
+def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
     """
     Trace the held-out residual of a static recording to a missing effect.
 
@@ -359,13 +468,15 @@ def discover_cases(recording, params, knobs=CALIBRATE_KNOBS, effects=None, max_e
     is claimed when, held out, it lowers the mean marker error by more than ``CLAIM_M``,
     on ``CLAIM_FOLD_FRACTION`` of the cases, with paired z >= ``CLAIM_Z``; then it is
     refitted jointly with the knobs, in every fold, for the after figures. Greedy: the
-    claimed effect is kept and the others are screened again.
+    claimed effect is kept and the others are screened again. ``knobs`` default to
+    ``default_knobs``.
     """
     started = time.perf_counter()
+    knobs = default_knobs(params) if knobs is None else tuple(knobs)
     cases = static_cases(recording, params)
     arm = arm_params(params)
-    names = [m.name for m in arm.markers]
-    table = candidate_knobs(params, effects)
+    names = marker_names(params)
+    table = candidate_knobs(params, effects, holds=from_holds(recording))
     chosen = []
     fitter = Fitter(params, cases, knobs)
     values, _ = fitter.fit_all()
@@ -404,7 +515,7 @@ def discover_cases(recording, params, knobs=CALIBRATE_KNOBS, effects=None, max_e
     updated = fitter.apply(values)
     inside = fitter.predict(values, np.arange(len(cases)))
     report = {
-        'kind': 'static_cases',
+        'kind': 'holds' if from_holds(recording) else 'static_cases',
         'cases': [c.name for c in cases],
         'markers': names,
         'knobs': list(knobs),

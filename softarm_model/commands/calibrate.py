@@ -223,11 +223,11 @@ def run(args):
     """Read the bags, calibrate, write params, report and plot."""
     _check_options(args)
     params = params_from(args)
-    if params.markers:
+    if params.spatial:
         from softarm_model.commands import static_cases
         recording, _ = static_cases.read(args.bags[0], params, args.salvage)
         if static_cases.applies(params, recording):
-            stage('fitting the body stiffness on every marker of the static cases')
+            stage(f'fitting the stiffness on every marker of the {static_cases.unit(recording)}')
             return static_cases.calibrate(args, params)
     stage('reading the bags')
     recordings, accounts = read_bags(args.bags, args.salvage)

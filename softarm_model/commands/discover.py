@@ -52,11 +52,12 @@ def run(args):
     effects = [name.strip() for name in args.effects.split(',')] if args.effects else None
     if args.tracker_noise is not None and not args.tracker_noise > 0:
         raise ValueError(f'--tracker-noise must be > 0, got {args.tracker_noise!r}')
-    if params.markers:
+    if params.spatial:
         from softarm_model.commands import static_cases
         recording, _ = static_cases.read(args.bag, params, args.salvage)
         if static_cases.applies(params, recording):
-            set_stage('screening effects leave-one-case-out on the static cases')
+            set_stage('screening effects leave-one-case-out on the '
+                      f'{static_cases.unit(recording)}')
             return static_cases.discover(args, params, effects)
     set_stage('reading the bag')
     recording, account = read_recording(args.bag, salvage=args.salvage)

@@ -9,8 +9,17 @@ from softarm_model.model.effects import arm_params
 
 
 def applies(params, recording):
-    """Return True for a 3-D arm with markers and a recording that lists static cases."""
-    return bool(arm_params(params).markers and recording.metadata.get('cases'))
+    """
+    Return True for a 3-D arm: its static cases, or a time series' holds, are fitted here.
+
+    A planar arm's time series keeps the planar calibrate and discover.
+    """
+    return bool(arm_params(params).spatial)
+
+
+def unit(recording):
+    """Return what the cases are: 'static cases' (the metadata lists them) or 'static holds'."""
+    return 'static holds' if static.from_holds(recording) else 'static cases'
 
 
 def read(path, params, salvage=False):
@@ -27,7 +36,10 @@ def replay_errors(params, recording, account):
     """Per-marker errors of ``params`` on every sample, exactly as ``softarm replay``."""
     from softarm_model.commands.replay import analyse
     report, _ = analyse(params, recording, account)
-    return report['markers_error_m'], report['tip_error_m']
+    tip = report['tip_error_m']
+    markers = report.get('markers_error_m') or [
+        {'name': static.TIP, **{k: tip[k] for k in ('mean', 'rms', 'max')}}]
+    return markers, tip
 
 
 def _extras(path):
@@ -61,10 +73,11 @@ def _mm(stats):
 def calibrate(args, params):
     """Calibrate on the static cases of one bag; write params and calibration.json."""
     if len(args.bags) != 1:
-        raise CommandError('a static multi-marker recording is calibrated alone: give one bag')
+        raise CommandError('a 3-D recording is calibrated alone: give one bag')
     recording, account = read(args.bags[0], params, args.salvage)
     fitted, report = static.calibrate_cases(recording, params)
-    header = (f'# Body stiffness calibrated by softarm calibrate (static cases, every marker) '
+    header = (f'# Body stiffness calibrated by softarm calibrate ({unit(recording)}, every '
+              f'marker) '
               f'from {"SYNTHETIC" if recording.synthetic else "recorded"} data: '
               f'{args.bags[0]}\n# leave-one-case-out errors in calibration.json\n')
     write_params(fitted, args.out, args.params, header)
@@ -84,7 +97,7 @@ def calibrate(args, params):
         print()
         return 0
     values = ', '.join(f'{k} {v["value"]:.4g}' for k, v in report['parameters'].items())
-    print(f'{args.bags[0]}: {len(report["cases"])} static cases, markers '
+    print(f'{args.bags[0]}: {len(report["cases"])} {unit(recording)}, markers '
           f'{", ".join(report["markers"])}; fitted {values} in {report["time_s"]:.1f} s')
     print(f'marker error mean/RMS [mm], start:      {_mm(report["start_error_m"])}')
     print(f'marker error mean/RMS [mm], fitted:     {_mm(report["replay_error_m"])}')
@@ -103,7 +116,7 @@ def discover(args, params, effects):
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, 'params_updated.yaml')
     if report['explained'] or args.write_unexplained:
-        header = (f'# softarm discover (static cases) added '
+        header = (f'# softarm discover ({unit(recording)}) added '
                   f'{", ".join(e["effect"] for e in report["selected_effects"]) or "nothing"} '
                   f'on {args.bag}\n')
         write_params(updated, path, args.params, header)
@@ -115,7 +128,7 @@ def discover(args, params, effects):
     with open(os.path.join(args.out, 'report.json'), 'w', encoding='utf-8') as stream:
         dump_json(report, stream, indent=1)
         stream.write('\n')
-    print(f'{args.bag}: {len(report["cases"])} static cases, leave-one-case-out '
+    print(f'{args.bag}: {len(report["cases"])} {unit(recording)}, leave-one-case-out '
           f'({report["time_s"]:.1f} s)')
     for trials in report['rounds']:
         for t in trials:
