@@ -176,6 +176,8 @@ def _columns(args, names):
         if name not in names or name == driven:
             raise ValueError(f'--tension {name}: give another tendon of the params file '
                              f'{[n for n in names if n != driven]}')
+        if not np.isfinite(value):
+            raise ValueError(f'--tension {name}: must be a finite number, got {value}')
         held[names.index(name)] = value
     if (args.second != 'slack' or args.t2) and len(names) != len(TENDON_NAMES):
         raise ValueError(f'--second/--t2 name the other tendon of a two-tendon file; this one '
