@@ -11,6 +11,8 @@ A sample is: the names of its tendons, their tensions [N] and a header stamp
 tendon and read as 0; the default, 0.15 N, is five sigma of a load cell that reads
 0 +/- 0.03 N at slack. The tendon names (and so their number) come from the settings.
 """
+import math
+
 import numpy as np
 
 TENDON_NAMES = ('tendon_1', 'tendon_2')
@@ -136,19 +138,30 @@ def check_tension_sample(names, values, tendon_names=TENDON_NAMES,
     """
     values = list(values)
     columns = tendon_columns(names, tendon_names, [len(values), *other_lengths])
-    row = np.array([[float(values[i]) for i in columns]])
-    reason = value_reasons(row, negative_tolerance)[0]
+    # One sample: the rules of value_reasons and stamp_reasons in scalars (a live node
+    # calls this up to 1000 times a second; numpy per sample costs about 0.1 ms).
+    row = [float(values[i]) for i in columns]
+    reason = ''
+    if not all(math.isfinite(v) for v in row):
+        reason = 'non_finite'
+    elif any(v < -negative_tolerance for v in row):
+        reason = 'negative'
     if reason:
-        raise RejectedInput(reason, f'tensions {row[0].tolist()} N: {REASONS[reason]}')
+        raise RejectedInput(reason, f'tensions {row} N: {REASONS[reason]}')
     stamp_ns = None
     if stamp is not None:
-        reasons, stamps = stamp_reasons([stamp[0]], [stamp[1]], reference_ns,
-                                        future_tolerance)
-        stamp_ns = int(stamps[0])
-        if reasons[0]:
-            raise RejectedInput(reasons[0], f'stamp {stamp_ns * 1e-9:.9f} s: '
-                                            f'{REASONS[reasons[0]]}')
-    return clip_noise(row[0]), stamp_ns
+        sec, nanosec = int(stamp[0]), int(stamp[1])
+        stamp_ns = sec * 1_000_000_000 + nanosec
+        if sec < 0 or not 0 <= nanosec < 1_000_000_000:
+            reason = 'invalid_stamp'
+        elif sec == 0 and nanosec == 0:
+            reason = 'unstamped'
+        elif reference_ns is not None and future_tolerance and \
+                stamp_ns - int(reference_ns) > int(future_tolerance * 1e9):
+            reason = 'stamp_future'
+        if reason:
+            raise RejectedInput(reason, f'stamp {stamp_ns * 1e-9:.9f} s: {REASONS[reason]}')
+    return np.maximum(np.array(row), 0.0), stamp_ns      # clip_noise
 
 
 def verdict(names, values, tendon_names=TENDON_NAMES, negative_tolerance=NEGATIVE_TOLERANCE_N,

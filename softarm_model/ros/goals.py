@@ -24,23 +24,9 @@ from softarm_model.model.jacobian import jacobian
 from softarm_model.ros import convert as ros_convert
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-# Node parameters of this part: name -> (default, description, range, startup).
-NODE_PARAMETERS = {
-    'jacobian.enabled': (True, 'publish tip_jacobian (d tip / dT) with each shape', None,
-                         False),
-    'goals.enabled': (False, 'subscribe tip_goal and publish tension_setpoint', None, True),
-    'goals.max_age': (0.5, 'goals stamped longer ago than this are rejected [s] (0: no '
-                           'check)', (0.0, 3600.0), False),
-    'goals.use_orientation': (False, 'also reach the goal orientation (tip angle phi)', None,
-                              False),
-    'goals.min_tension': (0.0, 'minimum pretension of every tendon in setpoints [N]',
-                          (0.0, 1000.0), False),
-    'goals.max_tension': (0.0, 'maximum tension of every tendon in setpoints [N] (0: the '
-                               'upper end of the AE law calibrated range)', (0.0, 1000.0),
-                          False),
-}
+# Its parameters (jacobian.enabled, goals.*) are rows of ros/parameters.py's TABLE.
 GOAL_REJECT_REASONS = ('nan', 'wrong_frame', 'stale')
-GOAL_DEPTH = 50             # tip_goal queue: goals arriving while one is solved
+GOAL_DEPTH = 50             # tip_goal queue: goals arriving while one is solved, each answered
 
 
 def jacobian_message(matrix, rows, tendon_names):
@@ -108,9 +94,14 @@ def setpoint_message(tensions, tendon_names, stamp):
 class GoalServer:
     """The Jacobian publisher and the goal -> setpoint inverse of one ShapeNode."""
 
-    def __init__(self, node, out_qos, event_callbacks=None):
-        """Create ``tip_jacobian``, and ``tip_goal``/``tension_setpoint`` when enabled."""
+    def __init__(self, node, out_qos, event_callbacks=None, always=False):
+        """
+        Create ``tip_jacobian``, and ``tip_goal``/``tension_setpoint`` when enabled.
+
+        ``always``: publish the Jacobian even with no subscriber (transient-local outputs).
+        """
         self._node = node
+        self._always = always
         kwargs = {} if event_callbacks is None else {'event_callbacks': event_callbacks}
         self.jacobian_pub = self.goal_sub = self.setpoint_pub = None
         self._previous = None           # last InverseResult (warm start), for _params
@@ -119,19 +110,20 @@ class GoalServer:
         self.rejected = dict.fromkeys(GOAL_REJECT_REASONS, 0)
         self._window = {'nearest': 0, 'max_distance': 0.0, 'time_max': 0.0}
         self._last = None               # (status, distance, tensions)
-        reason = unsupported(node._params, node.get_parameter('goals.use_orientation').value)
+        settings = node._settings
+        reason = unsupported(node._params, settings.goals_use_orientation)
         if reason:
-            if node.get_parameter('goals.enabled').value:
+            if settings.goals_enabled:
                 node.get_logger().error(f'goals.enabled refused: {reason}; the shape is '
                                         f'still published')
             return
         self.jacobian_pub = node.create_publisher(Float64MultiArray, 'tip_jacobian', out_qos,
                                                   **kwargs)
-        if node.get_parameter('goals.enabled').value:
+        if settings.goals_enabled:
             self.setpoint_pub = node.create_publisher(JointState, 'tension_setpoint', out_qos,
                                                       **kwargs)
-            # Best effort matches any publisher; the depth lets every goal be counted, and
-            # each callback drains them all and answers only the newest valid one.
+            # Best effort matches any publisher; the depth keeps goals that arrive while
+            # one is answered, and the executor hands each to on_goal.
             goal_qos = QoSProfile(depth=GOAL_DEPTH, history=HistoryPolicy.KEEP_LAST,
                                   reliability=ReliabilityPolicy.BEST_EFFORT)
             self.goal_sub = node.create_subscription(
@@ -143,13 +135,16 @@ class GoalServer:
             inverse(node._params, warm.tip[:3] if node._params.spatial else warm.tip[:2])
 
     def _value(self, name):
-        return self._node.get_parameter(name).value
+        """Return the live value of node parameter ``name`` (from the node's Settings)."""
+        return getattr(self._node._settings, name.replace('.', '_'))
 
     # --- hook: after each published shape -------------------------------------------------
 
     def on_shape(self, params, result, tensions, directions, tendon_names):
-        """Publish the tip Jacobian of a solved shape (the solve is reused)."""
-        if self.jacobian_pub is None or not self._value('jacobian.enabled'):
+        """Publish the tip Jacobian of a solved shape (the solve is reused), if it is heard."""
+        if self.jacobian_pub is None or not self._node._settings.jacobian_enabled:
+            return
+        if not self._always and self.jacobian_pub.get_subscription_count() == 0:
             return
         J = jacobian(params, tensions, directions=directions, result=result)
         if J.ok:
@@ -158,16 +153,10 @@ class GoalServer:
     # --- goals ----------------------------------------------------------------------------
 
     def on_goal(self, msg):
-        """Check every waiting goal, answer the newest valid one with a setpoint."""
-        newest = self._check(msg)
-        for pending in self._node._drain(self.goal_sub):
-            checked = self._check(pending)
-            if checked is not None:
-                if newest is not None:
-                    self.counts['skipped'] += 1
-                newest = checked
-        if newest is not None:
-            self._answer(*newest)
+        """Check a goal; answer it with a setpoint if it is valid."""
+        checked = self._check(msg)
+        if checked is not None:
+            self._answer(*checked)
 
     def _check(self, msg):
         node = self._node
