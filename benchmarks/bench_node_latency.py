@@ -6,7 +6,8 @@ config/softarm.yaml) as a second process, publishes JointState tensions (one per
 the file) from this process at each rate, and times each ``tip_pose`` from the publish (its
 input's stamp, echoed) to its receipt here. Prints, per file and rate: latency p50 / p99 /
 max, outputs per input, latency at the start and the end of the run (a backlog would show
-as growth), the node's CPU use and its own solve time. Run:
+as growth), the node's CPU use (also per input it received: the load-independent cost of one
+input) and its own solve time. Run:
 
     .venv/bin/python benchmarks/bench_node_latency.py                  # 60 s per rate
     .venv/bin/python benchmarks/bench_node_latency.py --duration 10 --rates 1000
@@ -162,6 +163,8 @@ def run_rate(bench, executor, rate, duration, node_pid):
             'max': float(lat.max()), 'first10_p50': float(np.median(lat[:k])),
             'last10_p50': float(np.median(lat[-k:])), 'last10_max': float(lat[-k:].max()),
             'node_cpu': cpu, 'bench_cpu': own,
+            'cpu_per_input_ms': cpu * wall / node['received'] * 1e3 if node['received'] else
+            math.nan,
             'solve_ms': float(np.mean(solve_ms)) if solve_ms else math.nan, 'node': node}
 
 
@@ -206,7 +209,7 @@ def print_results(results):
     """Print one row per rate (and the node's own counts)."""
     print(f'{"rate Hz":>8} {"inputs":>7} {"out/in":>7} {"p50 ms":>7} {"p99 ms":>7} '
           f'{"max ms":>7} {"p50 first/last 10% ms":>22} {"node CPU":>9} {"bench CPU":>9} '
-          f'{"solve ms":>9}')
+          f'{"solve ms":>9} {"node CPU ms/input":>18}')
     for r in results:
         if not r['received']:
             print(f'{r["rate"]:8.0f} {r["sent"]:7d}  no output received')
@@ -215,7 +218,7 @@ def print_results(results):
               f'{r["p50"]:7.3f} {r["p99"]:7.3f} {r["max"]:7.2f} '
               f'{r["first10_p50"]:>10.3f} / {r["last10_p50"]:<9.3f} '
               f'{100 * r["node_cpu"]:8.0f}% {100 * r["bench_cpu"]:8.0f}% '
-              f'{r["solve_ms"]:9.3f}')
+              f'{r["solve_ms"]:9.3f} {r["cpu_per_input_ms"]:18.3f}')
         node = r['node']
         print(f'{"":8} node diagnostics over the run (to the last 1 s report): received '
               f'{node["received"]}, published {node["published"]}, skipped for a newer input '
