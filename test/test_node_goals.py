@@ -140,3 +140,22 @@ def test_three_tendon_node_serves_the_jacobian_and_3d_goals(goal_harness, tmp_pa
         assert tuple(msg.name) == names and min(msg.effort) >= 0.1 - 1e-12
         reached = solve(params, np.array(msg.effort)).tip[:3]
         assert np.linalg.norm(reached - target) <= 1e-6
+
+
+def test_a_burst_of_goals_is_counted_and_only_the_newest_answered(goal_harness):
+    """Goals waiting together go through the executor; the newest valid one is answered."""
+    h = goal_harness()
+    params = h.params()
+    tips = [solve(params, (1.0 + 0.2 * k, 0.5)).tip[:2] for k in range(25)]
+    stamps = [h.goal(x, y, stamp_ns=h.now_ns() + k) for k, (x, y) in enumerate(tips)]
+    h.goal(0.1, 0.0, frame='world')                     # one bad goal among them, last
+    msg = h.setpoint_for(stamps[-1])
+    tip = solve(params, np.array(msg.effort)).tip[:2]
+    assert math.hypot(tip[0] - tips[-1][0], tip[1] - tips[-1][1]) <= 1e-6
+    status = h.wait_diagnostics(lambda d: 'goals' in d and
+                                values(d['goals'])['goals'] == '26')['goals']
+    got = values(status)
+    answered = int(got['reached']) + int(got['nearest'])
+    assert got['rejected wrong_frame'] == '1' and got['failed'] == '0'
+    assert answered + int(got['skipped']) == 25 and len(h.setpoints) == answered
+    assert answered < 25                                # a burst does not queue answers
