@@ -244,3 +244,28 @@ def test_qos_incompatibility_rules():
     status = diagnostics.qos([('/shape', '/viewer', 'x')])
     assert status.level == diagnostics.WARN and status.values == {'/shape <-> /viewer': 'x'}
     assert SPECS['qos.output.durability'].value_range == ('volatile', 'transient_local')
+
+
+def test_newest_answers_the_last_of_a_burst_once_a_pass_brings_none():
+    from softarm_model.ros.gate import Newest
+    answered, triggers = [], []
+    newest = Newest(answered.append)
+    newest.trigger = lambda: triggers.append(len(answered))
+    newest.take()                                   # executor pass 1: one input
+    assert newest.offer('a') is False and triggers == [0]
+    for item in 'bc':                               # pass 2: two more, then the guard
+        newest.take()
+        assert newest.offer(item) is True
+    newest.on_guard()
+    assert answered == [] and triggers == [0, 0]    # more came: look again next pass
+    newest.take()                                   # pass 3: an invalid one (not offered)
+    newest.on_guard()
+    assert answered == [] and len(triggers) == 3
+    newest.on_guard()                               # pass 4: nothing new: the newest
+    assert answered == ['c'] and len(triggers) == 3
+    newest.take()                                   # a lone input: answered a pass later
+    assert newest.offer('d') is False
+    newest.on_guard()
+    assert answered == ['c', 'd']
+    newest.on_guard()                               # a stray guard answers nothing
+    assert answered == ['c', 'd']

@@ -150,3 +150,51 @@ class Throttle:
             self._logger.warning(text)
         else:
             self._logger.info(text)
+
+
+class Newest:
+    """
+    Answer only the newest of the inputs that wait together, through the executor.
+
+    ``take()`` counts each input the executor hands over, ``offer(item)`` keeps a valid
+    one (True if it superseded an unanswered one). The first offer triggers a guard
+    condition (``trigger``, set by the node) whose callback is ``on_guard``. The executor
+    runs it in its next pass, after that pass's subscription callbacks: if those took
+    more inputs, more may be waiting, so it looks again a pass later; once a pass brings
+    none, ``answer(item)`` gets the newest. A burst is counted input by input and never
+    queues answers.
+    """
+
+    def __init__(self, answer):
+        """Keep ``answer(item)``; set ``trigger`` before the first offer."""
+        self.answer = answer
+        self.trigger = None
+        self._item = None
+        self._taken = 0
+        self._armed_at = None
+
+    def take(self):
+        """Count one input taken from the executor (valid or not)."""
+        self._taken += 1
+
+    def offer(self, item):
+        """Keep ``item`` as the newest; return True if it superseded an unanswered one."""
+        superseded = self._item is not None
+        self._item = item
+        if self._armed_at is None:
+            self._armed_at = self._taken
+            self.trigger()
+        return superseded
+
+    def on_guard(self):
+        """Answer the newest item once no further input came in the last executor pass."""
+        if self._armed_at is None:          # not scheduled (a stray wake-up)
+            return
+        if self._taken > self._armed_at:
+            self._armed_at = self._taken
+            self.trigger()
+            return
+        self._armed_at = None
+        item, self._item = self._item, None
+        if item is not None:
+            self.answer(item)

@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
 from softarm_model.model.jacobian import jacobian
 from softarm_model.ros import convert as ros_convert
+from softarm_model.ros.gate import Newest
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 # Its parameters (jacobian.enabled, goals.*) are rows of ros/parameters.py's TABLE.
@@ -110,9 +111,6 @@ class GoalServer:
         self.rejected = dict.fromkeys(GOAL_REJECT_REASONS, 0)
         self._window = {'nearest': 0, 'max_distance': 0.0, 'time_max': 0.0}
         self._last = None               # (status, distance, tensions)
-        self._pending = None            # newest valid goal not answered yet
-        self._taken = 0                 # goals taken (valid or not)
-        self._armed_at = None           # _taken when the answer was last scheduled
         settings = node._settings
         reason = unsupported(node._params, settings.goals_use_orientation)
         if reason:
@@ -127,13 +125,14 @@ class GoalServer:
                                                       **kwargs)
             # Best effort matches any publisher; the depth keeps goals that arrive while
             # one is answered. The executor hands each to on_goal, which counts it; the
-            # newest valid one is answered once no more are waiting (_answer_newest).
+            # newest valid one is answered once no more are waiting (gate.Newest).
             goal_qos = QoSProfile(depth=GOAL_DEPTH, history=HistoryPolicy.KEEP_LAST,
                                   reliability=ReliabilityPolicy.BEST_EFFORT)
             self.goal_sub = node.create_subscription(
                 PoseStamped, 'tip_goal', self.on_goal, goal_qos,
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-            self._guard = node.create_guard_condition(self._answer_newest)
+            self._newest = Newest(lambda goal: self._answer(*goal))
+            self._newest.trigger = node.create_guard_condition(self._newest.on_guard).trigger
         # Compile the sensitivity kernels (numba, cached on disk) before the first input.
         warm = jacobian(node._params, np.ones(len(node._settings.tendon_names)))
         if self.goal_sub is not None and warm.ok:
@@ -158,30 +157,11 @@ class GoalServer:
     # --- goals ----------------------------------------------------------------------------
 
     def on_goal(self, msg):
-        """Check and count a goal; keep it as the newest, and schedule the answer."""
-        self._taken += 1
+        """Check and count a goal; the newest valid one of a burst is answered (gate.Newest)."""
+        self._newest.take()
         checked = self._check(msg)
-        if checked is None:
-            return
-        if self._pending is not None:
+        if checked is not None and self._newest.offer(checked):
             self.counts['skipped'] += 1
-        self._pending = checked
-        if self._armed_at is None:
-            self._armed_at = self._taken
-            self._guard.trigger()
-
-    def _answer_newest(self):
-        # The executor runs this guard in its next pass, after that pass's subscription
-        # callbacks: if those took more goals, more may be waiting, so look again next
-        # pass; once a pass brings none, answer the newest (a burst never queues).
-        if self._taken > self._armed_at:
-            self._armed_at = self._taken
-            self._guard.trigger()
-            return
-        self._armed_at = None
-        pending, self._pending = self._pending, None
-        if pending is not None:
-            self._answer(*pending)
 
     def _check(self, msg):
         node = self._node

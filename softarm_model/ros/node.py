@@ -33,7 +33,7 @@ from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS  # noqa: F
 from softarm_model.ros import diagnostics as ros_diagnostics
 from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.diagnostics import fmt as _fmt
-from softarm_model.ros.gate import InputGate, REJECT_REASONS, Throttle  # noqa: F401
+from softarm_model.ros.gate import InputGate, Newest, REJECT_REASONS, Throttle  # noqa: F401
 from softarm_model.ros.parameters import (coerce, declarations, NODE_PARAMETERS,  # noqa: F401
                                           PARAMETER_NAMES, proposal, QOS_CHOICES, same,
                                           Settings, STARTUP_NAMES, tendon_names_problem)
@@ -129,6 +129,13 @@ class ShapeNode(Node):
         self._publisher = ShapePublisher(self._params, settings, outputs, self._throttled,
                                          self._goals)
         self._diagnostics = ros_diagnostics.Diagnostics(self._gate, self._publisher)
+        # Depth 1 keep-last (the default): DDS keeps only the newest input while the node
+        # is busy, so each is answered in its callback. A deeper history could queue, so
+        # there the newest of the inputs waiting together is answered (gate.Newest).
+        self._newest = None
+        if settings.qos_input_history == 'keep_all' or settings.qos_input_depth > 1:
+            self._newest = Newest(lambda item: self._publisher.solve_and_publish(*item))
+            self._newest.trigger = self.create_guard_condition(self._newest.on_guard).trigger
         events = SubscriptionEventCallbacks(use_default_callbacks=False)
         topics = settings.tendon_topics or ()
         if topics:
@@ -249,6 +256,8 @@ class ShapeNode(Node):
     # --- input ----------------------------------------------------------------------------
 
     def _on_joint_state(self, msg):
+        if self._newest is not None:
+            self._newest.take()
         stamp = msg.header.stamp
         taken = self._gate.joint_state(msg.name, msg.effort, (stamp.sec, stamp.nanosec),
                                        self.get_clock().now().nanoseconds,
@@ -257,14 +266,21 @@ class ShapeNode(Node):
             self._answer(taken[0], stamp)
 
     def _on_tension(self, index, msg):
+        if self._newest is not None:
+            self._newest.take()
         now = self.get_clock().now()
         taken = self._gate.tension(index, msg.data, now.nanoseconds)
         if taken is not None:
             self._answer(taken[0], now.to_msg())
 
     def _answer(self, tensions, stamp):
+        # The direction tracker sees every accepted input, answered or superseded.
         publisher = self._publisher
-        publisher.solve_and_publish(tensions, publisher.directions(tensions), stamp)
+        item = (tensions, publisher.directions(tensions), stamp)
+        if self._newest is None:
+            publisher.solve_and_publish(*item)
+        elif self._newest.offer(item):
+            publisher.counts['skipped'] += 1
 
     # --- diagnostics ----------------------------------------------------------------------
 
