@@ -17,6 +17,7 @@ from softarm_model.commands.common import add_params_argument, CommandError, dum
 from softarm_model.commands.outputs import OutputDir
 from softarm_model.model import EFFECTS, read_ros_parameters, save_params
 from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N, TENDON_NAMES
+from softarm_model.names import NODE_SHAPE, NODE_TIP_POSE
 
 
 def add_arguments(parser):
@@ -316,7 +317,7 @@ def compare_with_node(args, params, recording, out_dir=None,
                     _progress(zip(tensions.payloads, stamps, offline.valid), stamps.size)]
     finally:
         run.close()
-    tips, shapes = run.answers['tip_pose'], run.answers['shape']
+    tips, shapes = run.answers[NODE_TIP_POSE], run.answers[NODE_SHAPE]
     got = np.flatnonzero(answered)
     topics = [tensions,
               Topic(TIP_POSE, TYPES[TIP_POSE], stamps[got].tolist(),

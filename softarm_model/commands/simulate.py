@@ -256,7 +256,7 @@ def describe(args, levels, effects, names=TENDON_NAMES):
              'controller': f'controller-like smooth tensions {args.pretension:g}-{args.high:g} '
                            'N, no holds'}[args.profile]
     driven = args.tendon or names[0]
-    other = ([n for n in names if n != driven] or ['tendon_2'])[0]
+    other = ([n for n in names if n != driven] or [TENDON_NAMES[1]])[0]
     second = {'slack': f'{other} slack', 'constant': f'{other} at {args.t2:g} N',
               'mirror': f'{other} mirrored'}[args.second]
     if len(names) != len(TENDON_NAMES) or args.tension:

@@ -6,6 +6,7 @@ import time
 
 from softarm_model.bag import cdr
 from softarm_model.commands.common import CommandError
+from softarm_model.names import NODE_SHAPE, NODE_TENSIONS, NODE_TIP_POSE
 from softarm_model.ros.locate import find_executable
 
 START_S = 60.0          # the node warms its solver up before it subscribes
@@ -29,7 +30,7 @@ class NodeRun:
             raise CommandError(f'{label}: the shape_node executable is not installed')
         # Topics private to this run: another run in the same domain cannot cross-talk.
         self.topics = {name: f'/softarm_run_{os.getpid()}/{name}'
-                       for name in ('tendon_tensions', 'tip_pose', 'shape')}
+                       for name in (NODE_TENSIONS, NODE_TIP_POSE, NODE_SHAPE)}
         remaps = [arg for name, topic in self.topics.items() for arg in ('-r', f'{name}:={topic}')]
         self.log = open(log_path, 'w', encoding='utf-8')
         self.process = subprocess.Popen(
@@ -52,13 +53,13 @@ class NodeRun:
         from sensor_msgs.msg import JointState
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.node = rclpy.create_node('softarm_replay', context=self.context)
-        self.publisher = self.node.create_publisher(JointState, self.topics['tendon_tensions'],
+        self.publisher = self.node.create_publisher(JointState, self.topics[NODE_TENSIONS],
                                                     qos)
-        self.answers = {'tip_pose': {}, 'shape': {}}
+        self.answers = {NODE_TIP_POSE: {}, NODE_SHAPE: {}}
         self.subscriptions = [
             self.node.create_subscription(kind, self.topics[topic], self._store(topic), qos,
                                           raw=True)
-            for kind, topic in ((PoseStamped, 'tip_pose'), (Path, 'shape'))]
+            for kind, topic in ((PoseStamped, NODE_TIP_POSE), (Path, NODE_SHAPE))]
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 

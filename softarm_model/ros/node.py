@@ -30,6 +30,7 @@ from softarm_model.model import (from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  read_ros_parameters)
 from softarm_model.model.params import _BODY_KEYS, _MARKER_KEYS, _TENDON_KEYS
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS  # noqa: F401
+from softarm_model.names import NODE_NAME, NODE_SHAPE, NODE_TENSIONS, NODE_TIP_POSE
 from softarm_model.ros import diagnostics as ros_diagnostics
 from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.diagnostics import fmt as _fmt
@@ -41,8 +42,6 @@ from softarm_model.ros.publisher import Outputs, ShapePublisher
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 import yaml
-
-NODE_NAME = 'softarm_shape'
 LOG_THROTTLE_S = 5.0        # at most one log line per rejection reason (or failure) per period
 _TYPES = {'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
           'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
@@ -116,9 +115,9 @@ class ShapeNode(Node):
         # (about 10 us each, at up to 1 kHz). Incompatible peers are found by the 1 Hz
         # check in diagnostics instead (_qos_problems), which also shows them there.
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        self._tip_pub = self.create_publisher(PoseStamped, 'tip_pose', out_qos,
+        self._tip_pub = self.create_publisher(PoseStamped, NODE_TIP_POSE, out_qos,
                                               event_callbacks=quiet)
-        self._shape_pub = self.create_publisher(Path, 'shape', out_qos, event_callbacks=quiet)
+        self._shape_pub = self.create_publisher(Path, NODE_SHAPE, out_qos, event_callbacks=quiet)
         self._markers_pub = self.create_publisher(MarkerArray, 'shape_markers', out_qos,
                                                   event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
@@ -146,7 +145,7 @@ class ShapeNode(Node):
                 Float64, topic, lambda msg, i=i: self._on_tension(i, msg), in_qos,
                 event_callbacks=events) for i, topic in enumerate(topics)]
         else:
-            self._inputs = [self.create_subscription(JointState, 'tendon_tensions',
+            self._inputs = [self.create_subscription(JointState, NODE_TENSIONS,
                                                      self._on_joint_state, in_qos,
                                                      event_callbacks=events)]
         self._publisher.warm_up()

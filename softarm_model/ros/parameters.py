@@ -11,8 +11,9 @@ from dataclasses import field, make_dataclass
 import math
 
 from softarm_model.model import ArmParams, MODEL_PARAMETER_NAMES, to_ros_parameters
-from softarm_model.model.inputs import FUTURE_TOLERANCE_S, NEGATIVE_TOLERANCE_N, TENDON_NAMES
+from softarm_model.model.inputs import FUTURE_TOLERANCE_S, NEGATIVE_TOLERANCE_N
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
+from softarm_model.names import BASE_FRAME, TENDON_NAMES
 import yaml
 
 QOS_CHOICES = {
@@ -65,7 +66,7 @@ class Spec(tuple):
 
 S = Spec
 TABLE = (
-    S('frame_id', 'string', 'softarm_base', None, 'frame of every output'),
+    S('frame_id', 'string', BASE_FRAME, None, 'frame of every output'),
     S('tendon_names', 'string_array', list(TENDON_NAMES), None,
       'JointState names of tendon 1 (+y side) and tendon 2 (3-D files: the tendons.names '
       'list, which this may only repeat)'),

@@ -2,13 +2,14 @@
 import os
 import textwrap
 
+from softarm_model.names import NODE_SHAPE, NODE_TENSIONS, NODE_TIP_POSE
 from softarm_model.ros.locate import package_prefix
 
 TOPICS = (
-    ('tendon_tensions', 'in', 'sensor_msgs/JointState: effort [N] by tendon_names'),
+    (NODE_TENSIONS, 'in', 'sensor_msgs/JointState: effort [N] by tendon_names'),
     ('<tendon_topics>', 'in', 'std_msgs/Float64, one per tendon (if tendon_topics is set)'),
-    ('shape', 'out', 'nav_msgs/Path: centroidal curve, base to tip, in frame_id'),
-    ('tip_pose', 'out', 'geometry_msgs/PoseStamped: tip of the centroidal axis'),
+    (NODE_SHAPE, 'out', 'nav_msgs/Path: centroidal curve, base to tip, in frame_id'),
+    (NODE_TIP_POSE, 'out', 'geometry_msgs/PoseStamped: tip of the centroidal axis'),
     ('shape_markers', 'out', 'visualization_msgs/MarkerArray: backbone and tendon paths'),
     ('/diagnostics', 'out', 'diagnostic_msgs/DiagnosticArray: solver, input, model, qos'),
 )
