@@ -331,7 +331,8 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
     ``guess`` NaN asks for a cold start from the straight arm (m(0) = 0) and ``jac_guess``
     NaN for the cantilever estimate. A warm start that fails is retried cold; a cold start
     that fails is retried by continuation in the tensions (1/4, 1/2, 3/4, 1 of them), each
-    stage warm-starting the next.
+    stage warm-starting the next. A solve that began from the estimate stores a finite-
+    difference d m(L)/d m(0) (3 integrations), so a warm start from it needs one step.
     """
     x = np.empty(3)
     f = np.empty(3)
@@ -343,7 +344,8 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
         x[:] = 0.0
     else:
         x[:] = guess
-    if math.isnan(jac_guess[0]):
+    estimated = math.isnan(jac_guess[0])     # jac starts from the cantilever estimate
+    if estimated:
         _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
     else:
         jac[:] = jac_guess
@@ -356,7 +358,9 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
         status, used = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
                                ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
         it += used
+        estimated = True
     if status != OK:
+        estimated = True
         x[:] = 0.0
         stage = np.empty(tensions.shape[0])
         for k in range(1, 5):
@@ -370,6 +374,12 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
             it += used
             if status != OK:
                 break
+    if status == OK and estimated:
+        # The secant matrix of a start from the estimate is poor warm-start data (a warm
+        # start from it takes 3 steps, from the true d m(L)/d m(0) one): rebuild it at x.
+        if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                        ei_c, ae_c, scratch, jac, work):
+            it += 3
     info[I_STATUS] = status
     info[I_ITER] = it
     info[I_RESIDUAL] = _norm_inf(f)

@@ -31,30 +31,6 @@ def tendon_count(params):
     return N_TENDONS
 
 
-_LAST = [(None, None)]        # (params, kernel inputs): hashing ArmParams costs ~5 us
-
-
-def _inputs(params):
-    """Return the solver's compiled kernel inputs of ``params``, remembering the last one."""
-    entry = _LAST[0]
-    if entry[0] is not params:
-        entry = (params, _compiled(params))
-        _LAST[0] = entry
-    return entry[1]
-
-
-_LAST3D = [(None, None)]      # (params, compiled3d inputs), as _LAST
-
-
-def _inputs3d(params):
-    """Return ``compiled3d(params)``, remembering the last one by identity."""
-    entry = _LAST3D[0]
-    if entry[0] is not params:
-        entry = (params, compiled3d(params))
-        _LAST3D[0] = entry
-    return entry[1]
-
-
 def _planar_only(params):
     n = tendon_count(params)
     if params.spatial:
@@ -129,7 +105,7 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
         return TipJacobian(PLANAR_ROWS, np.full(rows, np.nan), nan, arc,
                            np.full((arc.size, 2), np.nan), np.full((arc.size, 2, n), np.nan),
                            result)
-    row, ei_c, ae_c, X = _inputs(params)
+    row, ei_c, ae_c, X = _compiled(params)
     k = row.copy()
     k[_kernel.C_S1], k[_kernel.C_S2] = dirs
     arm = np.maximum(measured - params.tension_bias, 0.0)
@@ -232,7 +208,7 @@ def spatial_outputs(curve, total, nodes_wanted, offsets):
 
 
 def _jacobian3d(params, measured, directions, markers, initial, result):
-    c = _inputs3d(params)
+    c = compiled3d(params)
     nt = c['cth'].size
     if np.size(markers):
         raise ValueError('a 3-D arm differentiates its marker_points (params); markers must '
@@ -325,7 +301,7 @@ class SpatialPoseModel:
         if not params.spatial:
             raise ValueError('SpatialPoseModel takes 3-D params; planar ones use PoseModel')
         self.params = params
-        self._c = _inputs3d(params)
+        self._c = compiled3d(params)
         self.tendons = self._c['cth'].size
         self.rows = SPATIAL_POSE_ROWS
         self._dirs = np.ascontiguousarray(_directions(directions, (self.tendons,)),

@@ -1,4 +1,5 @@
 """The one solve entry point, its result type, and the paper's reference method."""
+import dataclasses
 from dataclasses import dataclass
 import enum
 import functools
@@ -141,6 +142,17 @@ class SolveResult:
         """Batch size (1 for a single solve)."""
         return int(np.size(self.status))
 
+    @classmethod
+    def _of(cls, **fields):
+        """Build one from trusted solver output: the frozen __init__ costs ~4 us a call."""
+        result = object.__new__(cls)
+        result.__dict__.update(_RESULT_DEFAULTS, **fields)
+        return result
+
+
+_RESULT_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolveResult)
+                    if f.default is not dataclasses.MISSING}
+
 
 def _tensions(tensions, count=2):
     arr = np.asarray(tensions, dtype=float)
@@ -168,6 +180,21 @@ def _directions(directions, shape):
     return arr
 
 
+def _last_first(cached):
+    """Wrap a cached function of params: the last params answer by identity (no hash)."""
+    last = [(None, None)]      # (params, value): hashing ArmParams costs ~5 us
+
+    @functools.wraps(cached)
+    def wrapper(params):
+        entry = last[0]
+        if entry[0] is not params:
+            entry = (params, cached(params))
+            last[0] = entry
+        return entry[1]
+    return wrapper
+
+
+@_last_first
 @functools.lru_cache(maxsize=32)
 def _compiled(params):
     """Kernel inputs derived from ``params`` once: constants row, law coefficients, X."""
@@ -273,18 +300,18 @@ def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
 
 def _result(X, curves, info, method):
     """Wrap kernel output (batch..., nodes, N_CURVE) and info rows in a SolveResult."""
-    return SolveResult(X=X, x=curves[..., _kernel.S_X], y=curves[..., _kernel.S_Y],
-                       phi=curves[..., _kernel.S_PHI], T1=curves[..., _kernel.S_T1],
-                       T2=curves[..., _kernel.S_T2], M=curves[..., _kernel.S_M],
-                       N=curves[..., _kernel.K_N], Q=curves[..., _kernel.K_Q],
-                       lam=curves[..., _kernel.K_LAM],
-                       status=info[..., _kernel.I_STATUS].astype(np.int8),
-                       iterations=info[..., _kernel.I_ITER].astype(int),
-                       residual=info[..., _kernel.I_RESIDUAL], m0=info[..., _kernel.I_M0],
-                       slope=info[..., _kernel.I_SLOPE],
-                       out_of_range=info[..., _kernel.I_OUT_OF_RANGE] > 0,
-                       sensor=info[..., _kernel.I_SENSOR_X:_kernel.I_SENSOR_Y + 1],
-                       method=method)
+    return SolveResult._of(X=X, x=curves[..., _kernel.S_X], y=curves[..., _kernel.S_Y],
+                           phi=curves[..., _kernel.S_PHI], T1=curves[..., _kernel.S_T1],
+                           T2=curves[..., _kernel.S_T2], M=curves[..., _kernel.S_M],
+                           N=curves[..., _kernel.K_N], Q=curves[..., _kernel.K_Q],
+                           lam=curves[..., _kernel.K_LAM],
+                           status=info[..., _kernel.I_STATUS].astype(np.int8),
+                           iterations=info[..., _kernel.I_ITER].astype(int),
+                           residual=info[..., _kernel.I_RESIDUAL], m0=info[..., _kernel.I_M0],
+                           slope=info[..., _kernel.I_SLOPE],
+                           out_of_range=info[..., _kernel.I_OUT_OF_RANGE] > 0,
+                           sensor=info[..., _kernel.I_SENSOR_X:_kernel.I_SENSOR_Y + 1],
+                           method=method)
 
 
 def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, atol=1e-14):
@@ -355,6 +382,7 @@ def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, at
     return info
 
 
+@_last_first
 @functools.lru_cache(maxsize=32)
 def compiled3d(params):
     """
@@ -411,9 +439,11 @@ def compiled3d(params):
     out = {'X': X, 'kc': kc, 'w': w, 'fae': fae, 'fei': fei, 'fgj': fgj, 'd': d, 'act': act,
            'cth': np.cos(angles), 'sth': np.sin(angles), 'ei_c': ei_c, 'ae_c': ae_c,
            'marker_index': marker_index, 'marker_offset': marker_offset}
+    out['gains'] = np.array([t.gain for t in tendons])       # effect tendon_gain
     for array in out.values():
         array.setflags(write=False)
     out['args'] = _kernel_args(out)
+    out['names'] = params.tendon_names
     return out
 
 
@@ -422,16 +452,59 @@ def _kernel_args(c):
             c['sth'], c['ei_c'], c['ae_c'])
 
 
+_NAN3 = np.full(3, np.nan)     # 'no warm start' for the kernel (read, never written)
+_NAN9 = np.full(9, np.nan)
+
+
+def _one_set(values, count):
+    """
+    Return ``values`` as a contiguous float array of shape (count,), or None.
+
+    The quick check of one solve's input (about 1 us); None sends the input to the full
+    validation, which also words the errors.
+    """
+    if type(values) is not np.ndarray:
+        if not isinstance(values, (list, tuple)) or len(values) != count:
+            return None
+        try:
+            values = np.array(values, dtype=float)
+        except (TypeError, ValueError):
+            return None
+    if values.shape != (count,) or values.dtype != np.float64 or \
+            not values.flags.c_contiguous:
+        return None
+    return values
+
+
+def _single(tensions, directions, count):
+    """Return (tensions, directions) of one valid solve input, or None (validate fully)."""
+    measured = _one_set(tensions, count)
+    if measured is None:
+        return None
+    listed = measured.tolist()
+    if not (min(listed) >= 0.0 and all(map(math.isfinite, listed))):
+        return None
+    if directions is None:
+        return measured, np.ones(count)
+    dirs = _one_set(directions, count)
+    if dirs is None or not all(v == 1.0 or v == -1.0 for v in dirs.tolist()):
+        return None
+    return measured, dirs
+
+
 def _solve3d(params, tensions, directions, initial):
     c = compiled3d(params)
     nt = c['cth'].size
+    quick = _single(tensions, directions, nt)
+    if quick is not None and (initial is None or (initial.spatial and
+                                                  np.ndim(initial.status) == 0)):
+        return _solve3d_single(params, c, *quick, initial)
     measured = _tensions(tensions, nt)
     single = measured.ndim == 1
     n = 1 if single else measured.shape[0]
     dirs = np.ones((n, nt)) if directions is None else \
         np.ascontiguousarray(np.atleast_2d(_directions(directions, measured.shape)))
-    gains = np.array([t.gain for t in params.arm_tendons])     # effect tendon_gain
-    arm = np.maximum(measured.reshape(n, nt) * gains - params.tension_bias, 0.0)
+    arm = np.maximum(measured.reshape(n, nt) * c['gains'] - params.tension_bias, 0.0)
     args = c['args']
     curves = np.empty((n, c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
     info = np.empty((n, _kernel3d.N_INFO))
@@ -458,6 +531,22 @@ def _solve3d(params, tensions, directions, initial):
     if single:
         curves, info = curves[0], info[0]
     return _result3d(params, c, curves, info, nt)
+
+
+def _solve3d_single(params, c, measured, dirs, initial):
+    """One 3-D solve of checked input: the batch path less its array handling."""
+    nt = measured.size
+    arm = measured * c['gains'] - params.tension_bias
+    np.maximum(arm, 0.0, out=arm)
+    curve = np.empty((c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
+    info = np.empty(_kernel3d.N_INFO)
+    guess, jac = _NAN3, _NAN9
+    if initial is not None and initial.status == _kernel3d.OK:
+        guess = np.ascontiguousarray(initial.m0, dtype=float).reshape(3)
+        jac = np.ascontiguousarray(initial.jacobian, dtype=float).reshape(9)
+    _kernel3d.shoot(arm, dirs, *c['args'], params.tolerance, params.max_iterations, guess,
+                    jac, curve, info)
+    return _result3d(params, c, curve, info, nt)
 
 
 def _neighbour_order(arm, dirs):
@@ -492,7 +581,7 @@ def _result3d(params, c, curves, info, nt):
         idx = c['marker_index']
         markers = curves[..., idx, :3] + np.einsum('...kab,kb->...ka', rotation[..., idx, :, :],
                                                    c['marker_offset'])
-    return SolveResult(
+    return SolveResult._of(
         X=c['X'], x=curves[..., 0], y=curves[..., 1], phi=None, T1=None, T2=None,
         M=curves[..., ns + _kernel3d.E_MB:ns + _kernel3d.E_MB + 3],
         N=curves[..., ns + _kernel3d.E_N], Q=None, lam=curves[..., ns + _kernel3d.E_LAM],
@@ -505,4 +594,4 @@ def _result3d(params, c, curves, info, nt):
         z=curves[..., 2], quaternion=curves[..., ns:ns + 4], rotation=rotation,
         T=curves[..., _kernel3d.S_T:ns],
         jacobian=info[..., _kernel3d.I_JAC:_kernel3d.I_JAC + 9].reshape(info.shape[:-1] + (3, 3)),
-        markers=markers, tendon_names=params.tendon_names)
+        markers=markers, tendon_names=c['names'])
