@@ -324,15 +324,16 @@ def _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae
 
 @numba.njit(cache=True)
 def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
-          max_iter, guess, jac_guess, curve, info):
+          max_iter, guess, jac_guess, refine, curve, info):
     """
     Find m(0) with m(L) = 0 (``_newton``); ``info`` receives the I_* columns.
 
     ``guess`` NaN asks for a cold start from the straight arm (m(0) = 0) and ``jac_guess``
     NaN for the cantilever estimate. A warm start that fails is retried cold; a cold start
     that fails is retried by continuation in the tensions (1/4, 1/2, 3/4, 1 of them), each
-    stage warm-starting the next. A solve that began from the estimate stores a finite-
-    difference d m(L)/d m(0) (3 integrations), so a warm start from it needs one step.
+    stage warm-starting the next. With ``refine``, a solve that began from the estimate
+    stores a finite-difference d m(L)/d m(0) (3 integrations), so that a warm start from it
+    takes one step less.
     """
     x = np.empty(3)
     f = np.empty(3)
@@ -374,7 +375,7 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
             it += used
             if status != OK:
                 break
-    if status == OK and estimated:
+    if status == OK and estimated and refine:
         # The secant matrix of a start from the estimate is poor warm-start data (a warm
         # start from it takes 3 steps, from the true d m(L)/d m(0) one): rebuild it at x.
         if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
@@ -503,7 +504,7 @@ def shoot_batch(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
             else:
                 g[:] = guess[i]
             shoot(tensions[i], dirs[i], X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
-                  tol, max_iter, g, jg, curves[i], info[i])
+                  tol, max_iter, g, jg, True, curves[i], info[i])
             if info[i, I_STATUS] == OK:
                 if not math.isnan(prev_x[0]):
                     dt2 = 0.0

@@ -18,6 +18,7 @@ from softarm_model.model.params import ArmParams
 
 DEFAULT_MAX_TENSION = 20.0      # N, per tendon, when no law gives a calibrated range
 STALL = 4                       # accepted iterations over which a stalled distance is judged
+FAST_PASSES = 4                 # solves the warm fast path may take before the robust path
 RANK_RTOL = 1e-9                # singular values below this share of the largest: null space
 TARGET_ROWS = ('x', 'y', 'z', 'phi')
 ANGLE_ROWS = ('phi', 'tx', 'ty', 'tz')     # weighted by the length: an arc in m
@@ -98,7 +99,7 @@ class InverseResult:
 
     ``pose`` holds the model's rows (``rows``: x, y, phi planar); ``distance`` is the tip's
     distance to the target position [m], ``angle_error`` the tip angle error [rad] (NaN
-    without an angle target). ``m0`` is warm-start data for the next call.
+    without an angle target). ``m0`` and ``slope`` are warm-start data for the next call.
     """
 
     status: InverseStatus
@@ -112,6 +113,7 @@ class InverseResult:
     iterations: int
     message: str
     m0: float = math.nan
+    slope: np.ndarray = None      # 3-D: d m(L)/d m(0) at m0 (warm-start data)
 
     @property
     def ok(self):
@@ -181,10 +183,13 @@ class _Problem:
         ok, pose, jac = self.model(tensions)
         if not ok:
             return ok, pose, jac, None, None
+        return (ok, pose, jac, *self.residual(pose, jac))
+
+    def residual(self, pose, jac):
+        """Return the weighted residual rows and their Jacobian at a model pose."""
         values = np.array([pose[i] if i >= 0 else 0.0 for i in self.index])
         grads = np.array([jac[i] if i >= 0 else np.zeros(jac.shape[1]) for i in self.index])
-        r = self.weights * (values - self.target)
-        return ok, pose, jac, r, self.weights[:, None] * grads
+        return self.weights * (values - self.target), self.weights[:, None] * grads
 
     def errors(self, r):
         pos = float(np.linalg.norm(r[self.position]))
@@ -254,8 +259,11 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
     problem = _Problem(model, named, params.length)
     if isinstance(initial, InverseResult):
         start = np.asarray(initial.tensions, dtype=float)
-        if initial.status != InverseStatus.FAILED:
-            model.m0 = initial.m0
+        if initial.status != InverseStatus.FAILED and start.shape == (n,):
+            fast = _fast_newton(problem, initial, lo, hi, tolerance)
+            if fast.status == InverseStatus.REACHED:
+                return fast
+            _warm(model, initial)
     elif initial is not None:
         start = np.asarray(initial, dtype=float).ravel()
     else:
@@ -281,6 +289,53 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
                           other.tensions.sum() < answer.tensions.sum())):
             answer = other
     return answer
+
+
+def _warm(model, initial):
+    """Warm-start the model's shooting from a previous answer."""
+    model.m0 = initial.m0
+    if initial.slope is not None and hasattr(model, 'slope'):
+        model.slope = np.array(initial.slope, dtype=float)
+
+
+def _fast_newton(problem, initial, lo, hi, tol, passes=FAST_PASSES):
+    """
+    Plain Newton from a previous answer, its analytic Jacobian making the first step.
+
+    REACHED when it lands on the target inside the bounds with the tensions locally unique
+    (a full-rank Jacobian: no null space to lower the total along); otherwise an answer
+    whose status is not REACHED, and ``inverse`` takes the robust path.
+    """
+    model = problem.model
+    _warm(model, initial)
+    T = np.array(initial.tensions, dtype=float)
+    r, Jr = problem.residual(initial.pose, initial.jacobian)
+    span = hi - lo
+    cost = float(r @ r)
+    for it in range(1, passes + 1):
+        if not np.isfinite(r).all():
+            break
+        step, null = _free_step(Jr, r, np.ones(T.size, dtype=bool))
+        if null.shape[1]:
+            break
+        T_new = T + step
+        outside = np.maximum(lo - T_new, T_new - hi)
+        if (outside > 1e-9 * span).any():
+            break       # the bounds bind: their active set is the robust path's job
+        T = np.clip(T_new, lo, hi)
+        ok, pose, jac, r, Jr = problem(T)
+        if not ok:
+            break
+        new_cost = float(r @ r)
+        if math.sqrt(new_cost) <= tol:
+            if _free_step(Jr, r, np.ones(T.size, dtype=bool))[1].shape[1]:
+                break
+            best = (T, pose, jac, r, new_cost, model.m0, Jr)
+            return _answer(problem, InverseStatus.REACHED, T, best, it, 'reached')
+        if not new_cost < cost:
+            break
+        cost = new_cost
+    return _answer(problem, InverseStatus.FAILED, T, None, 0, 'fast path declined')
 
 
 def _release(problem, answer, lo, hi, tol, max_iterations, share=0.1):
@@ -468,6 +523,8 @@ def _answer(problem, status, T, best, iterations, message):
                              np.full((len(model.rows), T.size), np.nan), iterations, message)
     T, pose, jac, r, _, m0, _ = best
     dist, angle = problem.errors(r)
+    slope = getattr(model, 'slope', None)
     return InverseResult(status, np.array(T, dtype=float), model.rows, np.array(pose),
                          dict(zip(problem.names, (float(v) for v in problem.target))),
-                         dist, angle, np.array(jac), iterations, message, m0)
+                         dist, angle, np.array(jac), iterations, message, m0,
+                         None if slope is None else np.array(slope))

@@ -311,7 +311,7 @@ class SpatialPoseModel:
         self._info = np.empty(_kernel3d.N_INFO)
         self._last = np.array([nodes - 1])
         self._zero = np.zeros((1, 3))
-        self._slope = np.full(9, np.nan)
+        self.slope = np.full(9, np.nan)
         self.m0 = math.nan
 
     def __call__(self, tensions):
@@ -320,9 +320,9 @@ class SpatialPoseModel:
         tensions = np.asarray(tensions, dtype=float)
         arm = np.maximum(tensions - p.tension_bias, 0.0)
         guess = np.full(3, np.nan) if np.ndim(self.m0) == 0 else np.array(self.m0, float)
-        slope = self._slope if np.ndim(self.m0) else np.full(9, np.nan)
+        slope = self.slope if np.ndim(self.m0) else np.full(9, np.nan)
         _kernel3d.shoot(arm, self._dirs, *self._c['args'], p.tolerance, p.max_iterations,
-                        guess, slope, self._curve, self._info)
+                        guess, slope, False, self._curve, self._info)
         nan = np.full(6, np.nan), np.full((6, self.tendons), np.nan)
         if self._info[_kernel3d.I_STATUS] != _kernel3d.OK:
             self.m0 = math.nan
@@ -334,7 +334,7 @@ class SpatialPoseModel:
             return False, *nan
         curve, total, f_m0 = out
         self.m0 = m0
-        self._slope = f_m0.ravel().copy()
+        self.slope = f_m0.ravel().copy()
         if p.tension_bias > 0.0:
             total *= tensions - p.tension_bias >= 0.0
         pos, dpos, omega, frames = spatial_outputs(curve, total, self._last, self._zero)

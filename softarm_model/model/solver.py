@@ -522,7 +522,7 @@ def _solve3d(params, tensions, directions, initial):
             jac[ok] = initial.jacobian.reshape(n, 9)[ok]
     if n == 1:
         _kernel3d.shoot(arm[0], dirs[0], *args, params.tolerance, params.max_iterations,
-                        guess[0], jac[0], curves[0], info[0])
+                        guess[0], jac[0], True, curves[0], info[0])
     else:
         order = _neighbour_order(arm, dirs)
         chunks = min(numba.get_num_threads(), max(1, n // 64))
@@ -545,7 +545,7 @@ def _solve3d_single(params, c, measured, dirs, initial):
         guess = np.ascontiguousarray(initial.m0, dtype=float).reshape(3)
         jac = np.ascontiguousarray(initial.jacobian, dtype=float).reshape(9)
     _kernel3d.shoot(arm, dirs, *c['args'], params.tolerance, params.max_iterations, guess,
-                    jac, curve, info)
+                    jac, True, curve, info)
     return _result3d(params, c, curve, info, nt)
 
 
