@@ -375,9 +375,10 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
             it += used
             if status != OK:
                 break
-    if status == OK and estimated and refine:
+    if status == OK and estimated and refine and it > 1:
         # The secant matrix of a start from the estimate is poor warm-start data (a warm
         # start from it takes 3 steps, from the true d m(L)/d m(0) one): rebuild it at x.
+        # (A solve done at its start, e.g. the straight arm, keeps the estimate.)
         if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
                         ei_c, ae_c, scratch, jac, work):
             it += 3

@@ -12,7 +12,8 @@ import numpy as np
 
 from softarm_model.model import _kernel, _kernel3d, _sensitivity, _sensitivity3d
 from softarm_model.model.params import ArmParams
-from softarm_model.model.solver import (_compiled, _directions, _tensions, compiled3d, solve,
+from softarm_model.model.solver import (_compiled, _directions, _NAN3, _NAN9, _result3d,
+                                        _shoot3d_single, _tensions, compiled3d, solve,
                                         SolveResult)
 
 PLANAR_ROWS = ('x', 'y', 'phi')
@@ -207,6 +208,12 @@ def spatial_outputs(curve, total, nodes_wanted, offsets):
     return pos, dpos, omega, frames
 
 
+def _arm(c, params, measured):
+    """Return the arm's tensions as the solve forms them, and d arm / d measured."""
+    scaled = measured * c['gains'] - params.tension_bias
+    return np.maximum(scaled, 0.0), c['gains'] * (scaled >= 0.0)
+
+
 def _jacobian3d(params, measured, directions, markers, initial, result):
     c = compiled3d(params)
     nt = c['cth'].size
@@ -214,7 +221,20 @@ def _jacobian3d(params, measured, directions, markers, initial, result):
         raise ValueError('a 3-D arm differentiates its marker_points (params); markers must '
                          'be empty')
     dirs = np.ascontiguousarray(_directions(directions, measured.shape), dtype=float)
-    if result is None:
+    tangent = None
+    if result is None and (initial is None or (isinstance(initial, SolveResult) and
+                                               initial.spatial and
+                                               np.ndim(initial.status) == 0)):
+        # The solve without its finite-difference warm-start matrix: the tangent below
+        # gives the exact one, stored in the result instead.
+        curve, info = _shoot3d_single(params, c, measured, dirs, initial, refine=False)
+        if info[_kernel3d.I_STATUS] == _kernel3d.OK:
+            tangent = spatial_tangent(c, _arm(c, params, measured)[0], dirs,
+                                      info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy())
+            if tangent is not None:
+                info[_kernel3d.I_JAC:_kernel3d.I_JAC + 9] = tangent[2].ravel()
+        result = _result3d(params, c, curve, info, nt)
+    elif result is None:
         result = solve(params, measured, directions=dirs, initial=initial)
     elif (not isinstance(result, SolveResult) or np.ndim(result.status) != 0 or
           not result.spatial):
@@ -229,13 +249,12 @@ def _jacobian3d(params, measured, directions, markers, initial, result):
 
     if not result.ok:
         return nan()
-    arm = np.maximum(measured - params.tension_bias, 0.0)
-    passes = (measured - params.tension_bias >= 0.0).astype(float)
-    out = spatial_tangent(c, arm, dirs, result.m0)
+    arm, factor = _arm(c, params, measured)
+    out = tangent or spatial_tangent(c, arm, dirs, result.m0)
     if out is None:
         return nan()
     curve, total, _ = out
-    total *= passes
+    total *= factor
     last = c['X'].size - 1
     idx = np.concatenate([[last], c['marker_index']]).astype(int)
     offsets = np.concatenate([np.zeros((1, 3)), c['marker_offset']])
@@ -307,39 +326,51 @@ class SpatialPoseModel:
         self._dirs = np.ascontiguousarray(_directions(directions, (self.tendons,)),
                                           dtype=float)
         nodes = self._c['X'].size
-        self._curve = np.empty((nodes, _kernel3d.S_T + self.tendons + _kernel3d.N_EXTRA))
+        ns = _kernel3d.S_T + self.tendons
+        self._curve = np.empty((nodes, ns + _kernel3d.N_EXTRA))
         self._info = np.empty(_kernel3d.N_INFO)
-        self._last = np.array([nodes - 1])
+        # Buffers of the tangent pass, reused call to call (allocation was a third of it).
+        self._tcurve = np.empty((nodes, ns))
+        self._dcurve = np.empty((nodes, ns, self.tendons + 3))
+        self._total = np.empty((nodes, ns, self.tendons))
+        self._f_m0 = np.empty((3, 3))
+        self._out = (np.empty((1, 3)), np.empty((1, 3, self.tendons)),
+                     np.empty((1, 3, self.tendons)), np.empty((1, 3, 3)))
+        self._last = np.array([nodes - 1], dtype=np.int64)
         self._zero = np.zeros((1, 3))
         self.slope = np.full(9, np.nan)
         self.m0 = math.nan
 
     def __call__(self, tensions):
         """Return (ok, pose (6,), jac (6, tendons)) at measured ``tensions``."""
-        p = self.params
+        p, c = self.params, self._c
         tensions = np.asarray(tensions, dtype=float)
-        arm = np.maximum(tensions - p.tension_bias, 0.0)
-        guess = np.full(3, np.nan) if np.ndim(self.m0) == 0 else np.array(self.m0, float)
-        slope = self.slope if np.ndim(self.m0) else np.full(9, np.nan)
-        _kernel3d.shoot(arm, self._dirs, *self._c['args'], p.tolerance, p.max_iterations,
-                        guess, slope, False, self._curve, self._info)
-        nan = np.full(6, np.nan), np.full((6, self.tendons), np.nan)
+        arm, factor = _arm(c, p, tensions)
+        warm = type(self.m0) is np.ndarray
+        guess = np.ascontiguousarray(self.m0, dtype=float) if warm else _NAN3
+        slope = np.ascontiguousarray(self.slope, dtype=float) if warm else _NAN9
+        _kernel3d.shoot(arm, self._dirs, *c['args'], p.tolerance, p.max_iterations, guess,
+                        slope, False, self._curve, self._info)
+        self.m0 = math.nan
         if self._info[_kernel3d.I_STATUS] != _kernel3d.OK:
-            self.m0 = math.nan
-            return False, *nan
+            return False, np.full(6, np.nan), np.full((6, self.tendons), np.nan)
         m0 = self._info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy()
-        out = spatial_tangent(self._c, arm, self._dirs, m0)
-        if out is None:
-            self.m0 = math.nan
-            return False, *nan
-        curve, total, f_m0 = out
+        if not (_sensitivity3d.integrate_tangent(m0, arm, self._dirs, *c['args'],
+                                                 self._tcurve, self._dcurve) and
+                _sensitivity3d.eliminate(self._dcurve, self._total, self._f_m0)):
+            return False, np.full(6, np.nan), np.full((6, self.tendons), np.nan)
         self.m0 = m0
-        self.slope = f_m0.ravel().copy()
-        if p.tension_bias > 0.0:
-            total *= tensions - p.tension_bias >= 0.0
-        pos, dpos, omega, frames = spatial_outputs(curve, total, self._last, self._zero)
+        self.slope = self._f_m0.ravel().copy()    # the next call overwrites the buffer
+        total = self._total
+        if p.tension_bias > 0.0 or (c['gains'] != 1.0).any():
+            total *= factor             # d arm / d T, right-sided at the bias
+        pos, dpos, omega, frames = self._out
+        _sensitivity3d.outputs(self._tcurve, total, self._last, self._zero, pos, dpos, omega,
+                               frames)
         t = frames[0, :, 0]
-        dt = np.cross(omega[0], t, axis=0)
+        w = omega[0]
+        dt = np.stack([w[1] * t[2] - w[2] * t[1], w[2] * t[0] - w[0] * t[2],
+                       w[0] * t[1] - w[1] * t[0]])     # omega x t, per tendon
         return True, np.concatenate([pos[0], t]), np.concatenate([dpos[0], dt])
 
 

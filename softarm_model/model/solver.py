@@ -535,18 +535,23 @@ def _solve3d(params, tensions, directions, initial):
 
 def _solve3d_single(params, c, measured, dirs, initial):
     """One 3-D solve of checked input: the batch path less its array handling."""
-    nt = measured.size
+    curve, info = _shoot3d_single(params, c, measured, dirs, initial)
+    return _result3d(params, c, curve, info, measured.size)
+
+
+def _shoot3d_single(params, c, measured, dirs, initial, refine=True):
+    """Run the kernel for one checked input; return its (curve, info)."""
     arm = measured * c['gains'] - params.tension_bias
     np.maximum(arm, 0.0, out=arm)
-    curve = np.empty((c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
+    curve = np.empty((c['X'].size, _kernel3d.S_T + measured.size + _kernel3d.N_EXTRA))
     info = np.empty(_kernel3d.N_INFO)
     guess, jac = _NAN3, _NAN9
     if initial is not None and initial.status == _kernel3d.OK:
         guess = np.ascontiguousarray(initial.m0, dtype=float).reshape(3)
         jac = np.ascontiguousarray(initial.jacobian, dtype=float).reshape(9)
     _kernel3d.shoot(arm, dirs, *c['args'], params.tolerance, params.max_iterations, guess,
-                    jac, True, curve, info)
-    return _result3d(params, c, curve, info, nt)
+                    jac, refine, curve, info)
+    return curve, info
 
 
 def _neighbour_order(arm, dirs):
