@@ -13,7 +13,6 @@ table does the same for the 3-tendon 3-D arm (config/i_support_3t.yaml: tip (x, 
 """
 import argparse
 import os
-import statistics
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -29,16 +28,7 @@ from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
 from softarm_model.model.jacobian import jacobian, PoseModel, SpatialPoseModel
 from softarm_model.ros import convert as ros_convert
 from softarm_model.ros.node import ShapeNode
-
-
-def timed(fn, items):
-    """Return (median seconds per call, list of results) of ``fn(item)`` over ``items``."""
-    times, out = [], []
-    for item in items:
-        start = time.perf_counter()
-        out.append(fn(item))
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), out
+from timing import load_line, timed
 
 
 def main():
@@ -51,161 +41,110 @@ def main():
     args = parser.parse_args()
 
     params = ArmParams(mu=0.05)
-    bounds = TensionBounds.for_params(params, 0.2, 10.0)
-    lo, hi = bounds.lower, bounds.upper
     rng = np.random.default_rng(0)
     cold_tensions = np.column_stack([rng.uniform(0.2, 10.0, args.goals),
                                      np.full(args.goals, 0.2)])
     swap = rng.random(args.goals) < 0.5
     cold_tensions[swap] = cold_tensions[swap][:, ::-1]
-    cold_targets = solve(params, cold_tensions).tip[:, :2]
     # A slow sweep (200 Hz control: 5 ms apart), tendon 1 from 2 N to 8 N and back.
     s = np.linspace(0.0, 2 * np.pi, args.goals)
     sweep = np.column_stack([5.0 + 3.0 * np.sin(s), 0.2 + 0.8 * (1 - np.cos(s))])
-    warm_targets = solve(params, sweep).tip[:, :2]
-    # Compile everything (numba caches on disk).
-    jacobian(params, [3.0, 1.0])
-    inverse(params, cold_targets[0], bounds=bounds)
-    model = PoseModel(params)
-    model(np.array([3.0, 1.0]))
-
-    rows = []
-    t_solve, _ = timed(lambda t: solve(params, t), cold_tensions)
-    rows.append(('solve (cold)', t_solve, '1.00x', ''))
-    t_jac, _ = timed(lambda t: jacobian(params, t), cold_tensions)
-    rows.append(('jacobian incl. its solve', t_jac, f'{t_jac / t_solve:.2f}x', ''))
-
-    def fused(t):
-        model.m0 = float('nan')
-        return model(t)
-    t_fused, _ = timed(fused, cold_tensions)
-    rows.append(('PoseModel: Newton + tangents', t_fused, f'{t_fused / t_solve:.2f}x', ''))
-
-    def error(targets, tensions):
-        tips = solve(params, np.asarray(tensions)).tip[:, :2]
-        return float(np.max(np.hypot(*(tips - targets).T)))
-
-    t_cold, answers = timed(lambda q: inverse(params, q, bounds=bounds), cold_targets)
-    reached = sum(a.status == InverseStatus.REACHED for a in answers)
-    rows.append(('inverse cold', t_cold, f'{t_cold / t_solve:.1f}x',
-                 f'{reached}/{len(answers)} REACHED, max err '
-                 f'{error(cold_targets, [a.tensions for a in answers]):.1e} m'))
-    state = {'previous': inverse(params, warm_targets[0], bounds=bounds)}
-
-    def warm(q):
-        state['previous'] = inverse(params, q, bounds=bounds, initial=state['previous'])
-        return state['previous']
-    t_warm, answers = timed(warm, warm_targets[1:])
-    reached = sum(a.status == InverseStatus.REACHED for a in answers)
-    rows.append(('inverse warm (previous goal)', t_warm, f'{t_warm / t_solve:.1f}x',
-                 f'{reached}/{len(answers)} REACHED, max err '
-                 f'{error(warm_targets[1:], [a.tensions for a in answers]):.1e} m'))
-
-    def residual(t, q):
-        return solve(params, t).tip[:2] - q
-
-    def scipy_inverse(q, x0):
-        return least_squares(residual, x0, bounds=(lo, hi), args=(q,), xtol=1e-12,
-                             ftol=1e-12, gtol=1e-12).x
-    t_sp_cold, answers = timed(lambda q: scipy_inverse(q, 0.5 * (lo + hi)), cold_targets)
-    rows.append(('scipy least_squares cold', t_sp_cold, f'{t_sp_cold / t_solve:.1f}x',
-                 f'max err {error(cold_targets, answers):.1e} m'))
-    state['x'] = sweep[0]
-
-    def sp_warm(q):
-        state['x'] = scipy_inverse(q, np.clip(state['x'], lo, hi))
-        return state['x']
-    t_sp_warm, answers = timed(sp_warm, warm_targets[1:])
-    rows.append(('scipy least_squares warm', t_sp_warm, f'{t_sp_warm / t_solve:.1f}x',
-                 f'max err {error(warm_targets[1:], answers):.1e} m'))
-
-    print(f'{"case":32s} {"median":>10s} {"vs solve":>9s}  answers')
-    for name, seconds, ratio, note in rows:
-        print(f'{name:32s} {seconds * 1e3:8.3f} ms {ratio:>9s}  {note}')
-    print(f'inverse speed-up over scipy: cold {t_sp_cold / t_cold:.1f}x, '
-          f'warm {t_sp_warm / t_warm:.1f}x; 200 Hz budget 5 ms per goal')
+    print(f'planar, 2 tendons, {args.goals} goals; {load_line()}')
+    warm_targets = table(params, cold_tensions, sweep, PoseModel, 2,
+                         'PoseModel: Newton + tangents')
     spatial(args.goals3d)
     if args.node_seconds > 0:
         node_goals(params, warm_targets, args.node_seconds)
+    print(f'after the run: {load_line()}')
 
 
 def spatial(goals):
     """Print the same table for the 3-tendon 3-D arm (tip x, y, z)."""
     path = os.path.join(os.path.dirname(__file__), '..', 'config', 'i_support_3t.yaml')
     params = load_params(path).replace(mu=0.05)
-    bounds = TensionBounds.for_params(params, 0.2, 10.0)
-    lo, hi = bounds.lower, bounds.upper
     rng = np.random.default_rng(1)
     # Targets reachable with at most two tendons above the pretension (and some with three).
     cold_tensions = rng.uniform(0.2, 10.0, (goals, 3))
     idle = rng.integers(0, 3, goals)
     cold_tensions[np.arange(goals) % 2 == 0, idle[np.arange(goals) % 2 == 0]] = 0.2
-    cold_targets = solve(params, cold_tensions).tip[:, :3]
     s = np.linspace(0.0, 2 * np.pi, goals)
     sweep = np.column_stack([3.0 + 2.0 * np.sin(s), 3.0 + 2.0 * np.cos(s),
                              np.full(goals, 0.5)])
-    warm_targets = solve(params, sweep).tip[:, :3]
-    jacobian(params, [3.0, 1.0, 0.5])
-    inverse(params, cold_targets[0], bounds=bounds)
-    model = SpatialPoseModel(params)
-    model(np.array([3.0, 1.0, 0.5]))
+    print(f'\n3-D, 3 tendons (i_support_3t.yaml), {goals} goals; {load_line()}')
+    table(params, cold_tensions, sweep, SpatialPoseModel, 3,
+          'SpatialPoseModel: solve + tangents')
 
-    rows = []
-    t_solve, _ = timed(lambda t: solve(params, t), cold_tensions)
-    rows.append(('solve (cold)', t_solve, '1.00x', ''))
-    t_jac, _ = timed(lambda t: jacobian(params, t), cold_tensions)
-    rows.append(('jacobian incl. its solve', t_jac, f'{t_jac / t_solve:.2f}x', ''))
+
+def table(params, cold_tensions, sweep, model_type, dims, model_label):
+    """
+    Time solve, jacobian, the pose model and inverse (cold, warm) against scipy; print it.
+
+    Targets are the tips (first ``dims`` coordinates) of ``cold_tensions`` and of the slow
+    ``sweep``; returns the sweep's targets.
+    """
+    bounds = TensionBounds.for_params(params, 0.2, 10.0)
+    lo, hi = bounds.lower, bounds.upper
+    cold_targets = solve(params, cold_tensions).tip[:, :dims]
+    warm_targets = solve(params, sweep).tip[:, :dims]
+    # Compile everything (numba caches on disk).
+    jacobian(params, cold_tensions[0])
+    inverse(params, cold_targets[0], bounds=bounds)
+    model = model_type(params)
+    model(cold_tensions[0])
+
+    def error(targets, tensions):
+        tips = solve(params, np.asarray(tensions)).tip[:, :dims]
+        return float(np.max(np.linalg.norm(tips - targets, axis=1)))
+
+    def answers(found, targets):
+        reached = sum(a.status == InverseStatus.REACHED for a in found)
+        return (f'{reached}/{len(found)} REACHED, max err '
+                f'{error(targets, [a.tensions for a in found]):.1e} m')
 
     def fused(t):
         model.m0 = float('nan')
         return model(t)
-    t_fused, _ = timed(fused, cold_tensions)
-    rows.append(('SpatialPoseModel: solve + tangents', t_fused, f'{t_fused / t_solve:.2f}x',
-                 ''))
-
-    def error(targets, tensions):
-        tips = solve(params, np.asarray(tensions)).tip[:, :3]
-        return float(np.max(np.linalg.norm(tips - targets, axis=1)))
-
-    t_cold, answers = timed(lambda q: inverse(params, q, bounds=bounds), cold_targets)
-    reached = sum(a.status == InverseStatus.REACHED for a in answers)
-    rows.append(('inverse cold', t_cold, f'{t_cold / t_solve:.1f}x',
-                 f'{reached}/{len(answers)} REACHED, max err '
-                 f'{error(cold_targets, [a.tensions for a in answers]):.1e} m'))
-    state = {'previous': inverse(params, warm_targets[0], bounds=bounds)}
-
-    def warm(q):
-        state['previous'] = inverse(params, q, bounds=bounds, initial=state['previous'])
-        return state['previous']
-    t_warm, answers = timed(warm, warm_targets[1:])
-    reached = sum(a.status == InverseStatus.REACHED for a in answers)
-    rows.append(('inverse warm (previous goal)', t_warm, f'{t_warm / t_solve:.1f}x',
-                 f'{reached}/{len(answers)} REACHED, max err '
-                 f'{error(warm_targets[1:], [a.tensions for a in answers]):.1e} m'))
 
     def residual(t, q):
-        return solve(params, t).tip[:3] - q
+        return solve(params, t).tip[:dims] - q
 
     def scipy_inverse(q, x0):
         return least_squares(residual, x0, bounds=(lo, hi), args=(q,), xtol=1e-12,
                              ftol=1e-12, gtol=1e-12).x
-    t_sp_cold, answers = timed(lambda q: scipy_inverse(q, 0.5 * (lo + hi)), cold_targets)
-    rows.append(('scipy least_squares cold', t_sp_cold, f'{t_sp_cold / t_solve:.1f}x',
-                 f'max err {error(cold_targets, answers):.1e} m'))
-    state['x'] = sweep[0]
+
+    state = {'previous': inverse(params, warm_targets[0], bounds=bounds), 'x': sweep[0]}
+
+    def warm(q):
+        state['previous'] = inverse(params, q, bounds=bounds, initial=state['previous'])
+        return state['previous']
 
     def sp_warm(q):
         state['x'] = scipy_inverse(q, np.clip(state['x'], lo, hi))
         return state['x']
-    t_sp_warm, answers = timed(sp_warm, warm_targets[1:])
-    rows.append(('scipy least_squares warm', t_sp_warm, f'{t_sp_warm / t_solve:.1f}x',
-                 f'max err {error(warm_targets[1:], answers):.1e} m'))
-    print(f'\n3-D, 3 tendons (i_support_3t.yaml), {goals} goals')
-    print(f'{"case":36s} {"median":>10s} {"vs solve":>9s}  answers')
-    for name, seconds, ratio, note in rows:
-        print(f'{name:36s} {seconds * 1e3:8.3f} ms {ratio:>9s}  {note}')
-    print(f'3-D inverse speed-up over scipy: cold {t_sp_cold / t_cold:.1f}x, '
-          f'warm {t_sp_warm / t_warm:.1f}x')
+
+    t_solve, cpu_solve, _ = timed(lambda t: solve(params, t), cold_tensions)
+    rows = [('solve (cold)', t_solve, cpu_solve, '')]
+    for name, fn in (('jacobian incl. its solve', lambda t: jacobian(params, t)),
+                     (model_label, fused)):
+        rows.append((name, *timed(fn, cold_tensions)[:2], ''))
+    t_cold, cpu, found = timed(lambda q: inverse(params, q, bounds=bounds), cold_targets)
+    rows.append(('inverse cold', t_cold, cpu, answers(found, cold_targets)))
+    t_warm, cpu, found = timed(warm, warm_targets[1:])
+    rows.append(('inverse warm (previous goal)', t_warm, cpu,
+                 answers(found, warm_targets[1:])))
+    t_sp_cold, cpu, found = timed(lambda q: scipy_inverse(q, 0.5 * (lo + hi)), cold_targets)
+    rows.append(('scipy least_squares cold', t_sp_cold, cpu,
+                 f'max err {error(cold_targets, found):.1e} m'))
+    t_sp_warm, cpu, found = timed(sp_warm, warm_targets[1:])
+    rows.append(('scipy least_squares warm', t_sp_warm, cpu,
+                 f'max err {error(warm_targets[1:], found):.1e} m'))
+    print(f'{"case":36s} {"median":>10s} {"CPU/call":>10s} {"vs solve":>9s}  answers')
+    for name, seconds, cpu, note in rows:
+        print(f'{name:36s} {seconds * 1e3:7.3f} ms {cpu * 1e3:7.3f} ms '
+              f'{seconds / t_solve:8.2f}x  {note}')
+    print(f'inverse speed-up over scipy: cold {t_sp_cold / t_cold:.1f}x, '
+          f'warm {t_sp_warm / t_warm:.1f}x; 200 Hz budget 5 ms per goal')
+    return warm_targets
 
 
 def node_goals(params, targets, seconds, rate=200.0):

@@ -16,16 +16,7 @@ import numpy as np
 from softarm_model.model import ArmParams, solve
 from softarm_model.model._kernel import N_CURVE
 from softarm_model.model.solver import functional_iteration
-
-
-def median_seconds(fn, repeats):
-    """Return the median wall time of ``fn()`` over ``repeats`` calls."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+from timing import load_line, median_seconds
 
 
 def main():
@@ -89,7 +80,7 @@ def main():
          args.batch / batch_time, tip_error(batch_tips)),
     ]
     print(f'cores: {os.cpu_count()}, nodes: {params.nodes}, mu = {params.mu}, '
-          f'tensions 0.5-11 N / 0-2 N, mixed directions')
+          f'tensions 0.5-11 N / 0-2 N, mixed directions; {load_line()}')
     print(f'{"method":50s} {"time/solve":>12s} {"solves/s":>11s} {"speed-up":>9s} '
           f'{"tip err [m]":>12s}')
     for name, seconds, rate, err in rows:

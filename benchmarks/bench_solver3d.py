@@ -19,28 +19,9 @@ import numpy as np
 
 from softarm_model.model import load_params, solve
 from softarm_model.model.reference3d import solve_reference
+from timing import cpu_seconds, load_line, median_seconds
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def median_seconds(fn, repeats):
-    """Return the median wall time of ``fn()`` over ``repeats`` calls."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
-def cpu_seconds(fn, repeats):
-    """Return the median process CPU time of ``fn()`` (all threads) over ``repeats`` calls."""
-    times = []
-    for _ in range(repeats):
-        start = time.process_time()
-        fn()
-        times.append(time.process_time() - start)
-    return statistics.median(times)
 
 
 def main():
@@ -86,6 +67,10 @@ def main():
     nudged = probe[3] + [0.01, -0.01, 0.005]
     warm = median_seconds(lambda: solve(params, nudged, directions=probe_dirs[3],
                                         initial=previous), args.repeats)
+    cold_cpu = cpu_seconds(lambda: solve(params, probe[3], directions=probe_dirs[3]),
+                           args.repeats)
+    warm_cpu = cpu_seconds(lambda: solve(params, nudged, directions=probe_dirs[3],
+                                         initial=previous), args.repeats)
     warm_result = solve(params, nudged, directions=probe_dirs[3], initial=previous)
     warm_ref = solve(params.replace(nodes=2561, tolerance=1e-13), nudged,
                      directions=probe_dirs[3])
@@ -117,8 +102,8 @@ def main():
           f'about {threads} / this): random {batch_cpu / args.batch * 1e6:.1f} us, smooth '
           f'{walk_cpu / args.batch * 1e6:.1f} us, i.e. '
           f'{threads * args.batch / batch_cpu:,.0f} and {threads * args.batch / walk_cpu:,.0f} '
-          f'solves/s on {threads} idle cores; load average '
-          f'{os.getloadavg()[0]:.1f} during this run')
+          f'solves/s on {threads} idle cores; single solves, CPU per call: cold '
+          f'{cold_cpu * 1e3:.3f} ms, warm {warm_cpu * 1e3:.3f} ms; {load_line()}')
     print(f'converged: batch {int(batch.ok.sum())}/{args.batch}; median iterations cold '
           f'{int(np.median(batch.iterations))}, warm {int(warm_result.iterations)}; '
           f'speed-up over scipy, cold: {scipy_single / cold:,.0f}x')
