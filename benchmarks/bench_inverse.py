@@ -5,7 +5,8 @@ Prints median times of: a solve alone; the Jacobian with its solve (``jacobian``
 fused Newton-with-tangents call the inverse uses (``PoseModel``); one inverse cold and
 warm-started from the previous goal of a slow tip trajectory; and, measured the same way,
 ``scipy.optimize.least_squares`` (trf, bounds, finite-difference Jacobian) over ``solve``.
-Every answer's round-trip error ``|solve(T) - target|`` is printed beside it. A second
+Every answer's round-trip error ``|solve(T) - target|`` and the CPU time per call (process
+time, which load inflates less than wall clock) are printed beside it. A second
 table does the same for the 3-tendon 3-D arm (config/i_support_3t.yaml: tip (x, y, z),
 ``SpatialPoseModel``). Run:
 

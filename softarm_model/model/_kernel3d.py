@@ -38,15 +38,19 @@ N_INFO = 19
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
-def _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c):
-    """Return (N, lambda, EI, GJ, tendon moment y, z, axial drive, bending drive) at j."""
-    nt = cth.shape[0]
+def _loads(j, i, z, d, act, cth, sth):
+    """
+    Return the tendon loads at sample j of step i.
+
+    (sum T, moment y, moment z, bending drive, |moment|, mean offset of the attached tendons
+    (1 if none)).
+    """
     total = 0.0
     my = 0.0
     mz = 0.0
     dsum = 0.0
     count = 0
-    for k in range(nt):
+    for k in range(cth.shape[0]):
         if act[k, i] > 0.0:
             tk = z[S_T + k]
             dk = d[k, j]
@@ -55,10 +59,13 @@ def _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c):
             mz -= tk * dk * cth[k]
             dsum += dk
             count += 1
+    mag = math.sqrt(my * my + mz * mz)
     drive = 0.0
+    dbar = 1.0
     if count > 0:
-        drive = math.sqrt(my * my + mz * mz) / (dsum / count)    # |moment| / offset
-    return total, my, mz, drive
+        dbar = dsum / count
+        drive = mag / dbar                   # |moment| / offset
+    return total, my, mz, drive, mag, dbar
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
@@ -70,7 +77,7 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     t0 = z[S_R]
     t1 = z[S_R + 3]
     t2 = z[S_R + 6]
-    total, my, mz, drive = _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c)
+    total, my, mz, drive, _, _ = _loads(j, i, z, d, act, cth, sth)
     n = gx * t0 + gy * t1 + gz * t2 - total   # N = G.t - sum T (eq. 32 generalised)
     ae = fae[j] * _horner(ae_c, total)        # eq. (36) on the axial drive
     law = _horner(ei_c, drive)                # eq. (35) on the bending drive
@@ -242,30 +249,22 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
     while it < max_iter:
         for c in range(3):
             rhs[c] = -f[c]
-        if not _solve3(jac, rhs, dx):
-            if fresh:
-                break
-            it += 3
-            if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac, work):
-                break
-            fresh = True
-            continue
-        alpha = 1.0
         accepted = False
-        for _ in range(8):
-            for c in range(3):
-                xt[c] = x[c] + alpha * dx[c]
-            it += 1
-            good = integrate(xt, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                             ei_c, ae_c, curve, ft, work)
-            at_x = False
-            if good and _norm_inf(ft) < _norm_inf(f):
-                accepted = True
-                break
-            if it >= max_iter:
-                break
-            alpha *= 0.5
+        if _solve3(jac, rhs, dx):
+            alpha = 1.0
+            for _ in range(8):
+                for c in range(3):
+                    xt[c] = x[c] + alpha * dx[c]
+                it += 1
+                good = integrate(xt, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                 dirs, ei_c, ae_c, curve, ft, work)
+                at_x = False
+                if good and _norm_inf(ft) < _norm_inf(f):
+                    accepted = True
+                    break
+                if it >= max_iter:
+                    break
+                alpha *= 0.5
         if accepted:
             at_x = True
             poor = _norm_inf(ft) > 0.5 * _norm_inf(f)
@@ -292,14 +291,15 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                 if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
                                 dirs, ei_c, ae_c, scratch, jac, work):
                     fresh = True
-        else:
-            if fresh or it + 3 >= max_iter:
-                break
-            it += 3
-            if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac, work):
-                break
-            fresh = True
+            continue
+        # A singular matrix or a failed line search: rebuild it by finite differences, once.
+        if fresh or it + 3 >= max_iter:
+            break
+        it += 3
+        if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                            ei_c, ae_c, scratch, jac, work):
+            break
+        fresh = True
     if not at_x:
         integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
                   curve, f, work)
@@ -311,7 +311,7 @@ def _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae
     """Cantilever estimate: 1 in torsion, 1 + W L^2 / (3 EI) in bending."""
     z = np.zeros(S_T + cth.shape[0])
     z[S_T:] = tensions
-    _, _, _, drive = _loads(0, 0, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c)
+    drive = _loads(0, 0, z, d, act, cth, sth)[3]
     ei0 = kc[C_EIS] * fei[0] * _horner(ei_c, drive)
     g = math.sqrt(kc[C_GX] ** 2 + kc[C_GY] ** 2 + kc[C_GZ] ** 2)
     length = X[X.shape[0] - 1]
@@ -453,8 +453,7 @@ def finish(curve, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
         # Loads at the node, proximal side of an anchor (the tendon still attached).
         step = max(i - 1, 0)
         j = 2 * i
-        total, my, mz, drive = _loads(j, step, row, kc, fae, fei, fgj, d, act, cth, sth, ei_c,
-                                      ae_c)
+        total, my, mz, drive, _, _ = _loads(j, step, row, d, act, cth, sth)
         n = w[j] * (kc[C_GX] * a[0] + kc[C_GY] * a[1] + kc[C_GZ] * a[2]) - total
         row[ns + E_N] = n
         row[ns + E_LAM] = math.sqrt(1.0 + 2.0 * n / (fae[j] * _horner(ae_c, total)))

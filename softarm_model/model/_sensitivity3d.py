@@ -12,8 +12,8 @@ import math
 import numba
 import numpy as np
 
-from softarm_model.model._kernel3d import (C_EIS, C_GX, C_GY, C_GZ, C_MU, FAST, S_M, S_P,
-                                           S_R, S_T)
+from softarm_model.model._kernel3d import (_loads, C_EIS, C_GX, C_GY, C_GZ, C_MU, FAST, S_M,
+                                           S_P, S_R, S_T)
 from softarm_model.model._sensitivity import _horner_d
 
 
@@ -29,26 +29,7 @@ def _rhs_tangent(j, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
     t0 = z[S_R]
     t1 = z[S_R + 3]
     t2 = z[S_R + 6]
-    total = 0.0
-    my = 0.0
-    mz = 0.0
-    dsum = 0.0
-    count = 0
-    for k in range(nt):
-        if act[k, i] > 0.0:
-            tk = z[S_T + k]
-            dk = d[k, j]
-            total += tk
-            my += tk * dk * sth[k]
-            mz -= tk * dk * cth[k]
-            dsum += dk
-            count += 1
-    drive = 0.0
-    mag = math.sqrt(my * my + mz * mz)
-    dbar = 1.0
-    if count > 0:
-        dbar = dsum / count
-        drive = mag / dbar
+    total, my, mz, drive, mag, dbar = _loads(j, i, z, d, act, cth, sth)
     n = gx * t0 + gy * t1 + gz * t2 - total
     aeh, daeh = _horner_d(ae_c, total)
     ae = fae[j] * aeh
@@ -101,7 +82,7 @@ def _rhs_tangent(j, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
                 dmy += dtk * d[k, j] * sth[k]
                 dmz -= dtk * d[k, j] * cth[k]
         ddrive = 0.0
-        if count > 0 and mag > 0.0:
+        if mag > 0.0:            # (no tendon attached: mag = 0)
             ddrive = (my * dmy + mz * dmz) / (mag * dbar)
         dt0 = D[S_R, q]
         dt1 = D[S_R + 3, q]
@@ -167,14 +148,8 @@ def integrate_tangent(m_base, tensions, dirs, X, kc, w, fae, fei, fgj, d, act, c
     D = np.zeros((ns, nq))
     tmp = np.empty(ns)
     Dt = np.empty((ns, nq))
-    k1 = np.empty(ns)
-    k2 = np.empty(ns)
-    k3 = np.empty(ns)
-    k4 = np.empty(ns)
-    d1 = np.empty((ns, nq))
-    d2 = np.empty((ns, nq))
-    d3 = np.empty((ns, nq))
-    d4 = np.empty((ns, nq))
+    ks = np.empty((4, ns))
+    dks = np.empty((4, ns, nq))
     scratch = np.empty(ns)
     z[S_R] = 1.0
     z[S_R + 4] = 1.0
@@ -193,33 +168,23 @@ def integrate_tangent(m_base, tensions, dirs, X, kc, w, fae, fei, fgj, d, act, c
             for q in range(nq):
                 dcurve[i, c, q] = D[c, q]
         if _rhs_tangent(2 * i, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
-                        ae_c, k1, d1, scratch) < 0:
+                        ae_c, ks[0], dks[0], scratch) < 0:
             return False
+        for stage in range(3):          # RK4: half, half, full step; samples 2i+1, 2i+1, 2i+2
+            a = (0.5, 0.5, 1.0)[stage] * h
+            for c in range(ns):
+                tmp[c] = z[c] + a * ks[stage, c]
+                for q in range(nq):
+                    Dt[c, q] = D[c, q] + a * dks[stage, c, q]
+            if _rhs_tangent(2 * i + 1 + stage // 2, i, tmp, Dt, kc, w, fae, fei, fgj, d, act,
+                            cth, sth, dirs, ei_c, ae_c, ks[stage + 1], dks[stage + 1],
+                            scratch) < 0:
+                return False
         for c in range(ns):
-            tmp[c] = z[c] + 0.5 * h * k1[c]
+            z[c] += h / 6.0 * (ks[0, c] + 2.0 * ks[1, c] + 2.0 * ks[2, c] + ks[3, c])
             for q in range(nq):
-                Dt[c, q] = D[c, q] + 0.5 * h * d1[c, q]
-        if _rhs_tangent(2 * i + 1, i, tmp, Dt, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                        ei_c, ae_c, k2, d2, scratch) < 0:
-            return False
-        for c in range(ns):
-            tmp[c] = z[c] + 0.5 * h * k2[c]
-            for q in range(nq):
-                Dt[c, q] = D[c, q] + 0.5 * h * d2[c, q]
-        if _rhs_tangent(2 * i + 1, i, tmp, Dt, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                        ei_c, ae_c, k3, d3, scratch) < 0:
-            return False
-        for c in range(ns):
-            tmp[c] = z[c] + h * k3[c]
-            for q in range(nq):
-                Dt[c, q] = D[c, q] + h * d3[c, q]
-        if _rhs_tangent(2 * i + 2, i, tmp, Dt, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                        ei_c, ae_c, k4, d4, scratch) < 0:
-            return False
-        for c in range(ns):
-            z[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
-            for q in range(nq):
-                D[c, q] += h / 6.0 * (d1[c, q] + 2.0 * d2[c, q] + 2.0 * d3[c, q] + d4[c, q])
+                D[c, q] += h / 6.0 * (dks[0, c, q] + 2.0 * dks[1, c, q] + 2.0 * dks[2, c, q] +
+                                      dks[3, c, q])
     for c in range(ns):
         curve[nodes - 1, c] = z[c]
         for q in range(nq):

@@ -313,10 +313,8 @@ def _fast_newton(problem, initial, lo, hi, tol, passes=FAST_PASSES):
     span = hi - lo
     cost = float(r @ r)
     for it in range(1, passes + 1):
-        if not np.isfinite(r).all():
-            break
-        step, null = _free_step(Jr, r, np.ones(T.size, dtype=bool))
-        if null.shape[1]:
+        step = _newton_step(Jr, r)
+        if step is None:
             break
         T_new = T + step
         outside = np.maximum(lo - T_new, T_new - hi)
@@ -328,14 +326,27 @@ def _fast_newton(problem, initial, lo, hi, tol, passes=FAST_PASSES):
             break
         new_cost = float(r @ r)
         if math.sqrt(new_cost) <= tol:
-            if _free_step(Jr, r, np.ones(T.size, dtype=bool))[1].shape[1]:
-                break
+            sv = np.linalg.svd(Jr, compute_uv=False)
+            if sv.size < T.size or not sv[-1] > RANK_RTOL * sv[0]:
+                break       # redundant tensions: the least total is the robust path's job
             best = (T, pose, jac, r, new_cost, model.m0, Jr)
             return _answer(problem, InverseStatus.REACHED, T, best, it, 'reached')
         if not new_cost < cost:
             break
         cost = new_cost
     return _answer(problem, InverseStatus.FAILED, T, None, 0, 'fast path declined')
+
+
+def _newton_step(Jr, r):
+    """Gauss-Newton step -J^+ r of a full-rank J, or None (singular or not finite)."""
+    try:
+        if Jr.shape[0] == Jr.shape[1]:
+            step = np.linalg.solve(Jr, -r)
+        else:
+            step = np.linalg.solve(Jr.T @ Jr, -(Jr.T @ r))
+    except np.linalg.LinAlgError:
+        return None
+    return step if np.isfinite(step).all() else None
 
 
 def _release(problem, answer, lo, hi, tol, max_iterations, share=0.1):
