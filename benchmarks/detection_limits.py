@@ -331,39 +331,41 @@ def print_detection(out, seeds):
               f'{EFFECTS[name].parameter} |')
 
 
+def print_table(out, key, rows, title, header, line):
+    """Keep ``rows`` in ``out[key]`` and print them as a markdown table under ``title``."""
+    out[key] = rows
+    print(f'\n## {title}\n')
+    print(header)
+    print('|---' * (header.count('|') - 1) + '|')
+    for row in rows:
+        print(line(*row))
+
+
 def print_clean(out, seeds):
     """Run and print section 2."""
-    rows = clean(max(2, seeds // 2 + 1))
-    out['clean'] = rows
-    print('\n## Clean recordings (no effect)\n')
-    print('| profile | noise | recordings | effects claimed | explained |')
-    print('|---|---|---|---|---|')
-    for kind, label, n, claimed, explained in rows:
-        print(f'| {kind} | {label} | {n} | {", ".join(claimed) or "none"} | {explained}/{n} |')
+    print_table(out, 'clean', clean(max(2, seeds // 2 + 1)), 'Clean recordings (no effect)',
+                '| profile | noise | recordings | effects claimed | explained |',
+                lambda kind, label, n, claimed, explained:
+                f'| {kind} | {label} | {n} | {", ".join(claimed) or "none"} | {explained}/{n} |')
 
 
 def print_coverage(out, seeds):
     """Run and print section 3."""
-    rows = coverage(seeds)
-    out['coverage'] = rows
-    print('\n## 95 % interval coverage (standard recording)\n')
-    print('| effect | true value | truth inside | SD of estimates | mean CI half-width / 1.96 '
-          '| mean bias |')
-    print('|---|---|---|---|---|---|')
-    for name, value, inside, n, sd, half, bias in rows:
-        print(f'| {name} | {value:g} | {inside}/{n} | {sd:.3g} | {half:.3g} | {bias:+.2g} |')
+    print_table(out, 'coverage', coverage(seeds), '95 % interval coverage (standard recording)',
+                '| effect | true value | truth inside | SD of estimates | mean CI half-width / '
+                '1.96 | mean bias |',
+                lambda name, value, inside, n, sd, half, bias:
+                f'| {name} | {value:g} | {inside}/{n} | {sd:.3g} | {half:.3g} | {bias:+.2g} |')
 
 
 def print_outside(out, seeds):
     """Run and print section 4."""
-    rows = outside(max(2, seeds // 2 + 1))
-    out['outside'] = rows
-    print('\n## Effects outside the catalog (standard recording)\n')
-    print('| disturbance | recordings | explained | claimed | flagged |')
-    print('|---|---|---|---|---|')
-    for label, n, explained, claims, where in rows:
-        print(f'| {label} | {n} | {explained}/{n} | {", ".join(claims)} | '
-              f'{", ".join(where)} |')
+    print_table(out, 'outside', outside(max(2, seeds // 2 + 1)),
+                'Effects outside the catalog (standard recording)',
+                '| disturbance | recordings | explained | claimed | flagged |',
+                lambda label, n, explained, claims, where:
+                f'| {label} | {n} | {explained}/{n} | {", ".join(claims)} | '
+                f'{", ".join(where)} |')
 
 
 def main():

@@ -44,12 +44,8 @@ def _horner(coeffs, t):
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
-def _rhs(X, z, k, ei_c, ae_c, out):
-    """
-    Write d/dX of the state ``z`` into ``out`` and return lambda (-1 if non-physical).
-
-    ``out`` may be None-like storage of length >= N_STATE; columns past it are not touched.
-    """
+def _sample(X, z, k):
+    """Return (distal weight gx, gy, cos, sin, T1, T2, N, Q) at arc length X, state z."""
     w = k[C_RHO0] * (k[C_L] - X) + k[C_MP]          # mass distal of X (eq. 16)
     gx = w * k[C_GX]
     gy = w * k[C_GY]
@@ -59,6 +55,17 @@ def _rhs(X, z, k, ei_c, ae_c, out):
     t2 = z[S_T2]
     n = -(t1 + t2) + c * gx + s * gy                 # eq. (32) generalised along X
     q = c * gy - s * gx                              # eq. (31) generalised along X
+    return gx, gy, c, s, t1, t2, n, q
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _rhs(X, z, k, ei_c, ae_c, out):
+    """
+    Write d/dX of the state ``z`` into ``out`` and return lambda (-1 if non-physical).
+
+    ``out`` may be None-like storage of length >= N_STATE; columns past it are not touched.
+    """
+    gx, gy, c, s, t1, t2, n, q = _sample(X, z, k)
     ae = _horner(ae_c, t1 + t2)
     ei = k[C_EIS] * _horner(ei_c, abs(t1 - t2))
     if ae <= 0.0 or ei <= 0.0:
@@ -71,6 +78,13 @@ def _rhs(X, z, k, ei_c, ae_c, out):
     akappa = abs(kappa)
     dt1 = -k[C_S1] * k[C_MU] * t1 * akappa            # eq. (1)
     dt2 = -k[C_S2] * k[C_MU] * t2 * akappa
+    _rates(c, s, lam, kappa, dt1, dt2, q, k, out)
+    return lam
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _rates(c, s, lam, kappa, dt1, dt2, q, k, out):
+    """Write the state derivatives from the closed forms at a sample."""
     out[S_X] = lam * c                                # eq. (14)-(15)
     out[S_Y] = lam * s
     out[S_PHI] = kappa
@@ -79,7 +93,6 @@ def _rhs(X, z, k, ei_c, ae_c, out):
     out[S_T1] = dt1
     out[S_T2] = dt2
     out[S_M] = (dt2 - dt1) * k[C_RC] + lam * q        # eq. (19)
-    return lam
 
 
 @numba.njit(cache=True, inline='always')

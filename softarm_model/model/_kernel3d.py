@@ -69,16 +69,19 @@ def _loads(j, i, z, d, act, cth, sth):
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
-def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out):
-    """Write dz/dX into ``out``; return lambda, or -1 where non-physical."""
+def _axial(j, z, w, kc, total):
+    """Return the distal weight G (3) at sample j and the axial force N = G.t - sum T."""
     gx = w[j] * kc[C_GX]                      # distal weight G(X) (eq. 16 generalised)
     gy = w[j] * kc[C_GY]
     gz = w[j] * kc[C_GZ]
-    t0 = z[S_R]
-    t1 = z[S_R + 3]
-    t2 = z[S_R + 6]
+    return gx, gy, gz, gx * z[S_R] + gy * z[S_R + 3] + gz * z[S_R + 6] - total   # eq. (32)
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out):
+    """Write dz/dX into ``out``; return lambda, or -1 where non-physical."""
     total, my, mz, drive, _, _ = _loads(j, i, z, d, act, cth, sth)
-    n = gx * t0 + gy * t1 + gz * t2 - total   # N = G.t - sum T (eq. 32 generalised)
+    gx, gy, gz, n = _axial(j, z, w, kc, total)
     ae = fae[j] * _horner(ae_c, total)        # eq. (36) on the axial drive
     law = _horner(ei_c, drive)                # eq. (35) on the bending drive
     ei = kc[C_EIS] * fei[j] * law
@@ -89,6 +92,14 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     if lam2 <= 0.0:
         return -1.0
     lam = math.sqrt(lam2)
+    u0, u1, u2 = _curvature(z, my, mz, ei, gj, lam)
+    _rates(i, z, lam, u0, u1, u2, gx, gy, gz, kc, act, dirs, out)
+    return lam
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _curvature(z, my, mz, ei, gj, lam):
+    """Return the section-frame curvature u from m = K lambda u (eq. 26 in 3-D)."""
     m0 = z[S_M]
     m1 = z[S_M + 1]
     m2 = z[S_M + 2]
@@ -96,12 +107,15 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     b0 = z[S_R] * m0 + z[S_R + 3] * m1 + z[S_R + 6] * m2
     b1 = z[S_R + 1] * m0 + z[S_R + 4] * m1 + z[S_R + 7] * m2 - my
     b2 = z[S_R + 2] * m0 + z[S_R + 5] * m1 + z[S_R + 8] * m2 - mz
-    u0 = b0 / (gj * lam)                      # m = K lambda u (eq. 26 in 3-D)
-    u1 = b1 / (ei * lam)
-    u2 = b2 / (ei * lam)
-    px = lam * t0                             # p' = lambda R e_x (eq. 14-15)
-    py = lam * t1
-    pz = lam * t2
+    return b0 / (gj * lam), b1 / (ei * lam), b2 / (ei * lam)
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _rates(i, z, lam, u0, u1, u2, gx, gy, gz, kc, act, dirs, out):
+    """Write p', R', m' and the tensions' T' into ``out``; return the bending |u|."""
+    px = lam * z[S_R]                         # p' = lambda R e_x (eq. 14-15)
+    py = lam * z[S_R + 3]
+    pz = lam * z[S_R + 6]
     out[S_P] = px
     out[S_P + 1] = py
     out[S_P + 2] = pz
@@ -116,9 +130,9 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     out[S_M + 1] = -(pz * gx - px * gz)
     out[S_M + 2] = -(px * gy - py * gx)
     bend = math.sqrt(u1 * u1 + u2 * u2)
-    for k in range(cth.shape[0]):             # eq. (1), each tendon its own direction
+    for k in range(dirs.shape[0]):            # eq. (1), each tendon its own direction
         out[S_T + k] = -dirs[k] * kc[C_MU] * z[S_T + k] * bend * act[k, i]
-    return lam
+    return bend
 
 
 @numba.njit(cache=True, fastmath=FAST)

@@ -12,10 +12,9 @@ import math
 import numba
 import numpy as np
 
-from softarm_model.model._kernel import (C_EIS, C_GX, C_GY, C_L, C_MP, C_MU, C_RC, C_RHO0,
-                                         C_S1, C_S2, FAST, N_STATE, NONPHYSICAL,
-                                         NOT_CONVERGED, OK, S_C, S_M, S_PHI, S_S, S_T1, S_T2,
-                                         S_X, S_Y)
+from softarm_model.model._kernel import (_rates, _sample, C_EIS, C_L, C_MU, C_RC, C_S1, C_S2,
+                                         FAST, N_STATE, NONPHYSICAL, NOT_CONVERGED, OK, S_C, S_M,
+                                         S_PHI, S_S, S_T1, S_T2, S_X, S_Y)
 
 # Tangent columns: one per base tension, then the shooting unknown M(0).
 P_M0 = S_T2 - S_T1 + 1
@@ -40,15 +39,7 @@ def _horner_d(coeffs, t):
 @numba.njit(cache=True, fastmath=FAST, inline='always')
 def _rhs_tangent(X, z, D, k, ei_c, ae_c, out, dout):
     """Write dz/dX into ``out`` and dD/dX = (d rhs / dz) D into ``dout``; -1 if non-physical."""
-    w = k[C_RHO0] * (k[C_L] - X) + k[C_MP]          # mass distal of X (eq. 16)
-    gx = w * k[C_GX]
-    gy = w * k[C_GY]
-    c = z[S_C]
-    s = z[S_S]
-    t1 = z[S_T1]
-    t2 = z[S_T2]
-    n = -(t1 + t2) + c * gx + s * gy                 # eq. (32) along X
-    q = c * gy - s * gx                              # eq. (31) along X
+    gx, gy, c, s, t1, t2, n, q = _sample(X, z, k)   # eq. (16), (31)-(32) along X
     ae, dae = _horner_d(ae_c, t1 + t2)
     drive = t1 - t2
     ei0, dei0 = _horner_d(ei_c, abs(drive))
@@ -72,14 +63,7 @@ def _rhs_tangent(X, z, D, k, ei_c, ae_c, out, dout):
     f2 = -k[C_S2] * k[C_MU]
     dt1 = f1 * t1 * akappa                            # eq. (1)
     dt2 = f2 * t2 * akappa
-    out[S_X] = lam * c                                # eq. (14)-(15)
-    out[S_Y] = lam * s
-    out[S_PHI] = kappa
-    out[S_C] = -s * kappa
-    out[S_S] = c * kappa
-    out[S_T1] = dt1
-    out[S_T2] = dt2
-    out[S_M] = (dt2 - dt1) * k[C_RC] + lam * q        # eq. (19)
+    _rates(c, s, lam, kappa, dt1, dt2, q, k, out)     # eq. (14)-(15), (19)
     inv_eil = 1.0 / (ei * lam)
     for p in range(N_PARAM):
         dc = D[S_C, p]

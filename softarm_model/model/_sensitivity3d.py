@@ -12,8 +12,9 @@ import math
 import numba
 import numpy as np
 
-from softarm_model.model._kernel3d import (_loads, C_EIS, C_GX, C_GY, C_GZ, C_MU, FAST, S_M,
-                                           S_P, S_R, S_T)
+from softarm_model.model._kernel3d import (_axial, _curvature, _loads, _rates, C_EIS, C_MU,
+                                           FAST, I_M0, I_STATUS, OK, S_M, S_P, S_R, S_T,
+                                           shoot)
 from softarm_model.model._sensitivity import _horner_d
 
 
@@ -23,14 +24,11 @@ def _rhs_tangent(j, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
     """Write dz/dX into ``out`` and (d rhs / dz) D into ``dout``; -1 where non-physical."""
     nt = cth.shape[0]
     nq = D.shape[1]
-    gx = w[j] * kc[C_GX]
-    gy = w[j] * kc[C_GY]
-    gz = w[j] * kc[C_GZ]
+    total, my, mz, drive, mag, dbar = _loads(j, i, z, d, act, cth, sth)
+    gx, gy, gz, n = _axial(j, z, w, kc, total)
     t0 = z[S_R]
     t1 = z[S_R + 3]
     t2 = z[S_R + 6]
-    total, my, mz, drive, mag, dbar = _loads(j, i, z, d, act, cth, sth)
-    n = gx * t0 + gy * t1 + gz * t2 - total
     aeh, daeh = _horner_d(ae_c, total)
     ae = fae[j] * aeh
     law, dlaw = _horner_d(ei_c, drive)
@@ -45,31 +43,8 @@ def _rhs_tangent(j, i, z, D, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c,
     m0 = z[S_M]
     m1 = z[S_M + 1]
     m2 = z[S_M + 2]
-    b0 = z[S_R] * m0 + z[S_R + 3] * m1 + z[S_R + 6] * m2
-    b1 = z[S_R + 1] * m0 + z[S_R + 4] * m1 + z[S_R + 7] * m2 - my
-    b2 = z[S_R + 2] * m0 + z[S_R + 5] * m1 + z[S_R + 8] * m2 - mz
-    u0 = b0 / (gj * lam)
-    u1 = b1 / (ei * lam)
-    u2 = b2 / (ei * lam)
-    px = lam * t0
-    py = lam * t1
-    pz = lam * t2
-    out[S_P] = px
-    out[S_P + 1] = py
-    out[S_P + 2] = pz
-    for a in range(3):
-        r0 = z[S_R + 3 * a]
-        r1 = z[S_R + 3 * a + 1]
-        r2 = z[S_R + 3 * a + 2]
-        out[S_R + 3 * a] = r1 * u2 - r2 * u1
-        out[S_R + 3 * a + 1] = r2 * u0 - r0 * u2
-        out[S_R + 3 * a + 2] = r0 * u1 - r1 * u0
-    out[S_M] = -(py * gz - pz * gy)
-    out[S_M + 1] = -(pz * gx - px * gz)
-    out[S_M + 2] = -(px * gy - py * gx)
-    bend = math.sqrt(u1 * u1 + u2 * u2)
-    for k in range(nt):
-        out[S_T + k] = -dirs[k] * kc[C_MU] * z[S_T + k] * bend * act[k, i]
+    u0, u1, u2 = _curvature(z, my, mz, ei, gj, lam)
+    bend = _rates(i, z, lam, u0, u1, u2, gx, gy, gz, kc, act, dirs, out)
     # Tangent: one column q at a time.
     for q in range(nq):
         dtotal = 0.0
@@ -282,3 +257,47 @@ def outputs(curve, total, idx, offsets, pos, dpos, omega, frames):
             omega[kk, 0, q] = 0.5 * (w[2, 1] - w[1, 2])
             omega[kk, 1, q] = 0.5 * (w[0, 2] - w[2, 0])
             omega[kk, 2, q] = 0.5 * (w[1, 0] - w[0, 1])
+
+
+@numba.njit(cache=True)
+def pose_tangent(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
+                 max_iter, guess, slope, factor, curve, info, tcurve, dcurve, total, f_m0,
+                 idx, offsets, pos, dpos, omega, frames, pose, jac):
+    """
+    Solve (``_kernel3d.shoot``) and differentiate the tip in one call; False if it fails.
+
+    ``pose`` receives the tip position and unit tangent, ``jac`` their derivatives by the
+    measured tensions (``factor``: d arm / d measured per tendon); ``f_m0`` the exact
+    d m(L)/d m(0) for the next warm start. ``idx`` is the tip node, ``offsets`` zeros (1, 3).
+    """
+    shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
+          max_iter, guess, slope, False, curve, info)
+    if info[I_STATUS] != OK:
+        return False
+    m0 = info[I_M0:I_M0 + 3].copy()
+    if not integrate_tangent(m0, tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                             ei_c, ae_c, tcurve, dcurve):
+        return False
+    if not eliminate(dcurve, total, f_m0):
+        return False
+    nt = cth.shape[0]
+    for k in range(nt):
+        if factor[k] != 1.0:
+            total[:, :, k] *= factor[k]
+    outputs(tcurve, total, idx, offsets, pos, dpos, omega, frames)
+    for r in range(3):
+        pose[r] = pos[0, r]
+        pose[3 + r] = frames[0, r, 0]
+    t0 = frames[0, 0, 0]
+    t1 = frames[0, 1, 0]
+    t2 = frames[0, 2, 0]
+    for k in range(nt):
+        for r in range(3):
+            jac[r, k] = dpos[0, r, k]
+        w0 = omega[0, 0, k]
+        w1 = omega[0, 1, k]
+        w2 = omega[0, 2, k]
+        jac[3, k] = w1 * t2 - w2 * t1           # omega x t
+        jac[4, k] = w2 * t0 - w0 * t2
+        jac[5, k] = w0 * t1 - w1 * t0
+    return True

@@ -344,34 +344,21 @@ class SpatialPoseModel:
     def __call__(self, tensions):
         """Return (ok, pose (6,), jac (6, tendons)) at measured ``tensions``."""
         p, c = self.params, self._c
-        tensions = np.asarray(tensions, dtype=float)
-        arm, factor = _arm(c, p, tensions)
+        arm, factor = _arm(c, p, np.asarray(tensions, dtype=float))
         warm = type(self.m0) is np.ndarray
         guess = np.ascontiguousarray(self.m0, dtype=float) if warm else _NAN3
         slope = np.ascontiguousarray(self.slope, dtype=float) if warm else _NAN9
-        _kernel3d.shoot(arm, self._dirs, *c['args'], p.tolerance, p.max_iterations, guess,
-                        slope, False, self._curve, self._info)
+        pose, jac = np.empty(6), np.empty((6, self.tendons))
         self.m0 = math.nan
-        if self._info[_kernel3d.I_STATUS] != _kernel3d.OK:
+        if not _sensitivity3d.pose_tangent(arm, self._dirs, *c['args'], p.tolerance,
+                                           p.max_iterations, guess, slope, factor,
+                                           self._curve, self._info, self._tcurve,
+                                           self._dcurve, self._total, self._f_m0, self._last,
+                                           self._zero, *self._out, pose, jac):
             return False, np.full(6, np.nan), np.full((6, self.tendons), np.nan)
-        m0 = self._info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy()
-        if not (_sensitivity3d.integrate_tangent(m0, arm, self._dirs, *c['args'],
-                                                 self._tcurve, self._dcurve) and
-                _sensitivity3d.eliminate(self._dcurve, self._total, self._f_m0)):
-            return False, np.full(6, np.nan), np.full((6, self.tendons), np.nan)
-        self.m0 = m0
+        self.m0 = self._info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy()
         self.slope = self._f_m0.ravel().copy()    # the next call overwrites the buffer
-        total = self._total
-        if p.tension_bias > 0.0 or (c['gains'] != 1.0).any():
-            total *= factor             # d arm / d T, right-sided at the bias
-        pos, dpos, omega, frames = self._out
-        _sensitivity3d.outputs(self._tcurve, total, self._last, self._zero, pos, dpos, omega,
-                               frames)
-        t = frames[0, :, 0]
-        w = omega[0]
-        dt = np.stack([w[1] * t[2] - w[2] * t[1], w[2] * t[0] - w[0] * t[2],
-                       w[0] * t[1] - w[1] * t[0]])     # omega x t, per tendon
-        return True, np.concatenate([pos[0], t]), np.concatenate([dpos[0], dt])
+        return True, pose, jac
 
 
 def pose_model(params, directions=None):
