@@ -62,6 +62,17 @@ class TipJacobian:
         """Return True where the underlying solve converged."""
         return bool(self.result.ok)
 
+    @classmethod
+    def _of(cls, **fields):
+        """Build one without the frozen __init__ (trusted fields, all given)."""
+        out = object.__new__(cls)
+        out.__dict__.update(fields)
+        return out
+
+
+_NO_POINTS = np.empty((0, 2))
+_NO_POINTS.setflags(write=False)
+
 
 def _check_single(params, tensions):
     if not isinstance(params, ArmParams):
@@ -117,8 +128,10 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
         matrix = np.empty((rows, n))
         _sensitivity.tip_sensitivity(float(result.m0), arm[0], arm[1], k, ei_c, ae_c, nodes,
                                      passes, matrix)
-        return TipJacobian(PLANAR_ROWS, np.asarray(result.tip, dtype=float), matrix, arc,
-                           np.empty((0, 2)), np.empty((0, 2, n)), result)
+        tip = np.array([result.x[-1], result.y[-1], result.phi[-1]])    # result.tip, faster
+        return TipJacobian._of(rows=PLANAR_ROWS, tip=tip, matrix=matrix, marker_arc=arc,
+                               marker_points=_NO_POINTS, markers=np.empty((0, 2, n)),
+                               result=result)
     curve = np.empty((nodes, _kernel.N_STATE))
     dcurve = np.empty((nodes, _kernel.N_STATE, _sensitivity.N_PARAM))
     dres = np.empty(_sensitivity.N_PARAM)
