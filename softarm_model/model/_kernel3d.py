@@ -38,15 +38,19 @@ N_INFO = 19
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
-def _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c):
-    """Return (N, lambda, EI, GJ, tendon moment y, z, axial drive, bending drive) at j."""
-    nt = cth.shape[0]
+def _loads(j, i, z, d, act, cth, sth):
+    """
+    Return the tendon loads at sample j of step i.
+
+    (sum T, moment y, moment z, bending drive, |moment|, mean offset of the attached tendons
+    (1 if none)).
+    """
     total = 0.0
     my = 0.0
     mz = 0.0
     dsum = 0.0
     count = 0
-    for k in range(nt):
+    for k in range(cth.shape[0]):
         if act[k, i] > 0.0:
             tk = z[S_T + k]
             dk = d[k, j]
@@ -55,23 +59,29 @@ def _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c):
             mz -= tk * dk * cth[k]
             dsum += dk
             count += 1
+    mag = math.sqrt(my * my + mz * mz)
     drive = 0.0
+    dbar = 1.0
     if count > 0:
-        drive = math.sqrt(my * my + mz * mz) / (dsum / count)    # |moment| / offset
-    return total, my, mz, drive
+        dbar = dsum / count
+        drive = mag / dbar                   # |moment| / offset
+    return total, my, mz, drive, mag, dbar
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _axial(j, z, w, kc, total):
+    """Return the distal weight G (3) at sample j and the axial force N = G.t - sum T."""
+    gx = w[j] * kc[C_GX]                      # distal weight G(X) (eq. 16 generalised)
+    gy = w[j] * kc[C_GY]
+    gz = w[j] * kc[C_GZ]
+    return gx, gy, gz, gx * z[S_R] + gy * z[S_R + 3] + gz * z[S_R + 6] - total   # eq. (32)
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
 def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out):
     """Write dz/dX into ``out``; return lambda, or -1 where non-physical."""
-    gx = w[j] * kc[C_GX]                      # distal weight G(X) (eq. 16 generalised)
-    gy = w[j] * kc[C_GY]
-    gz = w[j] * kc[C_GZ]
-    t0 = z[S_R]
-    t1 = z[S_R + 3]
-    t2 = z[S_R + 6]
-    total, my, mz, drive = _loads(j, i, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c)
-    n = gx * t0 + gy * t1 + gz * t2 - total   # N = G.t - sum T (eq. 32 generalised)
+    total, my, mz, drive, _, _ = _loads(j, i, z, d, act, cth, sth)
+    gx, gy, gz, n = _axial(j, z, w, kc, total)
     ae = fae[j] * _horner(ae_c, total)        # eq. (36) on the axial drive
     law = _horner(ei_c, drive)                # eq. (35) on the bending drive
     ei = kc[C_EIS] * fei[j] * law
@@ -82,6 +92,14 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     if lam2 <= 0.0:
         return -1.0
     lam = math.sqrt(lam2)
+    u0, u1, u2 = _curvature(z, my, mz, ei, gj, lam)
+    _rates(i, z, lam, u0, u1, u2, gx, gy, gz, kc, act, dirs, out)
+    return lam
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _curvature(z, my, mz, ei, gj, lam):
+    """Return the section-frame curvature u from m = K lambda u (eq. 26 in 3-D)."""
     m0 = z[S_M]
     m1 = z[S_M + 1]
     m2 = z[S_M + 2]
@@ -89,12 +107,15 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     b0 = z[S_R] * m0 + z[S_R + 3] * m1 + z[S_R + 6] * m2
     b1 = z[S_R + 1] * m0 + z[S_R + 4] * m1 + z[S_R + 7] * m2 - my
     b2 = z[S_R + 2] * m0 + z[S_R + 5] * m1 + z[S_R + 8] * m2 - mz
-    u0 = b0 / (gj * lam)                      # m = K lambda u (eq. 26 in 3-D)
-    u1 = b1 / (ei * lam)
-    u2 = b2 / (ei * lam)
-    px = lam * t0                             # p' = lambda R e_x (eq. 14-15)
-    py = lam * t1
-    pz = lam * t2
+    return b0 / (gj * lam), b1 / (ei * lam), b2 / (ei * lam)
+
+
+@numba.njit(cache=True, fastmath=FAST, inline='always')
+def _rates(i, z, lam, u0, u1, u2, gx, gy, gz, kc, act, dirs, out):
+    """Write p', R', m' and the tensions' T' into ``out``; return the bending |u|."""
+    px = lam * z[S_R]                         # p' = lambda R e_x (eq. 14-15)
+    py = lam * z[S_R + 3]
+    pz = lam * z[S_R + 6]
     out[S_P] = px
     out[S_P + 1] = py
     out[S_P + 2] = pz
@@ -109,9 +130,9 @@ def _rhs(j, i, z, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c, out)
     out[S_M + 1] = -(pz * gx - px * gz)
     out[S_M + 2] = -(px * gy - py * gx)
     bend = math.sqrt(u1 * u1 + u2 * u2)
-    for k in range(cth.shape[0]):             # eq. (1), each tendon its own direction
+    for k in range(dirs.shape[0]):            # eq. (1), each tendon its own direction
         out[S_T + k] = -dirs[k] * kc[C_MU] * z[S_T + k] * bend * act[k, i]
-    return lam
+    return bend
 
 
 @numba.njit(cache=True, fastmath=FAST)
@@ -242,30 +263,22 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
     while it < max_iter:
         for c in range(3):
             rhs[c] = -f[c]
-        if not _solve3(jac, rhs, dx):
-            if fresh:
-                break
-            it += 3
-            if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac, work):
-                break
-            fresh = True
-            continue
-        alpha = 1.0
         accepted = False
-        for _ in range(8):
-            for c in range(3):
-                xt[c] = x[c] + alpha * dx[c]
-            it += 1
-            good = integrate(xt, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
-                             ei_c, ae_c, curve, ft, work)
-            at_x = False
-            if good and _norm_inf(ft) < _norm_inf(f):
-                accepted = True
-                break
-            if it >= max_iter:
-                break
-            alpha *= 0.5
+        if _solve3(jac, rhs, dx):
+            alpha = 1.0
+            for _ in range(8):
+                for c in range(3):
+                    xt[c] = x[c] + alpha * dx[c]
+                it += 1
+                good = integrate(xt, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
+                                 dirs, ei_c, ae_c, curve, ft, work)
+                at_x = False
+                if good and _norm_inf(ft) < _norm_inf(f):
+                    accepted = True
+                    break
+                if it >= max_iter:
+                    break
+                alpha *= 0.5
         if accepted:
             at_x = True
             poor = _norm_inf(ft) > 0.5 * _norm_inf(f)
@@ -292,14 +305,15 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                 if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
                                 dirs, ei_c, ae_c, scratch, jac, work):
                     fresh = True
-        else:
-            if fresh or it + 3 >= max_iter:
-                break
-            it += 3
-            if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                dirs, ei_c, ae_c, scratch, jac, work):
-                break
-            fresh = True
+            continue
+        # A singular matrix or a failed line search: rebuild it by finite differences, once.
+        if fresh or it + 3 >= max_iter:
+            break
+        it += 3
+        if not _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                            ei_c, ae_c, scratch, jac, work):
+            break
+        fresh = True
     if not at_x:
         integrate(x, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs, ei_c, ae_c,
                   curve, f, work)
@@ -311,7 +325,7 @@ def _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae
     """Cantilever estimate: 1 in torsion, 1 + W L^2 / (3 EI) in bending."""
     z = np.zeros(S_T + cth.shape[0])
     z[S_T:] = tensions
-    _, _, _, drive = _loads(0, 0, z, kc, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c)
+    drive = _loads(0, 0, z, d, act, cth, sth)[3]
     ei0 = kc[C_EIS] * fei[0] * _horner(ei_c, drive)
     g = math.sqrt(kc[C_GX] ** 2 + kc[C_GY] ** 2 + kc[C_GZ] ** 2)
     length = X[X.shape[0] - 1]
@@ -324,14 +338,16 @@ def _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae
 
 @numba.njit(cache=True)
 def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
-          max_iter, guess, jac_guess, curve, info):
+          max_iter, guess, jac_guess, refine, curve, info):
     """
     Find m(0) with m(L) = 0 (``_newton``); ``info`` receives the I_* columns.
 
     ``guess`` NaN asks for a cold start from the straight arm (m(0) = 0) and ``jac_guess``
     NaN for the cantilever estimate. A warm start that fails is retried cold; a cold start
     that fails is retried by continuation in the tensions (1/4, 1/2, 3/4, 1 of them), each
-    stage warm-starting the next.
+    stage warm-starting the next. With ``refine``, a solve that began from the estimate
+    stores a finite-difference d m(L)/d m(0) (3 integrations), so that a warm start from it
+    takes one step less.
     """
     x = np.empty(3)
     f = np.empty(3)
@@ -343,7 +359,8 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
         x[:] = 0.0
     else:
         x[:] = guess
-    if math.isnan(jac_guess[0]):
+    estimated = math.isnan(jac_guess[0])     # jac starts from the cantilever estimate
+    if estimated:
         _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
     else:
         jac[:] = jac_guess
@@ -356,7 +373,9 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
         status, used = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
                                ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
         it += used
+        estimated = True
     if status != OK:
+        estimated = True
         x[:] = 0.0
         stage = np.empty(tensions.shape[0])
         for k in range(1, 5):
@@ -370,6 +389,13 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
             it += used
             if status != OK:
                 break
+    if status == OK and estimated and refine and it > 1:
+        # The secant matrix of a start from the estimate is poor warm-start data (a warm
+        # start from it takes 3 steps, from the true d m(L)/d m(0) one): rebuild it at x.
+        # (A solve done at its start, e.g. the straight arm, keeps the estimate.)
+        if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, dirs,
+                        ei_c, ae_c, scratch, jac, work):
+            it += 3
     info[I_STATUS] = status
     info[I_ITER] = it
     info[I_RESIDUAL] = _norm_inf(f)
@@ -441,8 +467,7 @@ def finish(curve, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
         # Loads at the node, proximal side of an anchor (the tendon still attached).
         step = max(i - 1, 0)
         j = 2 * i
-        total, my, mz, drive = _loads(j, step, row, kc, fae, fei, fgj, d, act, cth, sth, ei_c,
-                                      ae_c)
+        total, my, mz, drive, _, _ = _loads(j, step, row, d, act, cth, sth)
         n = w[j] * (kc[C_GX] * a[0] + kc[C_GY] * a[1] + kc[C_GZ] * a[2]) - total
         row[ns + E_N] = n
         row[ns + E_LAM] = math.sqrt(1.0 + 2.0 * n / (fae[j] * _horner(ae_c, total)))
@@ -493,7 +518,7 @@ def shoot_batch(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
             else:
                 g[:] = guess[i]
             shoot(tensions[i], dirs[i], X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
-                  tol, max_iter, g, jg, curves[i], info[i])
+                  tol, max_iter, g, jg, True, curves[i], info[i])
             if info[i, I_STATUS] == OK:
                 if not math.isnan(prev_x[0]):
                     dt2 = 0.0

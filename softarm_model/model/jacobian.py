@@ -12,7 +12,8 @@ import numpy as np
 
 from softarm_model.model import _kernel, _kernel3d, _sensitivity, _sensitivity3d
 from softarm_model.model.params import ArmParams
-from softarm_model.model.solver import (_compiled, _directions, _tensions, compiled3d, solve,
+from softarm_model.model.solver import (_compiled, _directions, _NAN3, _NAN9, _result3d,
+                                        _shoot3d_single, _tensions, compiled3d, solve,
                                         SolveResult)
 
 PLANAR_ROWS = ('x', 'y', 'phi')
@@ -29,30 +30,6 @@ def tendon_count(params):
     if params.spatial:
         return len(params.arm_tendons)
     return N_TENDONS
-
-
-_LAST = [(None, None)]        # (params, kernel inputs): hashing ArmParams costs ~5 us
-
-
-def _inputs(params):
-    """Return the solver's compiled kernel inputs of ``params``, remembering the last one."""
-    entry = _LAST[0]
-    if entry[0] is not params:
-        entry = (params, _compiled(params))
-        _LAST[0] = entry
-    return entry[1]
-
-
-_LAST3D = [(None, None)]      # (params, compiled3d inputs), as _LAST
-
-
-def _inputs3d(params):
-    """Return ``compiled3d(params)``, remembering the last one by identity."""
-    entry = _LAST3D[0]
-    if entry[0] is not params:
-        entry = (params, compiled3d(params))
-        _LAST3D[0] = entry
-    return entry[1]
 
 
 def _planar_only(params):
@@ -84,6 +61,17 @@ class TipJacobian:
     def ok(self):
         """Return True where the underlying solve converged."""
         return bool(self.result.ok)
+
+    @classmethod
+    def _of(cls, **fields):
+        """Build one without the frozen __init__ (trusted fields, all given)."""
+        out = object.__new__(cls)
+        out.__dict__.update(fields)
+        return out
+
+
+_NO_POINTS = np.empty((0, 2))
+_NO_POINTS.setflags(write=False)
 
 
 def _check_single(params, tensions):
@@ -129,7 +117,7 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
         return TipJacobian(PLANAR_ROWS, np.full(rows, np.nan), nan, arc,
                            np.full((arc.size, 2), np.nan), np.full((arc.size, 2, n), np.nan),
                            result)
-    row, ei_c, ae_c, X = _inputs(params)
+    row, ei_c, ae_c, X = _compiled(params)
     k = row.copy()
     k[_kernel.C_S1], k[_kernel.C_S2] = dirs
     arm = np.maximum(measured - params.tension_bias, 0.0)
@@ -140,8 +128,10 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
         matrix = np.empty((rows, n))
         _sensitivity.tip_sensitivity(float(result.m0), arm[0], arm[1], k, ei_c, ae_c, nodes,
                                      passes, matrix)
-        return TipJacobian(PLANAR_ROWS, np.asarray(result.tip, dtype=float), matrix, arc,
-                           np.empty((0, 2)), np.empty((0, 2, n)), result)
+        tip = np.array([result.x[-1], result.y[-1], result.phi[-1]])    # result.tip, faster
+        return TipJacobian._of(rows=PLANAR_ROWS, tip=tip, matrix=matrix, marker_arc=arc,
+                               marker_points=_NO_POINTS, markers=np.empty((0, 2, n)),
+                               result=result)
     curve = np.empty((nodes, _kernel.N_STATE))
     dcurve = np.empty((nodes, _kernel.N_STATE, _sensitivity.N_PARAM))
     dres = np.empty(_sensitivity.N_PARAM)
@@ -231,14 +221,33 @@ def spatial_outputs(curve, total, nodes_wanted, offsets):
     return pos, dpos, omega, frames
 
 
+def _arm(c, params, measured):
+    """Return the arm's tensions as the solve forms them, and d arm / d measured."""
+    scaled = measured * c['gains'] - params.tension_bias
+    return np.maximum(scaled, 0.0), c['gains'] * (scaled >= 0.0)
+
+
 def _jacobian3d(params, measured, directions, markers, initial, result):
-    c = _inputs3d(params)
+    c = compiled3d(params)
     nt = c['cth'].size
     if np.size(markers):
         raise ValueError('a 3-D arm differentiates its marker_points (params); markers must '
                          'be empty')
     dirs = np.ascontiguousarray(_directions(directions, measured.shape), dtype=float)
-    if result is None:
+    tangent = None
+    if result is None and (initial is None or (isinstance(initial, SolveResult) and
+                                               initial.spatial and
+                                               np.ndim(initial.status) == 0)):
+        # The solve without its finite-difference warm-start matrix: the tangent below
+        # gives the exact one, stored in the result instead.
+        curve, info = _shoot3d_single(params, c, measured, dirs, initial, refine=False)
+        if info[_kernel3d.I_STATUS] == _kernel3d.OK:
+            tangent = spatial_tangent(c, _arm(c, params, measured)[0], dirs,
+                                      info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy())
+            if tangent is not None:
+                info[_kernel3d.I_JAC:_kernel3d.I_JAC + 9] = tangent[2].ravel()
+        result = _result3d(params, c, curve, info, nt)
+    elif result is None:
         result = solve(params, measured, directions=dirs, initial=initial)
     elif (not isinstance(result, SolveResult) or np.ndim(result.status) != 0 or
           not result.spatial):
@@ -253,13 +262,12 @@ def _jacobian3d(params, measured, directions, markers, initial, result):
 
     if not result.ok:
         return nan()
-    arm = np.maximum(measured - params.tension_bias, 0.0)
-    passes = (measured - params.tension_bias >= 0.0).astype(float)
-    out = spatial_tangent(c, arm, dirs, result.m0)
+    arm, factor = _arm(c, params, measured)
+    out = tangent or spatial_tangent(c, arm, dirs, result.m0)
     if out is None:
         return nan()
     curve, total, _ = out
-    total *= passes
+    total *= factor
     last = c['X'].size - 1
     idx = np.concatenate([[last], c['marker_index']]).astype(int)
     offsets = np.concatenate([np.zeros((1, 3)), c['marker_offset']])
@@ -325,46 +333,45 @@ class SpatialPoseModel:
         if not params.spatial:
             raise ValueError('SpatialPoseModel takes 3-D params; planar ones use PoseModel')
         self.params = params
-        self._c = _inputs3d(params)
+        self._c = compiled3d(params)
         self.tendons = self._c['cth'].size
         self.rows = SPATIAL_POSE_ROWS
         self._dirs = np.ascontiguousarray(_directions(directions, (self.tendons,)),
                                           dtype=float)
         nodes = self._c['X'].size
-        self._curve = np.empty((nodes, _kernel3d.S_T + self.tendons + _kernel3d.N_EXTRA))
+        ns = _kernel3d.S_T + self.tendons
+        self._curve = np.empty((nodes, ns + _kernel3d.N_EXTRA))
         self._info = np.empty(_kernel3d.N_INFO)
-        self._last = np.array([nodes - 1])
+        # Buffers of the tangent pass, reused call to call (allocation was a third of it).
+        self._tcurve = np.empty((nodes, ns))
+        self._dcurve = np.empty((nodes, ns, self.tendons + 3))
+        self._total = np.empty((nodes, ns, self.tendons))
+        self._f_m0 = np.empty((3, 3))
+        self._out = (np.empty((1, 3)), np.empty((1, 3, self.tendons)),
+                     np.empty((1, 3, self.tendons)), np.empty((1, 3, 3)))
+        self._last = np.array([nodes - 1], dtype=np.int64)
         self._zero = np.zeros((1, 3))
-        self._slope = np.full(9, np.nan)
+        self.slope = np.full(9, np.nan)
         self.m0 = math.nan
 
     def __call__(self, tensions):
         """Return (ok, pose (6,), jac (6, tendons)) at measured ``tensions``."""
-        p = self.params
-        tensions = np.asarray(tensions, dtype=float)
-        arm = np.maximum(tensions - p.tension_bias, 0.0)
-        guess = np.full(3, np.nan) if np.ndim(self.m0) == 0 else np.array(self.m0, float)
-        slope = self._slope if np.ndim(self.m0) else np.full(9, np.nan)
-        _kernel3d.shoot(arm, self._dirs, *self._c['args'], p.tolerance, p.max_iterations,
-                        guess, slope, self._curve, self._info)
-        nan = np.full(6, np.nan), np.full((6, self.tendons), np.nan)
-        if self._info[_kernel3d.I_STATUS] != _kernel3d.OK:
-            self.m0 = math.nan
-            return False, *nan
-        m0 = self._info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy()
-        out = spatial_tangent(self._c, arm, self._dirs, m0)
-        if out is None:
-            self.m0 = math.nan
-            return False, *nan
-        curve, total, f_m0 = out
-        self.m0 = m0
-        self._slope = f_m0.ravel().copy()
-        if p.tension_bias > 0.0:
-            total *= tensions - p.tension_bias >= 0.0
-        pos, dpos, omega, frames = spatial_outputs(curve, total, self._last, self._zero)
-        t = frames[0, :, 0]
-        dt = np.cross(omega[0], t, axis=0)
-        return True, np.concatenate([pos[0], t]), np.concatenate([dpos[0], dt])
+        p, c = self.params, self._c
+        arm, factor = _arm(c, p, np.asarray(tensions, dtype=float))
+        warm = type(self.m0) is np.ndarray
+        guess = np.ascontiguousarray(self.m0, dtype=float) if warm else _NAN3
+        slope = np.ascontiguousarray(self.slope, dtype=float) if warm else _NAN9
+        pose, jac = np.empty(6), np.empty((6, self.tendons))
+        self.m0 = math.nan
+        if not _sensitivity3d.pose_tangent(arm, self._dirs, *c['args'], p.tolerance,
+                                           p.max_iterations, guess, slope, factor,
+                                           self._curve, self._info, self._tcurve,
+                                           self._dcurve, self._total, self._f_m0, self._last,
+                                           self._zero, *self._out, pose, jac):
+            return False, np.full(6, np.nan), np.full((6, self.tendons), np.nan)
+        self.m0 = self._info[_kernel3d.I_M0:_kernel3d.I_M0 + 3].copy()
+        self.slope = self._f_m0.ravel().copy()    # the next call overwrites the buffer
+        return True, pose, jac
 
 
 def pose_model(params, directions=None):
