@@ -1,4 +1,5 @@
 """The 3-D tip and marker Jacobian from the tangent-linear solve, against central differences."""
+import dataclasses
 import os
 
 import numpy as np
@@ -97,3 +98,19 @@ def test_reuses_a_result_and_refuses_arc_markers():
         jacobian(params, (1.0, 0.5), markers=[0.1])
     with pytest.raises(ValueError, match=r'shape \(3,\)'):
         jacobian(_params('i_support_3t.yaml'), (1.0, 0.5))
+
+
+@pytest.mark.parametrize('config', ['soromox.yaml', 'i_support_3t.yaml'])
+def test_jacobian3d_carries_the_tendon_gains(config):
+    """d pose / d measured tension includes each tendon's gain (effect tendon_gain)."""
+    params = _params(config)
+    gains = (1.0, 1.3, 0.8)[:len(params.tendons)]
+    params = params.replace(tendons=tuple(dataclasses.replace(t, gain=g)
+                                          for t, g in zip(params.tendons, gains)))
+    tensions = TENSIONS[len(gains)][0]
+    J = jacobian(params, tensions)
+    tip, _ = central(params, tensions, None)
+    assert J.ok and np.abs(J.matrix - tip).max() <= 1e-6 * np.abs(tip).max()
+    plain = jacobian(_params(config), np.multiply(tensions, gains))
+    np.testing.assert_allclose(J.matrix, plain.matrix * np.array(gains), rtol=1e-6,
+                               atol=1e-9 * np.abs(tip).max())
