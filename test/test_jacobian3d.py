@@ -102,7 +102,7 @@ def test_reuses_a_result_and_refuses_arc_markers():
 
 @pytest.mark.parametrize('config', ['soromox.yaml', 'i_support_3t.yaml'])
 def test_jacobian3d_carries_the_tendon_gains(config):
-    """d pose / d measured tension includes each tendon's gain (effect tendon_gain)."""
+    """The derivative by measured tension includes each tendon gain (effect tendon_gain)."""
     params = _params(config)
     gains = (1.0, 1.3, 0.8)[:len(params.tendons)]
     params = params.replace(tendons=tuple(dataclasses.replace(t, gain=g)
