@@ -21,6 +21,8 @@ STALL = 4                       # accepted iterations over which a stalled dista
 FAST_PASSES = 4                 # solves the warm fast path may take before the robust path
 RANK_RTOL = 1e-9                # singular values below this share of the largest: null space
 TARGET_ROWS = ('x', 'y', 'z', 'phi')
+SEED_TABLES = 8                 # restart grids kept (params, bounds, directions)
+_SEEDS = {}
 ANGLE_ROWS = ('phi', 'tx', 'ty', 'tz')     # weighted by the length: an arc in m
 
 
@@ -278,7 +280,7 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
         return answer
     # Outside, or a local minimum: the distance is not convex in the tensions (the map folds),
     # so also start from the grid tensions whose tips come closest; keep the closest.
-    for corner in _starts(problem, lo, hi):
+    for corner in _starts(problem, lo, hi, directions):
         model.m0 = math.nan
         other = _iterate(problem, corner, lo, hi, tolerance, max_iterations)
         if other.status == InverseStatus.REACHED:
@@ -371,24 +373,46 @@ def _release(problem, answer, lo, hi, tol, max_iterations, share=0.1):
     return answer
 
 
-def _starts(problem, lo, hi, per_tendon=None, nearest=3):
+def _starts(problem, lo, hi, directions, nearest=3):
     """Yield the grid tensions (corners included) whose poses come nearest the target."""
-    n = lo.size
-    if per_tendon is None:
-        per_tendon = 9 if n <= 2 else 5
-    axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
-    grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
-    # One compiled call per grid point, each warm from the last (faster than a batch solve
-    # this small, which pays for its thread pool).
-    cost = np.full(len(grid), np.inf)
-    problem.model.m0 = math.nan
-    for k, tensions in enumerate(grid):
-        ok, _, _, r, _ = problem(tensions)
-        if ok:
-            cost[k] = float(r @ r)
+    grid, poses = _seed_table(problem.model, lo, hi, directions)
+    values = np.where(np.array(problem.index) >= 0, poses[:, problem.index], 0.0)
+    cost = np.sum((problem.weights * (values - problem.target)) ** 2, axis=1)
+    cost[~np.isfinite(cost)] = np.inf
     for k in np.argsort(cost)[:nearest]:
         if np.isfinite(cost[k]):
             yield grid[k]
+
+
+def _seed_table(model, lo, hi, directions):
+    """
+    Return the restart grid's tensions and model poses for these params, bounds, directions.
+
+    The poses do not depend on the target, so they are solved once and kept (the last
+    SEED_TABLES tables): a restart then costs no solve.
+    """
+    dirs = None if directions is None else tuple(np.ravel(directions).tolist())
+    key = (model.params, dirs, lo.tobytes(), hi.tobytes())
+    table = _SEEDS.pop(key, None)
+    if table is None:
+        n = lo.size
+        per_tendon = 9 if n <= 2 else 5
+        axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
+        grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
+        poses = np.full((len(grid), len(model.rows)), np.nan)
+        # One compiled call per grid point, each warm from the last (faster than a batch
+        # solve this small, which pays for its thread pool).
+        model.m0 = math.nan
+        for k, tensions in enumerate(grid):
+            ok, pose, _ = model(tensions)
+            if ok:
+                poses[k] = pose
+        table = (grid, poses)
+        while len(_SEEDS) >= SEED_TABLES:
+            _SEEDS.pop(next(iter(_SEEDS)))
+    _SEEDS[key] = table         # most recently used last
+    model.m0 = math.nan
+    return table
 
 
 def _null_descent(Jr, r, T, free, at_lo, at_hi):
