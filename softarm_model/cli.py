@@ -6,6 +6,7 @@ import sys
 
 
 def _interrupted(signum, frame):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # a second Ctrl-C: no death by SIGINT
     print('softarm: interrupted', file=sys.stderr)
     sys.exit(130)
 
@@ -57,7 +58,23 @@ def build_parser():
 
 
 def main(argv=None):
-    """Run ``softarm`` and return its exit code."""
+    """Run ``softarm`` and return its exit code (``argv`` None: the console script)."""
+    if argv is not None:
+        return _main(argv)
+    try:
+        return _main(None)
+    except KeyboardInterrupt:           # a Ctrl-C just after the command was done
+        print('softarm: interrupted', file=sys.stderr)
+        return 130
+    finally:
+        # The exit code is decided: a late Ctrl-C (during interpreter shutdown) must not
+        # turn it into death by SIGINT.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        sys.stdout.flush()
+        sys.stderr.flush()
+
+
+def _main(argv):
     signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     try:

@@ -94,17 +94,43 @@ def test_every_subcommand_fails_in_one_line_without_traceback(tmp_path):
     assert not problems, '\n'.join(problems)
 
 
-@pytest.mark.parametrize('delay', [0.3, 1.5])
-def test_ctrl_c_while_starting_prints_no_traceback(tmp_path, delay):
-    import signal
-    import time
-    proc = subprocess.Popen([EXE, 'simulate', '--duration', '2', '--out',
-                             str(tmp_path / 'sim')], stderr=subprocess.PIPE, text=True,
+def _simulate(out):
+    return subprocess.Popen([EXE, 'simulate', '--duration', '2', '--out', out],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             stdin=subprocess.DEVNULL)
-    time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+
+
+def _check_interrupted(proc, err):
     assert 'Traceback' not in err
-    assert proc.returncode in (0, 130)
+    assert proc.returncode in (0, 130), (proc.returncode, err)    # never -2 (killed)
     if proc.returncode == 130:
         assert err.strip().splitlines()[-1].endswith('interrupted')
+
+
+def test_ctrl_c_while_starting_prints_no_traceback(tmp_path):
+    import signal
+    import time
+    proc = _simulate(str(tmp_path / 'sim'))
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    _check_interrupted(proc, err)
+
+
+@pytest.mark.parametrize('attempt', range(3))
+def test_late_ctrl_c_after_the_work_is_done_keeps_the_exit_code(tmp_path, attempt):
+    """Ctrl-C from the moment the bag is written until the process is gone."""
+    import signal
+    import time
+    out = tmp_path / 'sim'
+    proc = _simulate(str(out))
+    deadline = time.monotonic() + 120
+    while not (out / 'metadata.yaml').exists() and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    while proc.poll() is None:          # before: exit -2 when it landed during shutdown
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.002)
+    _, err = proc.communicate(timeout=120)
+    _check_interrupted(proc, err)
+    assert (out / 'metadata.yaml').exists()

@@ -10,12 +10,13 @@ from io import BytesIO
 import json
 import os
 import struct
+import zlib
 
 import lz4.frame
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, MessageIndex, Metadata, Schema
+from mcap.records import Channel, Chunk, MessageIndex, Metadata, Schema, Statistics
 from mcap.stream_reader import get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 from softarm_model.bag.msgdefs import schema_text, type_hash
@@ -204,7 +205,8 @@ class _Damaged(Exception):
 def _parse(record_class, body):
     try:
         return record_class.read(ReadDataStream(BytesIO(body)))
-    except (McapError, struct.error, UnicodeDecodeError, ValueError) as err:
+    except (McapError, struct.error, UnicodeDecodeError, ValueError, OverflowError,
+            MemoryError) as err:
         raise ValueError(f'{record_class.__name__} record does not parse: {err}') from None
 
 
@@ -244,6 +246,36 @@ class _FileReader:
             return None
         return {'file': self.path, 'size': self.size, 'readable_bytes': self.readable,
                 'messages_recovered': self.count, 'problems': list(self.problems)}
+
+    def conflict(self, problem):
+        """Note damage that does not stop reading (fatal without salvage)."""
+        if not self.salvage:
+            raise ValueError(f'{self.path} is damaged: {problem}; use --salvage to keep the '
+                             f'readable part')
+        if problem not in self.problems:
+            self.problems.append(problem)
+
+    def summary_counts(self):
+        """Messages per channel id by the Statistics record, if the summary CRC holds."""
+        data, footer = self.data, self.size - 8 - 29
+        if footer < 8 or data[-8:] != MAGIC or data[footer] != Opcode.FOOTER:
+            return None
+        start, _, crc = struct.unpack_from('<QQI', data, footer + 9)
+        if not crc or not 8 <= start <= footer or \
+                zlib.crc32(data[start:footer + 25]) != crc:
+            return None
+        pos = start
+        while pos + 9 <= footer:
+            opcode, length = struct.unpack_from('<BQ', data, pos)
+            if opcode == Opcode.STATISTICS:
+                try:
+                    stats = _parse(Statistics, data[pos + 9:pos + 9 + length])
+                except ValueError:
+                    return None
+                counts = dict(stats.channel_message_counts)
+                return counts if counts or not stats.message_count else None
+            pos += 9 + length
+        return None
 
     def _stop(self, reason):
         if not self.salvage:
@@ -295,7 +327,7 @@ class _FileReader:
                     if self._inner(stream.read(size) if size else b'', strict=True):
                         return pos
                 except (McapError, ValueError, RuntimeError, zstandard.ZstdError,
-                        struct.error, IndexError, EOFError):
+                        struct.error, IndexError, EOFError, OverflowError, MemoryError):
                     pass
             pos = data.find(b'\x06', pos + 1)
         return None
@@ -306,7 +338,8 @@ class _FileReader:
             chunk = _parse(Chunk, body)
             try:
                 stream, size = get_chunk_data_stream(chunk, validate_crc=True)
-            except (McapError, ValueError, RuntimeError, zstandard.ZstdError) as err:
+            except (McapError, ValueError, RuntimeError, zstandard.ZstdError, OverflowError,
+                    MemoryError) as err:
                 raise ValueError(f'chunk does not decompress: {err}') from None
             self._commit(self._inner(stream.read(size) if size else b'', strict=True))
             self._skipped_chunk = False
@@ -347,10 +380,12 @@ class _FileReader:
 
     def _commit(self, items):
         for item in items:
-            if isinstance(item, Schema):
-                self.schemas[item.id] = item
-            elif isinstance(item, Channel):
-                self.channels[item.id] = item
+            if isinstance(item, (Schema, Channel)):
+                known = self.schemas if isinstance(item, Schema) else self.channels
+                first = known.setdefault(item.id, item)
+                if first != item:               # the summary repeats them: a damaged copy
+                    self.conflict(f'{type(item).__name__.lower()} {item.id} is defined twice '
+                                  f'differently (a damaged copy; the first is kept)')
             else:
                 times, payloads = self.messages.setdefault(item[0], ([], []))
                 times.append(item[1])
@@ -371,7 +406,7 @@ class _FileReader:
                 return []
             return self._inner(bytes(data), strict=False)
         except (struct.error, UnicodeDecodeError, ValueError, RuntimeError,
-                zstandard.ZstdError):
+                zstandard.ZstdError, OverflowError, MemoryError):
             return []
 
 
@@ -417,6 +452,47 @@ def _expected_counts(info):
     return counts
 
 
+def _reconcile(reader, want):
+    """
+    Count what a file lost: per channel id ('?': topic unknown), and whether exactly.
+
+    The counts come from the summary's Statistics record when its CRC holds, else from the
+    message indexes of skipped chunks and ``want`` (metadata.yaml's message_count for the
+    file). A shortfall that no read problem explains (e.g. a damaged record header that
+    made a chunk look like another record) is damage too.
+    """
+    found = {c: len(p) for c, (_, p) in reader.messages.items() if c in reader.channels}
+    orphans = reader.count - sum(found.values())
+    if orphans:
+        reader.conflict(f'{orphans} messages on channels never defined (damaged channel ids)')
+    total = sum(found.values())
+    stats = reader.summary_counts()
+    if stats is not None:
+        missing = {c: n - found.get(c, 0) for c, n in stats.items() if n > found.get(c, 0)}
+        extra = sum(max(n - stats.get(c, 0), 0) for c, n in found.items())
+        known = True
+    else:
+        missing = {c: n for c, n in reader.lost.items() if n}
+        extra = max(total - want, 0) if want is not None else 0
+        if want is not None:
+            short = want - total - sum(missing.values())
+            if short > 0:
+                missing['?'] = short
+            for c in sorted(missing, key=str):      # indexes of a skipped record over-count
+                cut = min(missing[c], max(-short, 0))
+                missing[c] -= cut
+                short += cut
+            missing = {c: n for c, n in missing.items() if n}
+        known = want is not None or not any(p.startswith('truncated') for p in reader.problems)
+    if extra:
+        reader.conflict(f'{extra} messages more than the file summary or metadata.yaml '
+                        f'lists (damaged records)')
+    if missing and not reader.problems:
+        reader.conflict(f'{sum(missing.values())} messages that the file summary or '
+                        f'metadata.yaml lists were not found (a damaged record header)')
+    return missing, known
+
+
 def _first_line(err):
     return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
 
@@ -455,37 +531,19 @@ def read_bag(path, salvage=False):
                            'lost_count_known': count is not None})
             continue
         reader = _FileReader(file_path, salvage).read()
-        orphans = 0
+        missing, known = _reconcile(reader, expected.get(os.path.basename(file_path)))
         for channel_id, (times, payloads) in reader.messages.items():
             channel = reader.channels.get(channel_id)
-            if channel is None:
-                if not salvage:
-                    raise ValueError(f'{file_path}: messages on channel {channel_id}, which '
-                                     f'is never defined (a damaged byte?); use --salvage to '
-                                     f'keep the rest')
-                orphans += len(payloads)    # a damaged channel id: their topic is unknown
-                continue
-            _add(topics, channel, reader.schemas, times, payloads, file_path, info)
-        if orphans:
-            lost['?'] = lost.get('?', 0) + orphans
-            damage.append({'file': file_path, 'problems': [
-                f'{orphans} messages on channels never defined (damaged channel ids)'],
-                'messages_lost': orphans, 'lost_count_known': True})
-        for channel_id, count in reader.lost.items():
+            if channel is not None:         # else a damaged channel id (counted as lost)
+                _add(topics, channel, reader.schemas, times, payloads, file_path, info)
+        for channel_id, count in missing.items():
             channel = reader.channels.get(channel_id)
             key = channel.topic if channel else '?'
             lost[key] = lost.get(key, 0) + count
         report = reader.damage
         if report:
-            # Messages whose topic is unknown: what metadata.yaml promised and was not found.
-            want = expected.get(os.path.basename(file_path))
-            unknown = max(want - reader.count - sum(reader.lost.values()), 0) \
-                if want is not None else 0
-            if unknown:
-                lost['?'] = lost.get('?', 0) + unknown
-            report['messages_lost'] = sum(reader.lost.values()) + unknown
-            report['lost_count_known'] = want is not None or not report['problems'][-1] \
-                .startswith('truncated')
+            report['messages_lost'] = sum(missing.values())
+            report['lost_count_known'] = known
             damage.append(report)
         if not info and 'rosbag2' in reader.metadata:
             custom.update(_custom_from_record(reader.metadata['rosbag2']))
