@@ -15,6 +15,9 @@ from softarm_model.analysis.simulate import hold_profile, simulate
 from softarm_model.bag import write_recording
 from softarm_model.model import ArmParams
 
+# Words of a Python or numpy internal error, never of a message meant for the user.
+INTERNAL = ('np.str_', 'np.float64', 'NoneType', 'object is not', 'has no attribute',
+            'not subscriptable', 'string indices', 'unhashable', 'invalid literal')
 EXE = os.path.join(os.path.dirname(sys.executable), 'softarm')
 START = 1767225600.0
 
@@ -45,6 +48,11 @@ def _bags(root):
     with open(os.path.join(meta, 'metadata.yaml'), 'a', encoding='utf-8') as stream:
         stream.write('\n  files: [{path: x, message_count: many\n')
     bags['bad_metadata'] = meta
+    for name, fields in (('bad_cases', {'cases': 'down'}),
+                         ('null_cases', {'cases': [None, {'start_s': None}]}),
+                         ('bad_arc', {'marker_arc_positions': [None]})):
+        bags[name] = write_recording(dataclasses.replace(rec, metadata=fields),
+                                     os.path.join(root, name))
     return bags
 
 
@@ -70,6 +78,10 @@ def _runs(tmp_path):
                   '--no-plots'],
                  ['calibrate', bags['good'], '--params', path, '--out', out + '_c.yaml'],
                  ['simulate', '--params', path, '--duration', '2', '--out', out + '_s']]
+    path = os.path.join(root, 'no_tendons.yaml')     # the bag readers' settings only
+    with open(path, 'w', encoding='utf-8') as stream:
+        stream.write('softarm_shape:\n  ros__parameters:\n    tendon_names: []\n')
+    runs.append(['replay', bags['good'], '--params', path, '--out', path + '_r', '--no-plots'])
     return runs
 
 
@@ -81,14 +93,15 @@ def _run(args):
 
 def test_every_subcommand_fails_in_one_line_without_traceback(tmp_path):
     runs = _runs(tmp_path)
-    assert len(runs) == 22
+    assert len(runs) == 32
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(_run, runs))
     problems = []
     for args, done in results:
         lines = [line for line in done.stderr.splitlines() if line.strip()]
         ok = done.returncode == 1 and 'Traceback' not in done.stderr and len(lines) == 1 \
-            and lines[0].startswith(f'softarm {args[0]}: error: ')
+            and lines[0].startswith(f'softarm {args[0]}: error: ') and \
+            not any(word in lines[0] for word in INTERNAL)
         if not ok:
             problems.append(f'{" ".join(args)} -> {done.returncode}: {done.stderr[-600:]}')
     assert not problems, '\n'.join(problems)

@@ -246,9 +246,34 @@ def _metadata(bag):
             metadata = dict(json.loads(custom['softarm.metadata']))
         except (ValueError, TypeError):
             metadata = {}
+    _check_metadata(metadata, bag.path)
     metadata['custom_data'] = dict(custom)
     metadata['bag'] = bag.path
     return metadata
+
+
+def _number(value):
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and \
+        np.isfinite(value)
+
+
+def _check_metadata(metadata, path):
+    """Refuse, naming the field, softarm.metadata entries the tools read but cannot use."""
+    where = f'{path}: custom_data softarm.metadata'
+    cases = metadata.get('cases')
+    if cases is not None:
+        if not isinstance(cases, list):
+            raise ValueError(f'{where}: cases must be a list of '
+                             f'{{name, start_s, end_s}}, got {cases!r}'[:200])
+        for i, case in enumerate(cases):
+            if not isinstance(case, dict) or not all(_number(case.get(k))
+                                                     for k in ('start_s', 'end_s')):
+                raise ValueError(f'{where}: cases[{i}] must be a mapping with numbers start_s '
+                                 f'and end_s, got {case!r}'[:200])
+    arc = metadata.get('marker_arc_positions')
+    if arc is not None and (not isinstance(arc, list) or not all(_number(a) for a in arc)):
+        raise ValueError(f'{where}: marker_arc_positions must be a list of numbers [m], got '
+                         f'{arc!r}'[:200])
 
 
 def read_recording(path, *, salvage=False, tendon_names=TENDON_NAMES,

@@ -430,8 +430,8 @@ def _load_metadata(path):
                          f'{paths!r}'[:200])
     files = paths
     if info.get('storage_identifier', 'mcap') != 'mcap':
-        raise ValueError(f'{path}: storage {info["storage_identifier"]!r} is not supported, '
-                         f'only mcap (convert with ros2 bag convert)')
+        raise ValueError(f'{path}: storage_identifier {info["storage_identifier"]!r} is not '
+                         f'supported, only mcap (convert with ros2 bag convert)')
     if info.get('compression_mode'):
         raise ValueError(f'{path}: file-level compression ({info["compression_mode"]}) is '
                          f'not supported; chunk compression (zstd, lz4) is')
@@ -569,10 +569,11 @@ def _topic_type(channel, schemas, info):
     schema = schemas.get(channel.schema_id)
     if schema is not None and schema.name:
         return schema.name
-    for entry in (info or {}).get('topics_with_message_count') or []:
-        meta = entry.get('topic_metadata', {})
-        if meta.get('name') == channel.topic:
-            return meta.get('type', '')
+    entries = (info or {}).get('topics_with_message_count')
+    for entry in entries if isinstance(entries, list) else []:
+        meta = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if isinstance(meta, dict) and meta.get('name') == channel.topic:
+            return str(meta.get('type') or '')
     return ''
 
 

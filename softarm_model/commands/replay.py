@@ -71,8 +71,9 @@ def input_settings(path, params=None):
     names = values.get('tendon_names', default)
     tolerance = values.get('negative_tolerance', NEGATIVE_TOLERANCE_N)
     if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) and n for n in names) \
-            or len(set(names)) != len(names):
-        raise ValueError(f'{path}: tendon_names must be a list of distinct names, got {names!r}')
+            or len(set(names)) != len(names) or not names:
+        raise ValueError(f'{path}: tendon_names must be a non-empty list of distinct names, got '
+                         f'{names!r}')
     if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) or \
             not 0.0 <= tolerance <= 100.0:
         raise ValueError(f'{path}: negative_tolerance must be a number in [0, 100] N, got '
