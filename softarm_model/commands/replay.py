@@ -313,6 +313,9 @@ def compare_with_node(args, params, recording, out_dir=None,
     run = NodeRun(params_file, domain_id, os.path.join(out_dir, 'through_node.log'))
     try:
         run.connect()
+        first = np.flatnonzero(offline.valid)
+        if first.size and first[0] == 0:
+            run.probe(tensions.payloads[0], int(stamps[0]))
         answered = [run.ask(payload, stamp, timeout=None if ok else NODE_FAIL_WAIT_S)
                     for payload, stamp, ok in
                     _progress(zip(tensions.payloads, stamps, offline.valid), stamps.size)]

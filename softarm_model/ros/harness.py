@@ -10,6 +10,8 @@ from softarm_model.names import NODE_SHAPE, NODE_TENSIONS, NODE_TIP_POSE
 from softarm_model.ros.locate import find_executable
 
 START_S = 60.0          # the node warms its solver up before it subscribes
+PROBES = 100            # stamps a probe may use, each 1 ns after the last
+PROBE_WAIT_S = 0.2      # wait this long for a probe's answers before resending it
 ANSWER_S = 5.0          # wait at most this long for the node's answer to one input
 
 
@@ -87,6 +89,28 @@ class NodeRun:
                                START_S):
             raise CommandError(f'{self.label}: shape_node did not connect within '
                                f'{START_S:g} s (log: {self.log.name})')
+
+    def probe(self, payload, before_ns, timeout=START_S):
+        """
+        Send ``payload`` stamped just before ``before_ns`` until every output answers it.
+
+        The node builds an output only while it sees a subscriber, and it may match ours a
+        little after we matched it; a probe answered on every topic shows that it has. The
+        probe's answers are dropped. Return False if none came within ``timeout`` s.
+        """
+        deadline = time.monotonic() + timeout
+        for k in range(PROBES):
+            stamp = before_ns - PROBES + k
+            self.publisher.publish(cdr.with_header_stamp(payload, stamp))
+            answered = self.spin_until(lambda: all(stamp in a for a in self.answers.values()),
+                                       PROBE_WAIT_S)
+            for answers in self.answers.values():
+                answers.pop(stamp, None)
+            if answered:
+                return True
+            if time.monotonic() > deadline:
+                break
+        return False
 
     def ask(self, payload, stamp, timeout=None):
         """Publish one tension message; wait (default ANSWER_S) for its tip and shape."""
