@@ -19,6 +19,7 @@ import time
 from softarm_model.analysis.discover import discover
 from softarm_model.analysis.simulate import hold_profile, Noise, simulate, sweep_levels
 from softarm_model.bag import write_recording
+from softarm_model.commands.discover import report_dict
 from softarm_model.model import ArmParams
 
 BUDGET_S = 30.0
@@ -44,7 +45,7 @@ def main():
           f'{rec.tracker_stamps.size} tracker poses, {rec.tension_stamps.size} tension samples')
     discover(rec.subset(slice(0, 200)), ArmParams(), max_effects=0)   # warm numba caches
     start = time.perf_counter()
-    report = discover(rec, ArmParams()).report
+    report = report_dict(discover(rec, ArmParams()))
     analysis = time.perf_counter() - start
     chosen = ', '.join(f'{e["name"]}={list(e["parameters"].values())[0]:.4g}'
                        for e in report['selected_effects']) or 'none'

@@ -34,6 +34,7 @@ from softarm_model.analysis.simulate import (add_faults, antagonistic_profile, c
                                              creep, Faults, hold_profile, Noise, out_of_plane,
                                              simulate, sweep_levels, tracker_rotation)
 from softarm_model.commands.common import Progress, stage
+from softarm_model.commands.discover import report_dict
 from softarm_model.model import ArmParams, EFFECTS
 
 PAPER = ArmParams()
@@ -84,7 +85,7 @@ def run(truth, kind, noise, seed, disturbance=None, post=None, **options):
     rec = simulate(truth, *profile(kind), noise=noise, seed=seed, tip_disturbance=disturbance)
     if post is not None:
         rec = post(rec)
-    return discover(rec, PAPER, **options).report
+    return report_dict(discover(rec, PAPER, **options))
 
 
 def detection(seeds):
@@ -202,7 +203,7 @@ def controller_run(truth, kind, seed, faults=None, disturbance=None):
                    seed=seed, tip_disturbance=disturbance)
     if faults is not None:
         rec = add_faults(rec, faults, seed=seed)
-    return discover(rec, PAPER).report
+    return report_dict(discover(rec, PAPER))
 
 
 def _values(value):

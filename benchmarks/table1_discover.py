@@ -17,6 +17,7 @@ import numpy as np
 from softarm_model.analysis.discover import discover
 from softarm_model.analysis.recording import Recording
 from softarm_model.bag import read_recording
+from softarm_model.commands.discover import report_dict
 from softarm_model.model import ArmParams
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -67,10 +68,11 @@ def main():
     print('| data | baseline LOO RMSE [mm] | noise floor [mm] | best candidate [95 % CI] | '
           'its LOO RMSE [mm] | points improved | claimed | unidentifiable | explained |')
     print('|---|---|---|---|---|---|---|---|---|')
-    print(row('Table I as recorded (loading)', discover(recording, ArmParams()).report))
+    print(row('Table I as recorded (loading)',
+              report_dict(discover(recording, ArmParams()))))
     print(row('... with 1 mm tracker sigma assumed',
-              discover(recording, ArmParams(), tracker_noise=1e-3).report))
-    report = discover(unloading, ArmParams(), tracker_noise=1e-3).report
+              report_dict(discover(recording, ArmParams(), tracker_noise=1e-3))))
+    report = report_dict(discover(unloading, ArmParams(), tracker_noise=1e-3))
     print(row('approached by unloading, 1 mm assumed', report))
     friction = next(c for c in report['candidates'] if c['name'] == 'tendon_friction')
     print(f'\nfriction if every point was approached by unloading: mu = '

@@ -11,6 +11,7 @@ from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
     controller_profile, creep, Faults, Noise, simulate
 from softarm_model.bag import read_recording, write_recording
 from softarm_model.cli import main
+from softarm_model.commands.discover import report_dict
 from softarm_model.model import ArmParams
 from softarm_model.model.directions import infer_directions
 
@@ -81,7 +82,7 @@ def controller_run(mu, faults):
     rec = simulate(PAPER.replace(mu=mu), stamps, tensions, noise=CONTROLLER_NOISE, seed=6)
     if faults:
         rec = add_faults(rec, FAULTS, seed=6)
-    return rec, discover(rec, PAPER).report
+    return rec, report_dict(discover(rec, PAPER))
 
 
 def test_friction_with_two_active_tendons_on_a_smooth_trajectory():
@@ -129,7 +130,7 @@ def test_noise_floor_from_high_frequency_agrees_with_holds():
                         (2, Noise(tracker_m=0.0012, tracker_rate_hz=25.0, tension_n=0.05))):
         rec = simulate(PAPER.replace(mu=0.05), stamps, tensions, noise=noise, seed=seed)
         result = discover(rec, PAPER, max_effects=0)
-        report = result.report
+        report = report_dict(result)
         assert report['noise']['method'] == 'within-hold scatter'
         residual = result.measured - result.baseline
         hf = res.high_frequency_noise(residual, result.samples)
@@ -235,7 +236,7 @@ def test_misattribution_guard_on_an_effect_outside_the_catalog(tmp_path, capsys)
     stamps, tensions = antagonistic_profile(high=8.0, pretension=1.0, steps=3)
     rec = simulate(PAPER, stamps, tensions, noise=Noise(tracker_m=0.0006), seed=3,
                    tip_disturbance=creep(PAPER, 0.06, 2.0))
-    report = discover(rec, PAPER).report
+    report = report_dict(discover(rec, PAPER))
     assert report['explained'] is False
     if report['selected_effects']:
         stand_in = report['verdict']['stand_in']

@@ -18,6 +18,7 @@ from softarm_model.analysis.recording import predict
 from softarm_model.analysis.simulate import (creep, hold_profile, Noise, out_of_plane, simulate,
                                              sweep_levels)
 from softarm_model.bag import read_recording, write_recording
+from softarm_model.commands.discover import report_dict
 from softarm_model.model import ArmParams, EFFECTS, load_params
 
 PAPER = ArmParams()
@@ -62,14 +63,15 @@ def effect_run(name):
     truth = EFFECTS[name].apply(PAPER, value)
     recording = simulate(truth, *profile(kind), noise=noise, seed=11,
                          description=f'SYNTHETIC test: {name}={value}')
-    return discover(recording, PAPER).report
+    return report_dict(discover(recording, PAPER))
 
 
 @functools.lru_cache(maxsize=None)
 def clean_run(case):
     """Discover on a recording of the paper's arm with no effect."""
     seed, kind, noise = CLEAN[case]
-    return discover(simulate(PAPER, *profile(kind), noise=noise, seed=seed), PAPER).report
+    return report_dict(discover(simulate(PAPER, *profile(kind), noise=noise, seed=seed),
+                                PAPER))
 
 
 def test_every_catalog_effect_has_a_case():
@@ -121,7 +123,7 @@ def test_creep_outside_the_catalog_is_not_explained():
     """Viscoelastic creep (the tip keeps moving in holds) is not claimed as explained."""
     recording = simulate(PAPER, *profile('single'), noise=Noise(), seed=5,
                          tip_disturbance=creep(PAPER, fraction=0.06, tau_s=2.0))
-    report = discover(recording, PAPER).report
+    report = report_dict(discover(recording, PAPER))
     assert report['explained'] is False
     assert report['verdict']['where']
     # Whatever it claims, the remaining held-out error stays well above the noise floor.
@@ -131,7 +133,7 @@ def test_creep_outside_the_catalog_is_not_explained():
 def test_out_of_plane_deflection_is_not_explained():
     """A deflection out of the bending plane shows in the out-of-plane diagnostic."""
     recording = out_of_plane(simulate(PAPER, *profile('single'), noise=Noise(), seed=6), 0.05)
-    report = discover(recording, PAPER).report
+    report = report_dict(discover(recording, PAPER))
     assert report['explained'] is False
     assert 'out_of_plane' in report['verdict']['where']
     assert report['diagnostics']['after']['out_of_plane']['amplitude_m'] > 1e-3
@@ -164,7 +166,7 @@ def test_time_offset_shows_as_a_lag_on_ramps():
 def test_table1_measured_points():
     """Eight static points: leave-one-out, clocks unidentifiable, no noise floor."""
     recording, _ = read_recording(TABLE1)
-    report = discover(recording, PAPER).report
+    report = report_dict(discover(recording, PAPER))
     assert report['synthetic'] is False
     assert report['folds'] == 8
     assert report['noise_floor_m'] is None and report['explained'] is False
@@ -177,7 +179,7 @@ def test_table1_measured_points():
     assert 4e-3 < report['baseline']['rmse_m'] < 6e-3
     assert report['baseline']['max_m'] == pytest.approx(9.1e-3, abs=0.1e-3)
     # An assumed tracker noise gives a floor (z is not measured, so two axes count).
-    assumed = discover(recording, PAPER, tracker_noise=1e-3).report
+    assumed = report_dict(discover(recording, PAPER, tracker_noise=1e-3))
     assert assumed['noise_floor_m'] == pytest.approx(math.sqrt(2) * 1e-3)
     assert assumed['noise']['method'] == 'assumed'
 
@@ -225,7 +227,7 @@ def test_denoised_tensions_keep_ramps_and_remove_the_clipping_bias():
 def test_rate_and_hysteresis_diagnostics_on_known_residuals():
     """A residual -lag * velocity gives the lag; a loading/unloading split gives the gap."""
     recording = simulate(PAPER, *profile('single'), noise=Noise(tracker_m=0.0), seed=2)
-    report = discover(recording, PAPER, max_effects=0).report
+    report = report_dict(discover(recording, PAPER, max_effects=0))
     assert report['selected_effects'] == []
     prediction = predict(PAPER, recording)
     stamps = recording.tracker_stamps

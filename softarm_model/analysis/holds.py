@@ -14,8 +14,8 @@ class Hold:
 
     start: float               # [s]
     end: float                 # [s]
-    tensions: np.ndarray       # (2,) mean measured tensions [N]
-    tension_std: np.ndarray    # (2,) scatter of the measured tensions [N]
+    tensions: np.ndarray       # (tendons,) mean measured tensions [N]
+    tension_std: np.ndarray    # (tendons,) scatter of the measured tensions [N]
     tracker_index: np.ndarray  # indices into recording.tracker_stamps
     tip_mean: np.ndarray       # (3,) mean tracker position [m]
     tip_std: np.ndarray        # (3,) scatter of the tracker position [m]
@@ -54,9 +54,10 @@ def find_holds(recording, window_s=0.5, tolerance_n=None, min_duration_s=0.5, se
         # Noise of one sample from the differences (robust MAD), per tendon.
         noise = 1.4826 * np.median(np.abs(np.diff(tensions, axis=0)), axis=0) / np.sqrt(2)
         tolerance_n = 0.05 + 6.0 * noise / np.sqrt(kernel.size)
-    tolerance_n = np.broadcast_to(np.asarray(tolerance_n, dtype=float), (2,))
+    count = tensions.shape[1]      # one column per tendon of the recording
+    tolerance_n = np.broadcast_to(np.asarray(tolerance_n, dtype=float), (count,))
     steady = np.ones(stamps.size, bool)
-    for j in range(2):
+    for j in range(count):
         smooth = np.convolve(tensions[:, j], kernel, mode='same')
         steady &= _rolling_range(smooth, window) < tolerance_n[j]
     holds = []

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from softarm_model.model import solve
+from softarm_model.model import effects, solve
 from softarm_model.model.directions import infer_directions
 from softarm_model.model.effects import arm_params, registration
 
@@ -172,13 +172,8 @@ def register(params, points):
 
     ``tracker_registration`` of ``params`` (model.effects.SensorFrame); identity otherwise.
     """
-    angle, dx, dy = registration(params)
-    points = np.asarray(points, dtype=float)
-    if angle == 0.0 and dx == 0.0 and dy == 0.0:
-        return points
-    c, s = np.cos(angle), np.sin(angle)
-    x, y = points[..., 0], points[..., 1]
-    return np.stack([c * x - s * y + dx, s * x + c * y + dy], axis=-1)
+    return effects.EFFECTS['tracker_registration'].hook(
+        registration(params), np.asarray(points, dtype=float), 0.0)[0]
 
 
 def solve_batch(params, tensions, directions, initial=None):
@@ -220,9 +215,9 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     """
     Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
 
-    Applies every effect in ``params``: the clock offset here (a pose stamped t shows the arm
-    at tension stamp t - time_offset) and the tracker registration (``register``), the
-    others inside ``solve``. ``lag_free``: tendon
+    Applies every effect in ``params`` through the registry (model.effects): the clock and
+    sensor hooks and the registered tension hooks here, the field effects inside ``solve``.
+    ``lag_free``: tendon
     directions flip at the turning points (offline analysis), else as the node flips them.
     """
     stamps = recording.tracker_stamps if stamps is None else np.asarray(stamps, dtype=float)
@@ -230,7 +225,7 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     if recording.tensions.shape[1] != count:
         raise ValueError(f'the recording has {recording.tensions.shape[1]} tensions per sample, '
                          f'the params {count} tendons {list(arm_params(params).tendon_names)}')
-    arm_stamps = stamps - params.time_offset
+    arm_stamps = effects.arm_stamps(params, stamps)
     tensions, covered = tensions_at(recording, arm_stamps)
     # A slack tendon reads noise around zero; the arm never sees a push (cf. solve's bias).
     tensions = np.maximum(tensions, 0.0)
@@ -240,16 +235,17 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     valid = np.zeros(stamps.size, bool)
     result = None
     if np.any(covered):
-        result = solve_batch(arm_params(params), tensions[covered], directions[covered],
-                             initial)
+        result = solve_batch(arm_params(params),
+                             effects.hooked_tensions(params, tensions[covered]),
+                             directions[covered], initial)
         if result.spatial:
             # Tip plus sensor_offset along the tip tangent, in 3-D; no planar angle.
             sensor[covered] = result.sensor
         else:
-            # The tracker sees the sensor through its registration (tracker_registration).
-            sensor[covered, :2] = register(params, result.sensor)
+            # The tracker sees the sensor through the sensor effects (tracker_registration).
+            sensor[covered, :2], phi[covered] = effects.sensor_pose(params, result.sensor,
+                                                                    result.phi[:, -1])
             sensor[covered, 2] = 0.0
-            phi[covered] = result.phi[:, -1] + registration(params)[0]
         valid[covered] = result.ok
         sensor[~valid] = np.nan
         phi[~valid] = np.nan

@@ -146,15 +146,19 @@ def noise_floor(residual, samples, phi_residual=None, assumed_m=None):
     return out
 
 
-def _scatter(values, samples, min_samples=4, min_dof=10):
-    ss = np.zeros(values.shape[1])
-    dof = 0
+def _hold_rows(values, samples, min_samples):
+    """Yield (rows, centred stamps) of each hold with ``min_samples`` finite rows or more."""
     for h in range(samples.n_holds):
         idx = np.flatnonzero(samples.hold == h)
         idx = idx[np.isfinite(values[idx]).all(axis=1)]
-        if idx.size < min_samples:
-            continue
-        t = samples.stamps[idx] - samples.stamps[idx].mean()
+        if idx.size >= min_samples:
+            yield idx, samples.stamps[idx] - samples.stamps[idx].mean()
+
+
+def _scatter(values, samples, min_samples=4, min_dof=10):
+    ss = np.zeros(values.shape[1])
+    dof = 0
+    for idx, t in _hold_rows(values, samples, min_samples):
         design = np.stack([np.ones_like(t), t], axis=1)
         coef, *_ = np.linalg.lstsq(design, values[idx], rcond=None)
         ss += np.sum((values[idx] - design @ coef) ** 2, axis=0)
@@ -477,12 +481,7 @@ def _within_hold_drift(residual, samples, sigma, min_samples=5):
         return {**entry, 'testable': False, 'amplitude_m': None, 'z': None}
     chi2, dof, excess, total = 0.0, 0, 0.0, 0
     var = np.where(sigma > 0, sigma ** 2, np.inf)
-    for h in range(samples.n_holds):
-        idx = np.flatnonzero(samples.hold == h)
-        idx = idx[np.isfinite(residual[idx]).all(axis=1)]
-        if idx.size < min_samples:
-            continue
-        t = samples.stamps[idx] - samples.stamps[idx].mean()
+    for idx, t in _hold_rows(residual, samples, min_samples):
         stt = np.sum(t ** 2)
         if stt <= 0:
             continue

@@ -12,8 +12,8 @@ import numpy as np
 
 from softarm_model.analysis.recording import PLATEAU_S, Recording, register, solve_batch, \
     turning_directions
-from softarm_model.model import solve
-from softarm_model.model.effects import arm_params, registration
+from softarm_model.model import effects, solve
+from softarm_model.model.effects import arm_params
 
 
 @dataclass(frozen=True)
@@ -88,14 +88,14 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     tension_stamps = grid(noise.tension_rate_hz)
     true_at_sensor = np.stack([np.interp(tension_stamps, stamps, tensions[:, j])
                                for j in range(2)], axis=-1)
-    measured = true_at_sensor + truth.tension_bias + \
+    measured = effects.recorded_tensions(truth, true_at_sensor) + \
         rng.normal(0.0, noise.tension_n, true_at_sensor.shape)
 
     # Tracker stream: a pose stamped t shows the arm at tension time t - time_offset.
     tracker_stamps = grid(noise.tracker_rate_hz)
-    tracker_stamps = tracker_stamps[(tracker_stamps - truth.time_offset >= stamps[0]) &
-                                    (tracker_stamps - truth.time_offset <= stamps[-1])]
-    arm_time = tracker_stamps - truth.time_offset
+    arm_time = effects.arm_stamps(truth, tracker_stamps)
+    inside = (arm_time >= stamps[0]) & (arm_time <= stamps[-1])
+    tracker_stamps, arm_time = tracker_stamps[inside], arm_time[inside]
     arm = np.stack([np.interp(arm_time, stamps, tensions[:, j]) for j in range(2)], axis=-1)
     # The true arm's friction follows the direction of motion: it flips at turning points.
     fine = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0
@@ -103,18 +103,17 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                                    plateau=max(3, int(round(PLATEAU_S / fine))), band=0.0)
     index = np.clip(np.searchsorted(stamps, arm_time, side='right') - 1, 0, stamps.size - 1)
     # Solve the true arm on the tensions that reach it (the bias is a sensor fault only).
-    result = solve_batch(arm_params(truth).replace(tension_bias=0.0), arm, true_dirs[index])
+    result = solve_batch(arm_params(effects.at_arm(truth)), arm, true_dirs[index])
     if not np.all(result.ok):
         raise ValueError(f'simulated arm did not solve: {result.message}')
     sensor = result.sensor.copy()
-    angle = registration(truth)[0]
     if tip_disturbance is not None:
         sensor += tip_disturbance(tracker_stamps, arm, result)
     n = tracker_stamps.size
     tip = np.zeros((n, 3))
-    tip[:, :2] = register(truth, sensor)
+    tip[:, :2], tip_phi = effects.sensor_pose(truth, sensor, result.phi[:, -1])
     tip += rng.normal(0.0, noise.tracker_m, tip.shape)
-    tip_phi = result.phi[:, -1] + angle + rng.normal(0.0, noise.tracker_rad, n)
+    tip_phi = tip_phi + rng.normal(0.0, noise.tracker_rad, n)
 
     marker_stamps = marker_positions = None
     metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
@@ -149,7 +148,7 @@ def creep(truth, fraction=0.05, tau_s=2.0):
     ``tau_s``, so the tip moves while the tensions are held. The arm is taken as relaxed at
     the first tracker sample.
     """
-    rest = solve(truth.replace(tension_bias=0.0), [0.0, 0.0]).sensor
+    rest = solve(arm_params(effects.at_arm(truth)), [0.0, 0.0]).sensor
 
     def disturbance(stamps, arm, result):
         elastic = result.sensor - rest

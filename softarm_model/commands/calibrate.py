@@ -8,8 +8,8 @@ from softarm_model.analysis import robust
 from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
 from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
-    params_from, stage
-from softarm_model.model import MODEL_PARAMETER_NAMES, read_ros_parameters, save_params
+    node_extras, params_from, stage
+from softarm_model.model import save_params
 
 REPORT_JSON, REPORT_MD, REPORT_PNG = 'calibration.json', 'calibration.md', 'calibration.png'
 
@@ -102,10 +102,7 @@ def read_bags(paths, salvage=False):
 
 def _write_params(result, args):
     """Write the calibrated params atomically, keeping the non-model keys of --params."""
-    extra = {}
-    if args.params:
-        extra = {k: v for k, v in read_ros_parameters(args.params).items()
-                 if k not in MODEL_PARAMETER_NAMES}
+    extra = node_extras(args.params)
     tmp = f'{args.out}.tmp{os.getpid()}'
     try:
         save_params(result.params, tmp, extra=extra)
@@ -219,6 +216,39 @@ def _screened(account, number, recording, report):
                                                     'duplicate': duplicates})
 
 
+def report_dict(result):
+    """Return calibration.json (the report) of a ``Calibration``."""
+    def law(fit):
+        return {'law': fit.name, 'drive': {'bend': '|T1 - T2|',
+                                           'axial': 'T1 + T2'}[fit.drive],
+                'degree': fit.degree, 'coefficients': list(fit.coefficients),
+                'ci95': [list(c) for c in fit.ci95],
+                'covariance': fit.covariance.tolist(),
+                'calibrated_range': list(fit.calibrated_range),
+                'trials_used': fit.trials_used, 'levels': fit.levels,
+                'chi2_per_dof': fit.chi2 / fit.dof if fit.dof > 0 else None,
+                'birge_factor': fit.birge, 'condition_number': fit.condition,
+                'suggested_degree': fit.suggested_degree, 'warnings': list(fit.warnings)}
+    trials = []
+    for number, (t, f) in enumerate(zip(result.trials, result.trial_fits)):
+        trials.append({
+            'trial': number, 'recording': t.recording, 'start': t.start, 'end': t.end,
+            'tensions': t.tensions.tolist(), 'bend_drive': t.bend, 'axial_drive': t.axial,
+            'directions': t.directions.tolist(), 'samples': t.samples,
+            'outliers': t.outliers, 'tip': t.tip.tolist(),
+            'tip_scatter': t.tip_scatter.tolist(), 'tracker_noise': t.noise.tolist(),
+            'markers': None if t.markers is None else t.markers.tolist(),
+            'EI': f.ei, 'EI_ci95': list(f.ei_ci95), 'AE': f.ae, 'AE_ci95': list(f.ae_ci95),
+            'fit_error_m': f.fit_error_m, 'poorly_determined': list(f.poorly_determined),
+            'heldout': result.heldout['per_trial'][number]})
+    return {'synthetic': result.synthetic, 'method': result.method,
+            'methods_available': list(METHODS), 'trials': trials, 'EI': law(result.ei),
+            'AE': law(result.ae),
+            'heldout': {k: v for k, v in result.heldout.items() if k != 'per_trial'},
+            'in_sample': result.in_sample, 'skipped_holds': result.skipped,
+            'warnings': list(result.warnings)}
+
+
 def run(args):
     """Read the bags, calibrate, write params, report and plot."""
     _check_options(args)
@@ -239,7 +269,7 @@ def run(args):
                        marker_arc=_marker_arc(args.marker_arc),
                        outlier_sigma=args.outlier_sigma, tracker_sigma=args.tracker_sigma,
                        tension_sigma=args.tension_sigma, names=args.bags)
-    report = result.to_dict()
+    report = report_dict(result)
     report['bags'] = [{'path': path, 'messages': _screened(account, number, rec, report)}
                       for number, (path, account, rec) in
                       enumerate(zip(args.bags, accounts, recordings))]

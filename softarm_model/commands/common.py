@@ -8,7 +8,8 @@ import time
 
 import numpy as np
 
-from softarm_model.model import ArmParams, load_params
+from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES, \
+    read_ros_parameters
 
 
 class CommandError(Exception):
@@ -19,6 +20,26 @@ def add_params_argument(parser):
     """Add ``--params FILE`` (a ROS 2 params YAML; default: the paper's module)."""
     parser.add_argument('--params', metavar='FILE',
                         help='ROS 2 params YAML (default: the seed paper I-Support module)')
+
+
+def add_bag_arguments(parser, command):
+    """Add the bag, ``--params``, ``--out DIR`` (default out/COMMAND), ``--salvage``, plots."""
+    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a .mcap file')
+    add_params_argument(parser)
+    parser.add_argument('--out', metavar='DIR', default=f'out/{command}',
+                        help=f'output directory (default: out/{command})')
+    parser.add_argument('--salvage', action='store_true',
+                        help='use the readable part of a truncated or corrupt bag')
+    parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+
+
+def node_extras(path):
+    """Return the non-model keys (node keys) of the params file ``path``, kept in an update."""
+    if not path:
+        return {}
+    return {k: v for k, v in read_ros_parameters(path).items()
+            if k not in MODEL_PARAMETER_NAMES and not k.startswith(
+                ('tendons.', 'body.', 'marker_points.'))}
 
 
 def params_from(args):

@@ -1,24 +1,22 @@
 """Find the catalog effect a recorded bag needs, add it, report the error before and after."""
+import dataclasses
 import os
 import sys
 
 from softarm_model.analysis import robust
-from softarm_model.analysis.discover import discover
+from softarm_model.analysis.discover import discover, Verdict
 from softarm_model.bag import read_recording
 from softarm_model.bag.recording_io import TRACKER
-from softarm_model.commands.common import add_params_argument, dump_json, params_from
+from softarm_model.commands.common import add_bag_arguments, dump_json, node_extras, \
+    params_from
 from softarm_model.commands.common import stage as set_stage
-from softarm_model.model import EFFECTS, MODEL_PARAMETER_NAMES, read_ros_parameters, \
-    save_params
+from softarm_model.model import EFFECTS, save_params
 from softarm_model.model.effects import arm_params
 
 
 def add_arguments(parser):
     """Declare the options of ``softarm discover``."""
-    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a .mcap file')
-    add_params_argument(parser)
-    parser.add_argument('--out', metavar='DIR', default=os.path.join('out', 'discover'),
-                        help='output directory (default: out/discover)')
+    add_bag_arguments(parser, 'discover')
     parser.add_argument('--folds', type=int, default=5,
                         help='contiguous time blocks for held-out scoring (default 5; '
                              'recordings with few holds use leave-one-hold-out)')
@@ -30,20 +28,42 @@ def add_arguments(parser):
     parser.add_argument('--tracker-noise', type=float, metavar='M',
                         help='per-axis tracker sigma [m], used only when the data hold no '
                              'replicate samples to estimate the noise floor from')
-    parser.add_argument('--salvage', action='store_true',
-                        help='use the readable part of a truncated or corrupt bag')
-    parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
     parser.add_argument('--write-unexplained', action='store_true',
                         help='write params_updated.yaml even when the verdict is "not '
                              'explained" (the selected effects may be stand-ins)')
 
 
-def _node_extras(path):
-    """Non-model parameters of the input params file (node keys), kept in the update."""
-    if not path:
-        return {}
-    return {k: v for k, v in read_ros_parameters(path).items()
-            if k not in MODEL_PARAMETER_NAMES}
+def verdict_dict(judgement):
+    """Return the ``verdict`` entry of report.json from a ``Judgement``."""
+    out = {'explained': judgement.explained, 'excess_m': judgement.excess_m,
+           'where': list(judgement.where), 'reason': judgement.reason}
+    if judgement.verdict is not Verdict.FLOOR_UNKNOWN:
+        out['excess_limit_m'] = judgement.excess_limit_m
+    if judgement.stand_in is not None:
+        out['stand_in'] = judgement.stand_in
+    return out
+
+
+def report_dict(result):
+    """Return the report (report.json, CONTRACT.md keys) of a ``Discovery``."""
+    selected = []
+    for effect in result.selected_effects:
+        entry = dataclasses.asdict(effect)
+        if entry['bound_note'] is None:
+            del entry['bound_note']
+        selected.append(entry)
+    typed = {'baseline': dataclasses.asdict(result.baseline_scores),
+             'selected_effects': selected,
+             'after': dataclasses.asdict(result.after_scores),
+             'noise_floor_m': result.noise_floor_m}
+    report = {}
+    for key, value in result.details.items():     # the order report.json always had
+        if key == 'noise':
+            report.update(typed, noise=value, explained=result.judgement.explained,
+                          verdict=verdict_dict(result.judgement))
+        else:
+            report[key] = value
+    return report
 
 
 def run(args):
@@ -63,14 +83,14 @@ def run(args):
     set_stage('fitting the effect catalog on held-out blocks')
     result = discover(recording, params, folds=args.folds, max_effects=args.max_effects,
                       tracker_noise=args.tracker_noise, effects=effects)
-    report = result.report
+    report = report_dict(result)
     report['bag'] = args.bag
     report['params_file'] = args.params
     report['messages'] = robust.add_to_account(account, TRACKER, report.pop('rejected'))
     os.makedirs(args.out, exist_ok=True)
     updated = os.path.join(args.out, 'params_updated.yaml')
     if report['explained'] or args.write_unexplained:
-        save_params(arm_params(result.params), updated, extra=_node_extras(args.params))
+        save_params(arm_params(result.params), updated, extra=node_extras(args.params))
         report['params_updated'] = updated
     else:
         if os.path.exists(updated):

@@ -3,8 +3,8 @@ import os
 import sys
 
 from softarm_model.analysis import cases as static
-from softarm_model.commands.common import CommandError, dump_json
-from softarm_model.model import MODEL_PARAMETER_NAMES, read_ros_parameters, save_params
+from softarm_model.commands.common import CommandError, dump_json, node_extras
+from softarm_model.model import save_params
 from softarm_model.model.effects import arm_params
 
 
@@ -30,20 +30,12 @@ def replay_errors(params, recording, account):
     return report['markers_error_m'], report['tip_error_m']
 
 
-def _extras(path):
-    if not path:
-        return {}
-    return {k: v for k, v in read_ros_parameters(path).items()
-            if k not in MODEL_PARAMETER_NAMES and not k.startswith(
-                ('tendons.', 'body.', 'marker_points.'))}
-
-
 def write_params(params, path, source, header):
     """Write ``params`` (replay and the loader read it as is) with a comment header."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = f'{path}.tmp{os.getpid()}'
     try:
-        save_params(arm_params(params), tmp, extra=_extras(source))
+        save_params(arm_params(params), tmp, extra=node_extras(source))
         with open(tmp, encoding='utf-8') as stream:
             body = stream.read()
         with open(tmp, 'w', encoding='utf-8') as stream:

@@ -1,50 +1,79 @@
 """
-The catalog of effects the model can be extended with (CONTRACT.md), registered once.
+The catalog of effects the model can be extended with (CONTRACT.md): one registry entry each.
 
-Each scalar effect is one ArmParams field, neutral at ``null``. Its physics lives where that field
-is read: the mechanics ones (friction, payload, tilt, stiffness) in the solver, the
-measurement ones (sensor offset, tension bias) in ``solve`` (``SolveResult.sensor``), the
-clock one (time offset) where tracker stamps are aligned with tensions. The simulator, the
-solver and discovery all go through this table, so adding an effect is one entry here plus
-the field it names.
+An entry names the effect, its parameter(s), its kind and the hook that applies it:
 
-An effect may carry several parameters (``MultiEffect``: one scalar ``Effect`` per
-parameter). ``tracker_registration`` is sensor-side: the tracker frame, not the arm, so
-ArmParams does not carry it; its values ride in a ``SensorFrame`` around the ArmParams and
-``analysis.recording`` applies them to the predicted sensor pose.
+- ``clock``: hook(value, stamps) -> arm stamps (a tracker pose stamped t shows the arm at
+  the tension stamp it returns);
+- ``tension``: hook(value, measured) -> tensions reaching the arm, with ``record`` its
+  inverse for the simulator;
+- ``sensor``: hook(value, points, phi) -> what the tracker reports of the modelled sensor;
+- ``mechanics`` (and entries without a hook): an ArmParams field read where its physics lives
+  (``solve``).
+
+Prediction (``analysis.recording.predict``), simulation, calibration and discovery apply the
+hooks through ``arm_stamps``, ``arm_tensions``, ``recorded_tensions`` and ``sensor_pose``
+here, so adding an effect is one ``register`` call with its hook. Values of fields ArmParams
+does not have ride in a ``SensorFrame`` around it. Old spellings (``tension_bias`` for
+``tension_offset``, kinds ``measurement`` and ``registration``) are still read
+(``lookup``, ``KIND_ALIASES``).
 """
+import contextlib
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field as dataclass_field
+
+import numpy as np
 
 # Sensor-side fields (the tracker frame against softarm_base), held by SensorFrame.
 REGISTRATION_FIELDS = ('registration_angle', 'registration_dx', 'registration_dy')
 
 
+KINDS = ('clock', 'tension', 'mechanics', 'sensor')
+KIND_ALIASES = {'measurement': 'sensor', 'registration': 'sensor'}   # old kind names
+
+
+def _kind(kind):
+    kind = KIND_ALIASES.get(kind, kind)
+    if kind not in KINDS:
+        raise ValueError(f'effect kind must be one of {KINDS}, got {kind!r}')
+    return kind
+
+
 @dataclass(frozen=True)
 class SensorFrame:
-    """ArmParams plus the tracker registration: measured = R(angle) p + (dx, dy)."""
+    """ArmParams plus what it does not carry: the tracker registration, registered values."""
 
     arm: object
     registration_angle: float = 0.0   # [rad] about z
     registration_dx: float = 0.0      # [m]
     registration_dy: float = 0.0      # [m]
+    values: tuple = ()                # (field, value) of registered effects off ArmParams
 
     def __getattr__(self, name):
-        """Read every other field from the ArmParams."""
+        """Read a registered value, else the field of the ArmParams."""
         if name == 'arm' or name.startswith('__'):
             raise AttributeError(name)
+        for key, value in self.values:
+            if key == name:
+                return value
         return getattr(self.arm, name)
 
     def replace(self, **changes):
-        """Return a copy with fields changed (registration here, the rest in the arm)."""
+        """Return a copy with fields changed (registration and values here, the rest in arm)."""
         own = {k: changes.pop(k) for k in REGISTRATION_FIELDS if k in changes}
+        mine = {k: changes.pop(k) for k in list(changes) if not _arm_field(self.arm, k)}
+        values = tuple(sorted({**dict(self.values), **mine}.items())) if mine else self.values
         arm = self.arm.replace(**changes) if changes else self.arm
-        return dataclasses.replace(self, arm=arm, **own)
+        return dataclasses.replace(self, arm=arm, values=values, **own)
 
     @property
     def registered(self):
         """Return True when the registration is not the identity."""
         return any(getattr(self, k) != 0.0 for k in REGISTRATION_FIELDS)
+
+
+def _arm_field(arm, name):
+    return name in {f.name for f in dataclasses.fields(arm)}
 
 
 def arm_params(params):
@@ -59,19 +88,25 @@ def registration(params):
 
 @dataclass(frozen=True)
 class Effect:
-    """One catalog effect: its contract names, its ArmParams field and its search range."""
+    """One catalog effect: its contract names, the field that carries it, range, kind, hook."""
 
     name: str            # canonical effect name (CONTRACT.md)
     parameter: str       # canonical parameter name in reports
-    field: str           # ArmParams field that carries it
+    field: str           # the field that carries it (ArmParams, else a SensorFrame value)
     null: float          # value at which the effect is off
     bounds: tuple        # physically plausible range searched by discovery
-    kind: str            # 'mechanics', 'measurement' or 'clock'
+    kind: str            # 'clock', 'tension', 'mechanics' or 'sensor' (KINDS)
     meaning: str
+    hook: object = dataclass_field(default=None, compare=False)     # see the module doc
+    record: object = dataclass_field(default=None, compare=False)   # tension: true -> measured
+
+    def __post_init__(self):
+        """Read the old kind names."""
+        object.__setattr__(self, 'kind', _kind(self.kind))
 
     def apply(self, params, value):
         """Return ``params`` with this effect set to ``value``."""
-        if self.field in REGISTRATION_FIELDS and not isinstance(params, SensorFrame):
+        if not isinstance(params, SensorFrame) and not _arm_field(params, self.field):
             params = SensorFrame(params)
         return params.replace(**{self.field: float(value)})
 
@@ -93,6 +128,11 @@ class MultiEffect:
     parts: tuple
     kind: str
     meaning: str
+    hook: object = dataclass_field(default=None, compare=False)   # hook(values, points, phi)
+
+    def __post_init__(self):
+        """Read the old kind names."""
+        object.__setattr__(self, 'kind', _kind(self.kind))
 
     @property
     def components(self):
@@ -124,8 +164,23 @@ class MultiEffect:
 
 
 def _registration_part(parameter, field, bound, meaning):
-    return Effect('tracker_registration', parameter, field, 0.0, (-bound, bound),
-                  'registration', meaning)
+    return Effect('tracker_registration', parameter, field, 0.0, (-bound, bound), 'sensor',
+                  meaning)
+
+
+def _shift_clock(offset_s, stamps):
+    """``time_offset``: a tracker pose stamped t shows the arm at tension stamp t - offset."""
+    return stamps - offset_s
+
+
+def _register(values, points, phi):
+    """``tracker_registration``: measured = R(angle) p + (dx, dy), tip angle phi + angle."""
+    angle, dx, dy = values
+    if angle == 0.0 and dx == 0.0 and dy == 0.0:
+        return points, phi
+    c, s = np.cos(angle), np.sin(angle)
+    x, y = points[..., 0], points[..., 1]
+    return np.stack([c * x - s * y + dx, s * x + c * y + dy], axis=-1), phi + angle
 
 
 EFFECTS = {e.name: e for e in (
@@ -133,14 +188,17 @@ EFFECTS = {e.name: e for e in (
            'capstan friction of eq. (1), signed by the direction of tendon motion'),
     Effect('tip_payload', 'mass_kg', 'payload_mass', 0.0, (0.0, 0.3), 'mechanics',
            'point mass at the tip'),
-    Effect('sensor_offset', 'offset_m', 'sensor_offset', 0.0, (-0.03, 0.03), 'measurement',
+    Effect('sensor_offset', 'offset_m', 'sensor_offset', 0.0, (-0.03, 0.03), 'sensor',
            'tracker sensor sits offset_m beyond the backbone tip along the tip tangent'),
     Effect('base_tilt', 'angle_rad', 'base_tilt', 0.0, (-0.35, 0.35), 'mechanics',
            'gravity direction rotated about z by angle_rad, toward +y'),
     Effect('time_offset', 'offset_s', 'time_offset', 0.0, (-0.5, 0.5), 'clock',
-           'tracker pose stamped t shows the arm at tension stamp t - offset_s'),
-    Effect('tension_offset', 'bias_n', 'tension_bias', 0.0, (-1.5, 1.5), 'measurement',
-           'measured tension minus the tension that actually reaches the arm'),
+           'tracker pose stamped t shows the arm at tension stamp t - offset_s',
+           hook=_shift_clock),
+    # Subtracted inside solve (the node and the solver's callers pass measured tensions).
+    Effect('tension_offset', 'bias_n', 'tension_bias', 0.0, (-1.5, 1.5), 'tension',
+           'measured tension minus the tension that actually reaches the arm',
+           record=lambda bias_n, true: true + bias_n),
     Effect('stiffness_scale', 'ei_scale', 'ei_scale', 1.0, (0.5, 2.0), 'mechanics',
            'bending stiffness EI multiplied by ei_scale'),
     MultiEffect('tracker_registration', (
@@ -148,14 +206,154 @@ EFFECTS = {e.name: e for e in (
                            'tracker frame rotated about z by angle_rad'),
         _registration_part('dx_m', 'registration_dx', 0.05, 'tracker frame shifted in x'),
         _registration_part('dy_m', 'registration_dy', 0.05, 'tracker frame shifted in y')),
-        'registration',
+        'sensor',
         'the tracker frame is off softarm_base: measured tip = R(angle_rad) p + (dx_m, dy_m), '
-        'measured tip angle = phi + angle_rad (p the modelled sensor position)'),
+        'measured tip angle = phi + angle_rad (p the modelled sensor position)',
+        hook=_register),
 )}
+# Old spellings still read: the ArmParams field names of the effects.
+ALIASES = {c.field: e.name for e in EFFECTS.values() for c in e.components
+           if c.field != e.name}
+
+
+def lookup(name):
+    """Return the registered effect called ``name`` (or an old spelling of it)."""
+    effect = EFFECTS.get(ALIASES.get(name, name))
+    if effect is None:
+        raise ValueError(f'unknown effect {name!r}; the catalog is {list(EFFECTS)}')
+    return effect
+
+
+def register(effect):
+    """Add ``effect`` (an Effect or MultiEffect with its hook) to the catalog."""
+    if effect.name in EFFECTS:
+        raise ValueError(f'effect {effect.name!r} is registered already')
+    if effect.kind != 'mechanics' and effect.hook is None:
+        raise ValueError(f'effect {effect.name!r} ({effect.kind}) needs a hook')
+    EFFECTS[effect.name] = effect
+
+
+@contextlib.contextmanager
+def registered(effect):
+    """Register ``effect`` for the duration of a ``with`` block."""
+    register(effect)
+    try:
+        yield effect
+    finally:
+        del EFFECTS[effect.name]
+
+
+def _hooked(kind):
+    return [e for e in EFFECTS.values() if e.kind == kind and e.hook is not None]
+
+
+def _value(effect, params):
+    return effect.value(params) if len(effect.components) > 1 else \
+        float(effect.value(params))
+
+
+def arm_stamps(params, stamps):
+    """Return the tension stamps the arm is at when the tracker stamps ``stamps`` (clock)."""
+    stamps = np.asarray(stamps, dtype=float)
+    for effect in _hooked('clock'):
+        stamps = effect.hook(_value(effect, params), stamps)
+    return stamps
+
+
+def clock_reach(params, stamps):
+    """Return the largest clock shift [s] at the values of ``params`` or any search bound."""
+    stamps = np.asarray(stamps, dtype=float)
+    reach = [float(np.max(np.abs(arm_stamps(params, stamps) - stamps), initial=0.0))]
+    for effect in _hooked('clock'):
+        for bound in effect.bounds:
+            shifted = effect.hook(bound, stamps)
+            reach.append(float(np.max(np.abs(shifted - stamps), initial=0.0)))
+    return max(reach)
+
+
+def hooked_tensions(params, measured):
+    """Apply the registered tension hooks (those ``solve`` does not apply itself)."""
+    for effect in _hooked('tension'):
+        measured = effect.hook(_value(effect, params), measured)
+    return measured
+
+
+def arm_tensions(params, measured):
+    """
+    Return the tensions that reach the arm from ``measured`` (n, tendons) or (tendons,).
+
+    The hooks, then what ``solve`` applies: tendon gains (3-D), the tension bias, no push.
+    """
+    arm = arm_params(params)
+    measured = hooked_tensions(params, np.maximum(np.asarray(measured, dtype=float), 0.0))
+    gains = np.array([t.gain for t in arm.tendons]) if arm.tendons else 1.0
+    return np.maximum(measured * gains - arm.tension_bias, 0.0)
+
+
+def recorded_tensions(params, true):
+    """Return what the load cells read when ``true`` reaches the arm (the simulator's view)."""
+    for effect in reversed([e for e in EFFECTS.values() if e.kind == 'tension']):
+        if effect.record is not None:
+            true = effect.record(_value(effect, params), true)
+    return true
+
+
+def at_arm(params):
+    """Return ``params`` with the tension effects off: the arm fed the tensions it gets."""
+    for effect in EFFECTS.values():
+        if effect.kind == 'tension' and effect.record is not None:
+            params = effect.apply(params, effect.null)
+    return params
+
+
+def sensor_pose(params, points, phi):
+    """Return what the tracker reports, (points (n, 2), phi (n,)), of the modelled sensor."""
+    points = np.asarray(points, dtype=float)
+    for effect in _hooked('sensor'):
+        points, phi = effect.hook(_value(effect, params), points, phi)
+    return points, phi
+
+
+class _PerItem:
+    """One scalar on one named tendon or marker (``_items`` names them, ``_get``/``_set``)."""
+
+    collection = item_field = ''
+
+    @property
+    def parameter(self):
+        """Return the parameter name in reports: ``<field>.<tendon>``, ``axial_m.<marker>``."""
+        return f'{self._prefix}.{self._item}'
+
+    @property
+    def _item(self):
+        return getattr(self, self.item_field)
+
+    @property
+    def components(self):
+        """Return the scalar parameters of this effect: itself."""
+        return (self,)
+
+    def apply(self, params, value):
+        """Return ``params`` with this effect's item set to ``value``."""
+        items = getattr(arm_params(params), self.collection)
+        names = [i.name for i in items]
+        if self._item not in names:
+            raise ValueError(f'{self.name}: no {self.collection[:-1]} {self._item!r} in '
+                             f'{names}')
+        changed = tuple(self._set(i, float(value)) if i.name == self._item else i
+                        for i in items)
+        return params.replace(**{self.collection: changed})   # a SensorFrame forwards it
+
+    def value(self, params):
+        """Return this effect's current value in ``params``."""
+        for i in getattr(arm_params(params), self.collection):
+            if i.name == self._item:
+                return self._get(i)
+        return self.null
 
 
 @dataclass(frozen=True)
-class TendonEffect:
+class TendonEffect(_PerItem):
     """
     A per-tendon catalog effect: one scalar on the tendon ``tendon`` of a 3-D arm.
 
@@ -173,36 +371,21 @@ class TendonEffect:
     kind: str
     meaning: str
 
-    @property
-    def parameter(self):
-        """Return the parameter name in reports: ``<field>.<tendon>``."""
-        return f'{self.field}.{self.tendon}'
+    collection, item_field = 'tendons', 'tendon'
 
     @property
-    def components(self):
-        """Return the scalar parameters of this effect: itself."""
-        return (self,)
+    def _prefix(self):
+        return self.field
 
-    def apply(self, params, value):
-        """Return ``params`` with this tendon's field set to ``value``."""
-        arm = arm_params(params)
-        tendons = tuple(dataclasses.replace(t, **{self.field: float(value)})
-                        if t.name == self.tendon else t for t in arm.tendons)
-        if tendons == arm.tendons and self.tendon not in arm.tendon_names:
-            raise ValueError(f'{self.name}: no tendon {self.tendon!r} in '
-                             f'{list(arm.tendon_names)}')
-        return params.replace(tendons=tendons)     # a SensorFrame forwards it to its arm
+    def _get(self, tendon):
+        return getattr(tendon, self.field)
 
-    def value(self, params):
-        """Return this effect's current value in ``params``."""
-        for t in arm_params(params).tendons:
-            if t.name == self.tendon:
-                return getattr(t, self.field)
-        return self.null
+    def _set(self, tendon, value):
+        return dataclasses.replace(tendon, **{self.field: value})
 
 
 TENDON_EFFECTS = {
-    'tendon_gain': {'field': 'gain', 'null': 1.0, 'bounds': (0.6, 1.6), 'kind': 'measurement',
+    'tendon_gain': {'field': 'gain', 'null': 1.0, 'bounds': (0.6, 1.6), 'kind': 'tension',
                     'meaning': 'tension reaching the arm = gain x measured tension, per '
                                'tendon (relative to the first tendon)'},
 }
@@ -225,7 +408,7 @@ def tendon_effects(params, names=None):
 
 
 @dataclass(frozen=True)
-class MarkerEffect:
+class MarkerEffect(_PerItem):
     """
     A per-marker catalog effect: ``marker_mount``.
 
@@ -241,31 +424,13 @@ class MarkerEffect:
     kind: str
     meaning: str
 
-    @property
-    def parameter(self):
-        """Return the parameter name in reports: ``axial_m.<marker>``."""
-        return f'axial_m.{self.marker}'
+    collection, item_field, _prefix = 'markers', 'marker', 'axial_m'
 
-    @property
-    def components(self):
-        """Return the scalar parameters of this effect: itself."""
-        return (self,)
+    def _get(self, marker):
+        return marker.offset[0]
 
-    def apply(self, params, value):
-        """Return ``params`` with this marker's axial offset set to ``value``."""
-        arm = arm_params(params)
-        if self.marker not in [m.name for m in arm.markers]:
-            raise ValueError(f'{self.name}: no marker {self.marker!r}')
-        markers = tuple(dataclasses.replace(m, offset=(float(value),) + tuple(m.offset[1:]))
-                        if m.name == self.marker else m for m in arm.markers)
-        return params.replace(markers=markers)
-
-    def value(self, params):
-        """Return this marker's axial offset."""
-        for m in arm_params(params).markers:
-            if m.name == self.marker:
-                return m.offset[0]
-        return self.null
+    def _set(self, marker, value):
+        return dataclasses.replace(marker, offset=(value,) + tuple(marker.offset[1:]))
 
 
 def marker_effects(params):
@@ -276,6 +441,6 @@ def marker_effects(params):
     that the file mounts off the axis with no axial component.
     """
     markers = arm_params(params).markers
-    return [MarkerEffect('marker_mount', m.name, 0.0, (-0.02, 0.02), 'measurement',
+    return [MarkerEffect('marker_mount', m.name, 0.0, (-0.02, 0.02), 'sensor',
                          'marker mount shifted axial_m along the arm (section x axis)')
             for m in markers[:-1] if m.offset[0] == 0.0]

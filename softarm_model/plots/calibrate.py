@@ -38,20 +38,17 @@ def plot_calibration(result, path):
                 for f in fits]
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
-    ax = axes[0]
-    _trial_points(ax, [t.bend for t in trials], [f.ei for f in fits],
-                  [f.ei_ci95 for f in fits], poor('EI'), 'EI')
-    _law_curve(ax, result.ei, result.base.ei, 'EI')
-    ax.set_xlabel('bending drive |T1 - T2| [N]')
-    ax.set_ylabel('EI [N m$^2$]')
-    ax.set_title('EI vs T (eq. 35)')
+    for ax, name, drive, label, unit, eq in (
+            (axes[0], 'EI', 'bend', 'bending drive |T1 - T2|', 'N m$^2$', 35),
+            (axes[1], 'AE', 'axial', 'axial drive T1 + T2', 'N', 36)):
+        key = name.lower()
+        _trial_points(ax, [getattr(t, drive) for t in trials], [getattr(f, key) for f in fits],
+                      [getattr(f, f'{key}_ci95') for f in fits], poor(name), name)
+        _law_curve(ax, getattr(result, key), getattr(result.base, key), name)
+        ax.set_xlabel(f'{label} [N]')
+        ax.set_ylabel(f'{name} [{unit}]')
+        ax.set_title(f'{name} vs T (eq. {eq})')
     ax = axes[1]
-    _trial_points(ax, [t.axial for t in trials], [f.ae for f in fits],
-                  [f.ae_ci95 for f in fits], poor('AE'), 'AE')
-    _law_curve(ax, result.ae, result.base.ae, 'AE')
-    ax.set_xlabel('axial drive T1 + T2 [N]')
-    ax.set_ylabel('AE [N]')
-    ax.set_title('AE vs T (eq. 36)')
     shown = [f.ae for f, bad in zip(fits, poor('AE')) if not bad]
     top = max(shown + [float(np.max(result.ae.law(np.linspace(*result.ae.calibrated_range))))])
     ax.set_ylim(0, 1.6 * top)

@@ -8,15 +8,23 @@ from softarm_model.analysis.residuals import hold_means
 
 
 def _title(result, text):
-    label = 'SYNTHETIC' if result.report['synthetic'] else 'MEASURED'
+    label = 'SYNTHETIC' if result.details['synthetic'] else 'MEASURED'
     return f'{text} ({label} data)'
+
+
+def _save(fig, result, title, path):
+    fig.suptitle(_title(result, title), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_residual_vs_tension(result, path):
     """Residual x and y [mm] against the bending drive, loading and unloading apart."""
     samples = result.samples
     fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
-    names = [e['name'] for e in result.report['selected_effects']]
+    names = [e.name for e in result.selected_effects]
     rows = (('baseline', result.baseline), ('after: ' + (', '.join(names) or 'no effect'),
                                             result.after))
     for r, (label, predicted) in enumerate(rows):
@@ -40,11 +48,7 @@ def plot_residual_vs_tension(result, path):
     for ax in axes[-1]:
         ax.set_xlabel('bending drive T1 - T2 [N]')
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(_title(result, 'Residual (measured - predicted) against tension'), fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, result, 'Residual (measured - predicted) against tension', path)
 
 
 def plot_tip_traces(result, path):
@@ -64,7 +68,7 @@ def plot_tip_traces(result, path):
                                      ('after', result.after, 'tab:green')):
         error = np.linalg.norm(result.measured - predicted, axis=1) * 1e3
         ax.plot(t, error, '.', ms=1.5, color=colour, alpha=0.5, label=label)
-    floor = result.report['noise_floor_m']
+    floor = result.noise_floor_m
     if floor:
         ax.axhline(floor * 1e3, color='k', ls='--', lw=0.8, label='noise floor (RMSE)')
     ax.set_ylabel('tip error [mm]')
@@ -72,11 +76,7 @@ def plot_tip_traces(result, path):
     ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7, loc='best')
     ax.legend(fontsize=7, loc='best')
-    fig.suptitle(_title(result, 'Tip traces before and after'), fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, result, 'Tip traces before and after', path)
 
 
 def plot_diagnostics(result, path):
@@ -112,11 +112,7 @@ def plot_diagnostics(result, path):
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(_title(result, 'Residual diagnostics'), fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, result, 'Residual diagnostics', path)
 
 
 def plot_all(result, directory):

@@ -1,0 +1,176 @@
+"""Discovery: the stages run in order (docs/discover.md)."""
+from dataclasses import dataclass
+import time
+
+import numpy as np
+
+from softarm_model.analysis import residuals as res, robust
+from softarm_model.analysis.discover.evidence import ambiguous, attach_confounding, compare
+from softarm_model.analysis.discover.fitting import Discoverer
+from softarm_model.analysis.discover.predictor import with_effects
+from softarm_model.analysis.discover.report import build_report, marker_figures, \
+    replay_figures, Scores
+from softarm_model.analysis.discover.rules import BEAM, CLAIM_FLOOR_FRACTION, CLAIM_M, mse3, \
+    UNIDENTIFIABLE_M
+from softarm_model.analysis.discover.verdict import judge, Judgement, orientation_measured, \
+    stand_in
+from softarm_model.analysis.holds import find_holds
+from softarm_model.model import ArmParams, EFFECTS
+from softarm_model.model.effects import ALIASES, lookup
+
+
+@dataclass(frozen=True)
+class Discovery:
+    """Outcome of ``discover``: the verdict, the figures, the updated params, plot arrays."""
+
+    judgement: Judgement         # the verdict and its evidence
+    baseline_scores: Scores
+    after_scores: Scores
+    selected_effects: tuple      # SelectedEffect, in the order claimed
+    noise_floor_m: float         # None when the data hold no replicates
+    details: dict                # candidates, diagnostics, noise, replay and marker figures
+    params: ArmParams            # the input params with the selected effects on
+    stamps: np.ndarray           # analysed tracker stamps (n,)
+    measured: np.ndarray         # (n, 3) tracker positions
+    baseline: np.ndarray         # (n, 3) baseline predictions
+    after: np.ndarray            # (n, 3) predictions with the selected effects
+    samples: res.Samples
+
+    @property
+    def verdict(self):
+        """Return the ``Verdict``."""
+        return self.judgement.verdict
+
+
+def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=None,
+             effects=None):
+    """
+    Find the catalog effects a recording needs; return a ``Discovery``.
+
+    ``params``: the model to test (default: paper values). ``folds``: time blocks for
+    held-out scoring (recordings with few holds use leave-one-hold-out). ``max_effects``:
+    how many effects may be claimed. ``tracker_noise``: per-axis tracker sigma [m] used only
+    when the data hold no replicate samples to estimate the noise from. ``effects``: names
+    to consider (default: the whole catalog, ``EFFECTS``; old spellings are read).
+    """
+    started = time.perf_counter()
+    params = params or ArmParams()
+    unknown = [name for name in (effects or ()) if ALIASES.get(name, name) not in EFFECTS]
+    if unknown:
+        raise ValueError(f'unknown effects {unknown}; the catalog is {list(EFFECTS)}')
+    catalog = list(dict.fromkeys(lookup(name) for name in effects)) if effects else \
+        list(EFFECTS.values())
+    if isinstance(folds, bool) or not isinstance(folds, int) or folds < 2:
+        raise ValueError(f'folds must be an integer >= 2, got {folds!r}')
+    if isinstance(max_effects, bool) or not isinstance(max_effects, int) or max_effects < 0:
+        raise ValueError(f'max_effects must be an integer >= 0, got {max_effects!r}')
+    job = Discoverer(recording, params, tracker_noise)
+
+    # 1. Baseline and the samples' context; tracker faults out (analysis.robust).
+    base_resid, base_phi, base_pred = job.model.run(params)
+    screen = robust.screen(job.model.stamps, job.model.measured, job.model.phi, base_resid)
+    valid = np.isfinite(base_resid).all(axis=1)
+    dropped = int(np.count_nonzero(~valid & screen.keep))
+    if not np.all(valid & screen.keep):
+        job.set_index(job.index[valid & screen.keep])
+        base_resid, base_phi, base_pred = job.model.run(params)
+    if job.model.size < 3:
+        raise ValueError(f'the recording has {job.model.size} usable tracker poses inside '
+                         'the tension coverage; discovery needs at least 3')
+    position = np.full(recording.tracker_stamps.size, -1)
+    position[job.index] = np.arange(job.index.size)
+    hold_index = [position[h.tracker_index] for h in find_holds(recording)]
+    hold_index = [h[h >= 0] for h in hold_index if np.any(h >= 0)]
+    samples = res.describe_samples(job.model.stamps, base_pred.tensions,
+                                   base_pred.directions, base_pred.phi, base_pred.sensor,
+                                   hold_index)
+    phi_measured = orientation_measured(recording.tip_phi[job.index])
+    base_phi = base_phi if phi_measured else None
+    noise = res.noise_floor(base_resid, samples, base_phi, assumed_m=tracker_noise)
+    floor = noise['floor_m']
+    job.prepare(samples, folds)
+
+    # 2-4. Candidates, one effect at a time, each stage against the model it extends. When
+    # the best of a stage is ambiguous, the next stage also extends its near-equals.
+    stages, parents, final_entry = [], [None], None
+    for stage in range(max(max_effects, 1)):
+        entries, seen = [], set()
+        for parent in parents:
+            current = parent['fit'] if parent else None
+            base = with_effects(params, current.effects, current.values) if current else params
+            ref_heldout = current.heldout if current else base_resid
+            ref_resid = current.resid if current else base_resid
+            for effect in catalog:
+                model = (current.effects if current else []) + list(effect.components)
+                key = frozenset(e.name for e in model)
+                if (current and effect.name in current.names) or key in seen:
+                    continue
+                seen.add(key)
+                if len(effect.components) == 1:
+                    value, sensitivity = job.scalar_fit(base, effect)
+                    value = [value]
+                else:
+                    value, sensitivity = job.multi_start(base, effect)
+                entry = {'name': effect.name, 'effect': effect, 'parent': parent,
+                         'sensitivity_m': sensitivity}
+                if sensitivity < UNIDENTIFIABLE_M:
+                    entry.update(identifiable=False, fit=None, evidence=None)
+                    entries.append(entry)
+                    continue
+                start = list(current.values if current else []) + list(value)
+                fit = job.fit(model, start, sensitivity)
+                entry.update(identifiable=True, fit=fit,
+                             evidence=compare(ref_heldout, ref_resid, fit.heldout, fit.resid,
+                                              samples, job.blocks, floor))
+                entries.append(entry)
+        stages.append(entries)
+        claimable = [e for e in entries if e['evidence'] and e['evidence']['claimable']]
+        if not claimable or not max_effects:
+            break
+        best = min(claimable, key=lambda e: e['evidence']['heldout_mse'])
+        best['ambiguous_with'] = ambiguous(best, claimable, samples, floor)
+        final_entry = best
+        if len(best['fit'].names) >= max_effects:
+            break
+        # A further effect is credited with at most the excess that is left; if that is
+        # below the claim threshold already, no candidate can pass.
+        if floor is not None and mse3(best['fit'].heldout) - floor ** 2 < \
+                max(CLAIM_M, CLAIM_FLOOR_FRACTION * floor) ** 2:
+            break
+        alike = [a['entry'] for a in best['ambiguous_with']]
+        parents = [best] + alike[:BEAM - 1]
+    entry = final_entry
+    while entry is not None:
+        entry['selected'] = True
+        entry = entry['parent']
+    chosen = [final_entry['fit']] if final_entry else []
+    if final_entry:
+        job.final_intervals(final_entry['fit'])
+    attach_confounding(stages[0])
+
+    # 5. The final model, replayed on all samples.
+    final = chosen[-1] if chosen else None
+    updated = with_effects(params, final.effects, final.values) if final else params
+    after_resid = final.resid if final else base_resid
+    after_phi = (final.phi if final else base_phi) if phi_measured else None
+    after_heldout = final.heldout if final else base_resid
+
+    # 6. Verdict.
+    base_diag = res.diagnose(base_resid, samples, noise, base_phi)
+    after_diag = res.diagnose(after_resid, samples, noise, after_phi)
+    judgement = judge(after_heldout, noise, after_diag)
+    if final is not None and not judgement.explained:
+        judgement = stand_in(judgement, final.names)
+    baseline, after, selected, details = build_report(
+        recording, params, updated, samples, noise, base_resid, after_resid, after_heldout,
+        base_diag, after_diag, stages, chosen, job)
+    details['markers'] = marker_figures(job.denoised, params, updated)
+    details['replay'] = replay_figures(job, params, updated, dropped)
+    details['tracker_faults'] = screen.summary()
+    details['rejected'] = robust.account_rejections(screen)
+    details['seconds'] = time.perf_counter() - started
+    return Discovery(judgement=judgement, baseline_scores=baseline, after_scores=after,
+                     selected_effects=selected, noise_floor_m=floor, details=details,
+                     params=updated, stamps=job.model.stamps, measured=job.model.measured,
+                     baseline=job.model.measured - base_resid,
+                     after=job.model.measured - after_resid, samples=samples)

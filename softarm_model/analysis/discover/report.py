@@ -1,0 +1,158 @@
+"""Discovery stage 5: the report of a run (selected effects, candidates, replay figures)."""
+from dataclasses import dataclass
+
+import numpy as np
+
+from softarm_model.analysis import replay
+from softarm_model.analysis.discover.rules import GRID_POINTS, mse3, rmse
+from softarm_model.analysis.recording import predict, register
+from softarm_model.model import EFFECTS
+
+
+def effect_entries(fit, names=None):
+    """One entry per effect of ``fit`` (or of ``names``), each parameter with its interval."""
+    out = {}
+    for j, part in enumerate(fit.effects):
+        if names is not None and part.name not in names:
+            continue
+        entry = out.setdefault(part.name, {
+            'name': part.name, 'parameters': {}, 'ci95': {}, 'se': {}, 'bounds': {},
+            'at_bound': False, 'near_bound': [], 'meaning': EFFECTS[part.name].meaning})
+        entry['parameters'][part.parameter] = float(fit.values[j])
+        entry['ci95'][part.parameter] = [float(v) for v in fit.ci[j]]
+        entry['se'][part.parameter] = float(fit.se[j])
+        entry['bounds'][part.parameter] = [float(v) for v in part.bounds]
+        if fit.at_bound[j]:
+            entry['near_bound'].append(part.parameter)
+            entry['at_bound'] = entry['at_bound'] or fit.at_bound[j] == 'at'
+    for entry in out.values():
+        if entry['near_bound']:
+            entry['bound_note'] = (
+                f'{", ".join(entry["near_bound"])} at or near its search bound: the effect is '
+                'probably standing in for something else and its interval means little')
+    return list(out.values())
+
+
+def candidate_entry(entry, base_rmse):
+    """Return the report entry of one candidate fit (or of an unidentifiable one)."""
+    effect = entry['effect']
+    out = {'name': effect.name, 'identifiable': entry['identifiable'],
+           'sensitivity_m': entry['sensitivity_m']}
+    if not entry['identifiable']:
+        steps = ', '.join(f'{p.parameter} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
+                          for p in effect.components)
+        out.update(parameters={p.parameter: None for p in effect.components},
+                   heldout_rmse_m=base_rmse, score=None, claimable=False,
+                   note='unidentifiable: for these data the predictions do not move when '
+                        f'{steps} either side of its current value, so it is not fitted')
+        return out
+    fit, ev = entry['fit'], entry['evidence']
+    own, = effect_entries(fit, {effect.name})
+    out.update({'parameters': own['parameters'], 'ci95': own['ci95'],
+                'near_bound': own['near_bound'],
+                'model_parameters': {e['name']: e['parameters'] for e in effect_entries(fit)},
+                'heldout_rmse_m': rmse(ev['heldout_mse']), 'score': ev['score'],
+                'removed_rms_m': ev['removed_rms_m'], 'needed_rms_m': ev['needed_rms_m'],
+                'folds_improved': ev['folds_improved'], 'folds': ev['folds'],
+                'paired_z': ev['paired_z'], 'delta_bic': ev['delta_bic'],
+                'checks': ev['checks'], 'claimable': ev['claimable'],
+                'at_bound': any(b == 'at' for b in fit.at_bound), 'model': fit.names,
+                'fold_values': {e.parameter: [float(v) for v in fit.fold_values[:, j]]
+                                for j, e in enumerate(fit.effects) if e.name == effect.name}})
+    if 'confounded_with' in entry:
+        out['confounded_with'] = entry['confounded_with']
+    if entry.get('selected'):
+        out['selected'] = True
+    if 'ambiguous_with' in entry:
+        out['ambiguous_with'] = [{k: v for k, v in a.items() if k != 'entry'}
+                                 for a in entry['ambiguous_with']]
+    return out
+
+
+@dataclass(frozen=True)
+class Scores:
+    """Residual figures of one model: in-sample and held-out RMSE, max [m]."""
+
+    rmse_m: float
+    max_m: float
+    heldout_rmse_m: float
+    rmse_percent_of_length: float
+
+
+@dataclass(frozen=True)
+class SelectedEffect:
+    """One claimed effect: its parameters with 95 % intervals, errors and search bounds."""
+
+    name: str
+    parameters: dict             # parameter -> value
+    ci95: dict                   # parameter -> [lo, hi]
+    se: dict
+    bounds: dict
+    at_bound: bool
+    near_bound: list
+    meaning: str
+    bound_note: str = None
+
+
+def build_report(recording, params, updated, samples, noise, base_resid, after_resid,
+                 after_heldout, base_diag, after_diag, stages, chosen, job):
+    """Return (baseline Scores, after Scores, selected effects, details of the run)."""
+    base_rmse = rmse(mse3(base_resid))
+    final = chosen[-1] if chosen else None
+    selected = tuple(SelectedEffect(**e) for e in effect_entries(final)) if final else ()
+    stage_reports = [[candidate_entry(e, base_rmse if i == 0 else None) for e in entries]
+                     for i, entries in enumerate(stages)]
+    length = params.length
+    after_heldout = rmse(mse3(after_heldout))
+    baseline = Scores(base_rmse, float(np.max(np.linalg.norm(base_resid, axis=1))), base_rmse,
+                      100 * base_rmse / length)
+    after = Scores(rmse(mse3(after_resid)),
+                   float(np.nanmax(np.linalg.norm(after_resid, axis=1))), after_heldout,
+                   100 * after_heldout / length)
+    details = {
+        'synthetic': bool(recording.synthetic or recording.metadata.get('synthetic', False)),
+        'description': recording.description,
+        'length_m': params.length,
+        'samples': int(samples.size),
+        'holds': int(samples.n_holds), 'folds': int(job.blocks.max() + 1),
+        'jackknife_groups': int(job.groups.max() + 1),
+        'fit_tension_denoising': job.denoise_info,
+        'noise': noise,
+        'candidates': stage_reports[0] if stage_reports else [],
+        'later_stages': stage_reports[1:],
+        'diagnostics': {'baseline': base_diag, 'after': after_diag},
+        'params_changed': {c.field: [float(c.value(params)), float(c.value(updated))]
+                           for e in EFFECTS.values() for c in e.components
+                           if c.value(params) != c.value(updated)},
+        'evaluations': job.evaluations,
+    }
+    return baseline, after, selected, details
+
+
+def replay_figures(job, params, updated, dropped):
+    """RMSE with the tensions as recorded (what ``softarm replay`` reports), before/after."""
+    out = {'note': 'predictions from the raw measured tensions, as softarm replay makes them; '
+                   'the analysis above uses denoised tensions (errors in variables)',
+           'dropped_samples': dropped}
+    for name, p in (('baseline_rmse_m', params), ('after_rmse_m', updated)):
+        out[name] = rmse(mse3(job.raw.residual(p)))
+    return out
+
+
+def marker_figures(recording, params, updated):
+    """Shape error at the flange markers (analysis.replay), baseline and after."""
+    if recording.markers is None or recording.marker_stamps is None or \
+            not recording.markers.shape[0]:
+        return None
+    arc = replay.marker_arc_positions(params.length, recording.markers.shape[1],
+                                      recording.metadata.get('marker_arc_positions'))
+    out = {'markers': int(arc.size), 'arc_positions_m': arc.tolist()}
+    for name, p in (('baseline', params), ('after', updated)):
+        at = predict(p, recording, stamps=recording.marker_stamps)
+        points = np.full(recording.markers.shape, np.nan)
+        if at.result is not None:
+            points[at.covered] = replay.points_along(at.result, arc)
+            points[at.covered, :, :2] = register(p, points[at.covered, :, :2])
+        points[~at.valid] = np.nan
+        out[name] = replay.shape_stats(recording.markers, points, params.length)
+    return out
