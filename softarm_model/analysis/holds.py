@@ -54,7 +54,7 @@ def find_holds(recording, window_s=0.5, tolerance_n=None, min_duration_s=0.5, se
         # Noise of one sample from the differences (robust MAD), per tendon.
         noise = 1.4826 * np.median(np.abs(np.diff(tensions, axis=0)), axis=0) / np.sqrt(2)
         tolerance_n = 0.05 + 6.0 * noise / np.sqrt(kernel.size)
-    count = tensions.shape[1]
+    count = tensions.shape[1]      # one column per tendon of the recording
     tolerance_n = np.broadcast_to(np.asarray(tolerance_n, dtype=float), (count,))
     steady = np.ones(stamps.size, bool)
     for j in range(count):
