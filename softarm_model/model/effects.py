@@ -23,6 +23,7 @@ import dataclasses
 from dataclasses import dataclass, field as dataclass_field
 
 import numpy as np
+from softarm_model.model.solver import tension_at_arm
 
 # Sensor-side fields (the tracker frame against softarm_base), held by SensorFrame.
 REGISTRATION_FIELDS = ('registration_angle', 'registration_dx', 'registration_dy')
@@ -287,7 +288,7 @@ def arm_tensions(params, measured):
     arm = arm_params(params)
     measured = hooked_tensions(params, np.maximum(np.asarray(measured, dtype=float), 0.0))
     gains = np.array([t.gain for t in arm.tendons]) if arm.tendons else 1.0
-    return np.maximum(measured * gains - arm.tension_bias, 0.0)
+    return tension_at_arm(measured, gains, arm.tension_bias)[0]
 
 
 def recorded_tensions(params, true):

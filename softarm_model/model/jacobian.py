@@ -14,7 +14,7 @@ from softarm_model.model import _kernel, _kernel3d, _sensitivity, _sensitivity3d
 from softarm_model.model.params import ArmParams
 from softarm_model.model.solver import (_compiled, _directions, _NAN3, _NAN9, _result3d,
                                         _shoot3d_single, _tensions, compiled3d, solve,
-                                        SolveResult)
+                                        SolveResult, tension_at_arm)
 
 PLANAR_ROWS = ('x', 'y', 'phi')
 # 3-D rows: tip position and the tip frame's small rotation (base frame, rad), omega with
@@ -120,9 +120,7 @@ def jacobian(params, tensions, *, directions=None, markers=(), initial=None, res
     row, ei_c, ae_c, X = _compiled(params)
     k = row.copy()
     k[_kernel.C_S1], k[_kernel.C_S2] = dirs
-    arm = np.maximum(measured - params.tension_bias, 0.0)
-    # tension_offset: the arm gets max(T - bias, 0), so dT_arm/dT is 1 or 0 (right-sided).
-    passes = (measured - params.tension_bias >= 0.0).astype(float)
+    arm, passes = tension_at_arm(measured, 1.0, params.tension_bias)
     nodes = params.nodes
     if not arc.size:        # the tip only: one compiled call
         matrix = np.empty((rows, n))
@@ -223,8 +221,7 @@ def spatial_outputs(curve, total, nodes_wanted, offsets):
 
 def _arm(c, params, measured):
     """Return the arm's tensions as the solve forms them, and d arm / d measured."""
-    scaled = measured * c['gains'] - params.tension_bias
-    return np.maximum(scaled, 0.0), c['gains'] * (scaled >= 0.0)
+    return tension_at_arm(measured, c['gains'], params.tension_bias)
 
 
 def _jacobian3d(params, measured, directions, markers, initial, result):
@@ -306,15 +303,14 @@ class PoseModel:
         """Return (ok, tip (rows,), jac (rows, tendons)) at measured ``tensions``."""
         p = self.params
         tip, jac = np.empty(len(self.rows)), np.empty((len(self.rows), self.tendons))
-        arm = np.maximum(tensions - p.tension_bias, 0.0)
+        arm, passes = tension_at_arm(tensions, 1.0, p.tension_bias)
         _sensitivity.shoot_tangent(arm[0], arm[1], self._k, self._ei, self._ae, p.nodes,
                                    p.tolerance, p.max_iterations, self.m0, self._curve,
                                    self._dcurve, self._total, tip, jac, self._info)
         ok = self._info[_sensitivity.J_STATUS] == _kernel.OK
         if ok:
             self.m0 = self._info[_sensitivity.J_M0]
-            if p.tension_bias > 0.0:
-                jac *= tensions - p.tension_bias >= 0.0
+            jac *= passes
         else:
             self.m0 = math.nan
         return ok, tip, jac

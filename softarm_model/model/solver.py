@@ -211,6 +211,17 @@ def _compiled(params):
     return row, ei_c, ae_c, X
 
 
+def tension_at_arm(measured, gains, bias):
+    """
+    Return the tension reaching the arm, and its slope by the measured one.
+
+    Effects tendon_gain and tension_offset: max(gain T - bias, 0), so the slope is the gain
+    or 0 (right-sided at the kink).
+    """
+    scaled = measured * gains - bias
+    return np.maximum(scaled, 0.0), gains * (scaled >= 0.0)
+
+
 def solve(params, tensions, *, directions=None, initial=None, method='shooting',
           model=None):
     """
@@ -246,8 +257,7 @@ def solve(params, tensions, *, directions=None, initial=None, method='shooting',
     measured = _tensions(tensions)
     dirs = _directions(directions, measured.shape)
     single = measured.ndim == 1
-    # tension_offset: the arm receives the measured tension less the bias, never below zero.
-    arm = np.maximum(np.atleast_2d(measured) - params.tension_bias, 0.0)
+    arm = tension_at_arm(np.atleast_2d(measured), 1.0, params.tension_bias)[0]
     dirs = np.atleast_2d(dirs)
     n = arm.shape[0]
     row, ei_c, ae_c, X = _compiled(params)
@@ -504,7 +514,7 @@ def _solve3d(params, tensions, directions, initial):
     n = 1 if single else measured.shape[0]
     dirs = np.ones((n, nt)) if directions is None else \
         np.ascontiguousarray(np.atleast_2d(_directions(directions, measured.shape)))
-    arm = np.maximum(measured.reshape(n, nt) * c['gains'] - params.tension_bias, 0.0)
+    arm = tension_at_arm(measured.reshape(n, nt), c['gains'], params.tension_bias)[0]
     args = c['args']
     curves = np.empty((n, c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
     info = np.empty((n, _kernel3d.N_INFO))
@@ -541,8 +551,7 @@ def _solve3d_single(params, c, measured, dirs, initial):
 
 def _shoot3d_single(params, c, measured, dirs, initial, refine=True):
     """Run the kernel for one checked input; return its (curve, info)."""
-    arm = measured * c['gains'] - params.tension_bias
-    np.maximum(arm, 0.0, out=arm)
+    arm = tension_at_arm(measured, c['gains'], params.tension_bias)[0]
     curve = np.empty((c['X'].size, _kernel3d.S_T + measured.size + _kernel3d.N_EXTRA))
     info = np.empty(_kernel3d.N_INFO)
     guess, jac = _NAN3, _NAN9
