@@ -86,11 +86,7 @@ def hold_cases(recording, params):
         raise ValueError('the markers must share the tip tracker stamps to fit the holds')
     cases = []
     for hold in find_holds(recording):
-        idx = hold.tracker_index
-        samples = np.concatenate([recording.markers[idx], recording.tip[idx, None]], axis=1) \
-            if count > 1 else recording.tip[idx, None]
-        keep = np.all(np.isfinite(samples), axis=(1, 2))
-        idx, samples = idx[keep], samples[keep]
+        idx, samples = _finite_samples(recording, hold.tracker_index, count)
         if not idx.size:
             continue
         middle = np.array([0.5 * (hold.start + hold.end)]) - params.time_offset
@@ -102,6 +98,14 @@ def hold_cases(recording, params):
         raise ValueError(f'the recording has {len(cases)} static holds with tracker samples; '
                          f'at least 3 are needed to fit a 3-D arm on its holds')
     return cases
+
+
+def _finite_samples(recording, idx, count):
+    """Return the tracker indices whose markers and tip are all finite, and those points."""
+    samples = np.concatenate([recording.markers[idx], recording.tip[idx, None]], axis=1) \
+        if count > 1 else recording.tip[idx, None]
+    keep = np.all(np.isfinite(samples), axis=(1, 2))
+    return idx[keep], samples[keep]
 
 
 def static_cases(recording, params):
@@ -123,10 +127,7 @@ def static_cases(recording, params):
                          f'in its metadata (cases); at least 3 are needed')
     cases = []
     for name, idx in found:
-        samples = np.concatenate([recording.markers[idx], recording.tip[idx, None]], axis=1) \
-            if count > 1 else recording.tip[idx, None]
-        keep = np.all(np.isfinite(samples), axis=(1, 2))
-        idx, samples = idx[keep], samples[keep]
+        idx, samples = _finite_samples(recording, idx, count)
         if not idx.size:
             continue
         tensions, _ = tensions_at(recording, recording.tracker_stamps[idx[idx.size // 2:][:1]])

@@ -201,15 +201,21 @@ def tendon_table(tendons):
             np.array([t.anchor for t in tendons]))
 
 
+def _check_on_arm(group, items, arc, length):
+    """Refuse repeated names in ``group`` and an item whose ``arc`` lies beyond the arm."""
+    names = [item.name for item in items]
+    if len(set(names)) != len(names):
+        raise ValueError(f'{group}.names must be distinct, got {names}')
+    for item in items:
+        s = getattr(item, arc)
+        if s > length * (1 + 1e-12):
+            raise ValueError(f'{group}.{item.name}.{arc} = {s:g} m lies beyond the arm '
+                             f'(length {length:g} m)')
+
+
 def check_arm(length, tendons, body, markers):
     """Cross-field checks: anchors on the arm, offsets inside the body, unique names."""
-    names = [t.name for t in tendons]
-    if len(set(names)) != len(names):
-        raise ValueError(f'tendons.names must be distinct, got {names}')
-    for t in tendons:
-        if t.anchor > length * (1 + 1e-12):
-            raise ValueError(f'tendons.{t.name}.anchor = {t.anchor:g} m lies beyond the arm '
-                             f'(length {length:g} m)')
+    _check_on_arm('tendons', tendons, 'anchor', length)
     if body is not None:
         if abs(body.length - length) > 1e-12 * max(1.0, length):
             raise ValueError(f'body.stations must end at length = {length:g} m, got '
@@ -224,13 +230,7 @@ def check_arm(length, tendons, body, markers):
                     raise ValueError(f'tendons.{t.name}.offset: {float(t.offset_at(s[k])):g} m '
                                      f'at s = {s[k]:g} m is larger than the body radius '
                                      f'{float(body.radius_at(s[k])):g} m')
-    names = [m.name for m in markers]
-    if len(set(names)) != len(names):
-        raise ValueError(f'marker_points.names must be distinct, got {names}')
-    for m in markers:
-        if m.s > length * (1 + 1e-12):
-            raise ValueError(f'marker_points.{m.name}.s = {m.s:g} m lies beyond the arm '
-                             f'(length {length:g} m)')
+    _check_on_arm('marker_points', markers, 's', length)
 
 
 def check_tendon_names(params, names):
