@@ -100,7 +100,7 @@ def _profile_interval(chi2_of, x_hat, i, bounds, chi2_min):
 
     def profile(v):
         def resid(u):
-            x = np.empty(2)
+            x = np.empty(len(x_hat))
             x[i], x[j] = v, u[0]
             return chi2_of(x)
         fit = least_squares(resid, [other[0]], bounds=([bounds[j][0]], [bounds[j][1]]),
@@ -170,10 +170,10 @@ def fit_trial(params, trial, tension_sigma=0.0, poor_rel=0.15):
     extra = np.zeros((data.size, data.size))
     t_var = trial.tension_sem ** 2 + tension_sigma ** 2
     if ok:
-        for j in range(2):
+        for j in range(t_var.size):        # one tension per tendon
             if t_var[j] <= 0:
                 continue
-            step = np.zeros(2)
+            step = np.zeros(t_var.size)
             step[j] = 0.01
             shifted = model(fit.x, tensions[0] + step)
             if shifted is not None:
@@ -186,7 +186,7 @@ def fit_trial(params, trial, tension_sigma=0.0, poor_rel=0.15):
         log_cov[i, :] = log_cov[:, i] = np.nan
         log_cov[i, i] = np.inf             # a value at the search bound carries no weight
     chi2 = float(np.sum(fit.fun ** 2))
-    dof = int(data.size - 2)
+    dof = int(data.size - fit.x.size)
     inflate = chi2 / dof if dof > 0 and chi2 / dof > 1 else 1.0
     log_cov = log_cov * inflate             # shape misfit beyond the noise widens intervals
     values = [math.exp(v) for v in fit.x]

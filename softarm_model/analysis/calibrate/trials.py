@@ -26,9 +26,9 @@ class Trial:
     recording: int             # index of the recording it came from
     start: float               # hold span on the tension clock [s]
     end: float
-    tensions: np.ndarray       # (2,) mean measured tensions [N]
-    tension_sem: np.ndarray    # (2,) standard error of those means [N]
-    directions: np.ndarray     # (2,) tendon directions in force (+1 pulling, -1 releasing)
+    tensions: np.ndarray       # (tendons,) mean measured tensions [N]
+    tension_sem: np.ndarray    # (tendons,) standard error of those means [N]
+    directions: np.ndarray     # (tendons,) directions in force (+1 pulling, -1 releasing)
     bend: float                # bending drive |T1 - T2| on the arm [N]
     axial: float               # axial drive T1 + T2 on the arm [N]
     tracker_index: np.ndarray  # inlier tracker samples (indices into the recording)
