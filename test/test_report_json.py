@@ -16,7 +16,12 @@ VARYING = {'seconds', 'bag', 'params_file', 'params_updated', 'path', 'params_in
 
 
 def _differences(golden, got, where=''):
-    """List where ``got`` differs from ``golden``: keys, lengths, strings, numbers (1e-6)."""
+    """
+    List where ``got`` differs from ``golden``: keys, lengths, strings, numbers (1e-4).
+
+    Numbers to 1e-4 relative: a solve converged within its tolerance (a warm start that stops
+    elsewhere inside it) moves statistics of small differences, a paired z, by about 1e-5.
+    """
     if isinstance(golden, dict) and isinstance(got, dict):
         if set(golden) != set(got):
             return [f'{where}: keys {sorted(set(golden) ^ set(got))}']
@@ -29,7 +34,7 @@ def _differences(golden, got, where=''):
                 for d in _differences(a, b, f'{where}[{i}]')]
     if isinstance(golden, float) and isinstance(got, (int, float)) and \
             not isinstance(got, bool):
-        same = math.isclose(golden, got, rel_tol=1e-6, abs_tol=1e-12) or \
+        same = math.isclose(golden, got, rel_tol=1e-4, abs_tol=1e-12) or \
             (math.isinf(golden) and golden == got)
         return [] if same else [f'{where}: {got!r}, golden {golden!r}']
     return [] if golden == got and type(golden) is type(got) else \
