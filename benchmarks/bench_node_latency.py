@@ -38,13 +38,17 @@ from softarm_model.model import from_ros_parameters, read_ros_parameters
 from softarm_model.ros.locate import find_executable
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ECHO = os.path.join(ROOT, 'benchmarks', 'echo_node.py')
 TOPICS = ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics')
 
 
 def node_command(prefix, extra, exe=None, config=None):
     """Return the command line of the node under test, its topics under ``prefix``."""
-    exe = exe or find_executable('shape_node')
-    cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.ros.node']
+    if exe == ECHO:
+        cmd = [sys.executable, ECHO]
+    else:
+        exe = exe or find_executable('shape_node')
+        cmd = [exe] if exe else [sys.executable, '-m', 'softarm_model.ros.node']
     config = config or os.path.join(ROOT, 'config', 'softarm.yaml')
     cmd += ['--ros-args', '--params-file', config]
     for topic in TOPICS:
@@ -168,11 +172,11 @@ def run_rate(bench, executor, rate, duration, node_pid):
             'solve_ms': float(np.mean(solve_ms)) if solve_ms else math.nan, 'node': node}
 
 
-def run_config(config, args, prefix, env):
+def run_config(config, args, prefix, env, exe=None):
     """Start the node on ``config``, run every rate; return (results, exit code, names)."""
     values = read_ros_parameters(config)
     names = values.get('tendon_names') or from_ros_parameters(values).tendon_names
-    proc = subprocess.Popen(node_command(prefix, args.params, args.exe, config), env=env,
+    proc = subprocess.Popen(node_command(prefix, args.params, exe or args.exe, config), env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     bench = Bench(prefix, args.publisher_qos, names)
     executor = SingleThreadedExecutor()
@@ -243,30 +247,37 @@ def main():
     parser.add_argument('--publisher-qos', choices=('reliable', 'best_effort'),
                         default='reliable', help='reliability of the tension publisher')
     parser.add_argument('--exe', help='node executable (default: the installed shape_node)')
+    parser.add_argument('--no-baseline', action='store_true',
+                        help='skip the baseline run of benchmarks/echo_node.py (rclpy alone)')
     parser.add_argument('-p', dest='params', action='append', default=[],
                         metavar='NAME:=VALUE', help='extra node parameter (repeatable)')
     args = parser.parse_args()
-    configs = list(args.config)
+    configs = [(c, None) for c in args.config]
     if args.three:
-        configs.append(os.path.join('config', 'i_support_3t.yaml'))
+        configs.append((os.path.join('config', 'i_support_3t.yaml'), None))
+    if not args.no_baseline:     # the floor: rclpy and DDS with no work, in the same run
+        configs.insert(0, (configs[0][0], ECHO))
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     rclpy.init(domain_id=args.domain_id)
     runs = []
     try:
-        for i, config in enumerate(configs):
+        for i, (config, exe) in enumerate(configs):
             path = config if os.path.isabs(config) else os.path.join(ROOT, config)
             load_before = ', '.join(f'{v:.2f}' for v in os.getloadavg())
-            results, code, names = run_config(path, args, f'/bench_{os.getpid()}_{i}', env)
+            results, code, names = run_config(path, args, f'/bench_{os.getpid()}_{i}', env,
+                                              exe)
             if results is None:
                 return 1
             load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
-            runs.append((config, results, code, names, load_before, load))
+            runs.append((config, exe, results, code, names, load_before, load))
     finally:
         rclpy.try_shutdown()
-    for config, results, code, names, load_before, load in runs:
-        print(f'shape_node latency, publish -> tip_pose receipt, two processes, '
+    for config, exe, results, code, names, load_before, load in runs:
+        label = 'BASELINE benchmarks/echo_node.py (rclpy alone, no solve)' if exe == ECHO \
+            else 'shape_node'
+        print(f'{label} latency, publish -> tip_pose receipt, two processes, '
               f'{args.duration:g} s per rate, {os.cpu_count()} cores (load average before: '
               f'{load_before}, after: {load}), publisher {args.publisher_qos}, node from '
               f'{config} ({len(names)} tendons {list(names)}) '
