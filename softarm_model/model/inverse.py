@@ -22,6 +22,7 @@ FAST_PASSES = 4                 # solves the warm fast path may take before the 
 RANK_RTOL = 1e-9                # singular values below this share of the largest: null space
 TARGET_ROWS = ('x', 'y', 'z', 'phi')
 SEED_TABLES = 8                 # restart grids kept (params, bounds, directions)
+SEED_GRID = 729                 # seeds of a 3-D grid at most (9 per tendon for 3 tendons)
 _SEEDS = {}
 ANGLE_ROWS = ('phi', 'tx', 'ty', 'tz')     # weighted by the length: an arc in m
 
@@ -244,8 +245,10 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
     tensions) to start from; ``directions`` the friction signs per
     tendon, eq. (1). Among tensions reaching the target, the least total tension is chosen.
     ``tolerance`` [m] is the REACHED distance (an angle counts as its arc over the length).
-    A target not reached from the start is retried from the grid tensions whose tips come
-    nearest (the distance is not convex: the map folds); ``restarts=False`` skips that after
+    A cold 3-D inverse starts from the grid tensions whose tip comes nearest (the grid's
+    poses are solved once per params, bounds and directions, and kept), a planar one from the
+    lower bounds. A target not reached from the start is retried from the grid tensions whose
+    tips come nearest (the distance is not convex: the map folds); ``restarts=False`` skips that after
     a warm start that ends NEAREST (cheap, but it may stop at a local minimum).
     Raises ValueError for bad input; an unreachable target is a status, not an error.
     """
@@ -268,6 +271,8 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
             _warm(model, initial)
     elif initial is not None:
         start = np.asarray(initial, dtype=float).ravel()
+    elif params.spatial:
+        start = next(_starts(problem, lo, hi, directions, nearest=1), lo)
     else:
         start = lo.copy()
     if start.shape != (n,) or not np.isfinite(start).all():
@@ -396,7 +401,7 @@ def _seed_table(model, lo, hi, directions):
     table = _SEEDS.pop(key, None)
     if table is None:
         n = lo.size
-        per_tendon = 9 if n <= 2 else 5
+        per_tendon = 9 if n <= 2 else max(3, int(round(SEED_GRID ** (1.0 / n), 9)))
         axes = [np.linspace(a, b, per_tendon) for a, b in zip(lo, hi)]
         grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, n)
         poses = np.full((len(grid), len(model.rows)), np.nan)
