@@ -248,8 +248,8 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
     A cold 3-D inverse starts from the grid tensions whose tip comes nearest (the grid's
     poses are solved once per params, bounds and directions, and kept), a planar one from the
     lower bounds. A target not reached from the start is retried from the grid tensions whose
-    tips come nearest (the distance is not convex: the map folds); ``restarts=False`` skips that after
-    a warm start that ends NEAREST (cheap, but it may stop at a local minimum).
+    tips come nearest (the distance is not convex: the map folds); ``restarts=False`` skips
+    that after a warm start that ends NEAREST (cheap, but it may stop at a local minimum).
     Raises ValueError for bad input; an unreachable target is a status, not an error.
     """
     if not isinstance(params, ArmParams):
