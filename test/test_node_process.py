@@ -34,6 +34,16 @@ def _command(prefix, *extra, config=CONFIG):
     return cmd + list(extra)
 
 
+def _stop(proc):
+    """SIGINT the node (killed if it hangs); return its stdout and stderr."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()
+
+
 @pytest.fixture
 def probe():
     """Yield (node, executor) in this test's domain."""
@@ -86,12 +96,7 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
         assert names == {'/softarm_shape: solver', '/softarm_shape: input',
                          '/softarm_shape: model', '/softarm_shape: qos'}
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            out, err = proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
+        out, err = _stop(proc)
     assert proc.returncode == 0, err
     assert 'Traceback' not in err and 'Traceback' not in out, err
 
@@ -127,12 +132,7 @@ def test_three_tendon_file_starts_and_answers_in_3d(probe):
                                                       if m.header.stamp == want))
         assert abs(positions[:, 2] - result.z).max() < 1e-9
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            out, err = proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
+        out, err = _stop(proc)
     assert proc.returncode == 0, err
     assert 'Traceback' not in err and 'Traceback' not in out, err
 
