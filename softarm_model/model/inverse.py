@@ -386,7 +386,7 @@ def _starts(problem, lo, hi, directions, nearest=3):
     cost[~np.isfinite(cost)] = np.inf
     for k in np.argsort(cost)[:nearest]:
         if np.isfinite(cost[k]):
-            yield grid[k]
+            yield grid[k].copy()    # a start of its own: the kept table is never an answer
 
 
 def _seed_table(model, lo, hi, directions):
