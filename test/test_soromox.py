@@ -187,6 +187,54 @@ def test_tendon_gain_is_found_when_real():
     assert after < 0.5 * report['before_heldout_error_m'][-1]['mean']
 
 
+def test_tendon_bias_is_exactly_a_lower_tension_on_that_tendon():
+    """Tendon.bias b: the solve at T equals the solve at max(T - b, 0) on that tendon."""
+    base = _calibrated()
+    biased = base.replace(tendons=(dataclasses.replace(base.tendons[0], bias=0.4),
+                                   base.tendons[1]))
+    tensions = np.array([[3.0, 0.0], [0.3, 2.0], [5.0, 1.0]])
+    got = solve(biased, tensions)
+    want = solve(base, np.array([[2.6, 0.0], [0.0, 2.0], [4.6, 1.0]]))
+    assert np.max(np.abs(got.sensor - want.sensor)) < 1e-12
+
+
+def test_tendon_bias_round_trips_through_the_params_file(tmp_path):
+    """tendons.<name>.bias is written when set and read back; unset, it is not written."""
+    base = _calibrated()
+    biased = base.replace(tendons=(dataclasses.replace(base.tendons[0], bias=0.3),
+                                   base.tendons[1]))
+    save_params(biased, tmp_path / 'b.yaml')
+    assert load_params(tmp_path / 'b.yaml').tendons[0].bias == 0.3
+    save_params(base, tmp_path / 'n.yaml')
+    assert ' bias:' not in (tmp_path / 'n.yaml').read_text()
+    assert ' bias:' in (tmp_path / 'b.yaml').read_text()
+
+
+def test_tendon_bias_is_not_claimed_on_a_symmetric_arm():
+    """Null safety: no bias in the data; both tendons' biases are tried and refused."""
+    truth = _calibrated()
+    _, report = static.discover_cases(_synthetic(truth), truth, knobs=('ei_scale',),
+                                      effects=['tendon_bias'], max_effects=1)
+    assert sorted(t['effect'] for t in report['rounds'][0]) == \
+        ['bias.tendon_1', 'bias.tendon_2']
+    assert not any(t['claimed'] for t in report['rounds'][0])
+    assert report['selected_effects'] == []
+
+
+def test_tendon_bias_is_found_when_real():
+    """0.4 N lost on tendon_1 only is claimed on that tendon and estimated within 0.03 N."""
+    base = _calibrated()
+    truth = base.replace(tendons=(dataclasses.replace(base.tendons[0], bias=0.4),
+                                  base.tendons[1]))
+    _, report = static.discover_cases(_synthetic(truth), base, knobs=('ei_scale',),
+                                      effects=['tendon_bias'], max_effects=1)
+    chosen = report['selected_effects']
+    assert [c['effect'] for c in chosen] == ['bias.tendon_1']
+    assert chosen[0]['estimate'] == pytest.approx(0.4, abs=0.03)
+    after = report['after_heldout_error_m'][-1]['mean']
+    assert after < 0.5 * report['before_heldout_error_m'][-1]['mean']
+
+
 def test_predict_takes_n_tendons_from_the_params():
     """Three tendons (i_support_3t): predict gives solve's 3-D sensor; 2 columns refused."""
     from softarm_model.analysis.recording import predict

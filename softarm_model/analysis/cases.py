@@ -29,6 +29,8 @@ FAILED_M = 0.5              # residual per coordinate of a case whose solve fail
 CLAIM_M = 0.25e-3           # held-out mean marker error an effect must remove [m]
 CLAIM_FOLD_FRACTION = 0.75  # share of held-out cases that must improve (discover.py's rule)
 CLAIM_Z = 1.5               # paired z over the cases: the gain is not one case's
+MIN_AFFECTED = 3            # cases an effect must move to be judged (share and z)
+MOVED_M = 1e-6              # a held-out prediction moved by more than this is affected [m]
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
 # Catalog effects that act on a static 3-D arm (time, friction and registration do not).
 STATIC_EFFECTS = ('base_tilt',)
@@ -440,13 +442,22 @@ def candidate_knobs(params, effects=None, holds=False):
     return out
 
 
-def _paired(before, after):
-    """Per-case gain in the mean marker error: (mean gain, share improved, paired z)."""
+def _paired(before, after, affected):
+    """
+    Per-case gain in the mean marker error: (mean gain, share improved, paired z, count).
+
+    The gain is averaged over every case; the share and z over the ``affected`` cases, those
+    whose held-out prediction the effect moves at all (a tendon's effect cannot move a case
+    where that tendon is slack: counting those would score solver round-off).
+    """
     gain = before.mean(axis=1) - after.mean(axis=1)
-    sd = gain.std(ddof=1) if gain.size > 1 else 0.0
-    z = math.inf if sd == 0 and gain.mean() > 0 else \
-        (gain.mean() / (sd / math.sqrt(gain.size)) if sd > 0 else 0.0)
-    return float(gain.mean()), float(np.mean(gain > 0)), float(z)
+    moved = gain[affected]
+    if moved.size < MIN_AFFECTED:
+        return float(gain.mean()), 0.0, 0.0, int(moved.size)
+    sd = moved.std(ddof=1)
+    z = math.inf if sd == 0 and moved.mean() > 0 else \
+        (moved.mean() / (sd / math.sqrt(moved.size)) if sd > 0 else 0.0)
+    return float(gain.mean()), float(np.mean(moved > 0)), float(z), int(moved.size)
 
 
 def _screen(fold_params, cases, name, table):
@@ -467,10 +478,11 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
     Every candidate is screened leave-one-case-out: fitted alone on the other cases, the
     stiffness ``knobs`` at that fold's calibration (fitted without the case too). The best
     is claimed when, held out, it lowers the mean marker error by more than ``CLAIM_M``,
-    on ``CLAIM_FOLD_FRACTION`` of the cases, with paired z >= ``CLAIM_Z``; then it is
-    refitted jointly with the knobs, in every fold, for the after figures. Greedy: the
-    claimed effect is kept and the others are screened again. ``knobs`` default to
-    ``default_knobs``.
+    on ``CLAIM_FOLD_FRACTION`` of the cases it affects (at least ``MIN_AFFECTED``), with
+    paired z >= ``CLAIM_Z`` over those (of the candidates that pass, the one with the
+    largest gain is taken); then it is refitted jointly with the knobs, in every fold, for
+    the after figures. Greedy: the claimed effect is kept and the others are screened
+    again. ``knobs`` default to ``default_knobs``.
     """
     started = time.perf_counter()
     knobs = default_knobs(params) if knobs is None else tuple(knobs)
@@ -494,18 +506,21 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
             if name in chosen:
                 continue
             h = _screen(fold_params, cases, name, table)
-            gain, share, z = _paired(reference, np.nan_to_num(case_errors(cases, h),
-                                                              nan=arm.length))
+            moved = ~(np.max(np.abs(h - held), axis=(1, 2)) <= MOVED_M)   # NaN: moved
+            gain, share, z, count = _paired(
+                reference, np.nan_to_num(case_errors(cases, h), nan=arm.length), moved)
             claim = bool(gain > CLAIM_M and share >= CLAIM_FOLD_FRACTION and z >= CLAIM_Z)
             trials.append({'effect': name, 'heldout_gain_m': gain, 'cases_improved': share,
+                           'cases_affected': count,
                            'paired_z': z, 'claimed': claim, 'meaning': table[name][0],
                            'heldout_error_m': marker_stats(names, cases, h, arm.length)})
         if not trials:
             break
         rounds.append(trials)
-        best = max(trials, key=lambda t: t['heldout_gain_m'])
-        if not best['claimed']:
+        claimed = [t for t in trials if t['claimed']]
+        if not claimed:
             break
+        best = max(claimed, key=lambda t: t['heldout_gain_m'])
         chosen.append(best['effect'])
         fitter = Fitter(params, cases, tuple(knobs) + tuple(chosen), table)
         values, fit = fitter.fit(np.arange(len(cases)), np.concatenate(

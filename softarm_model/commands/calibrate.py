@@ -8,7 +8,7 @@ from softarm_model.analysis import robust
 from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
 from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
-    node_extras, params_from, stage
+    json_text, node_extras, params_from, stage, write_atomic
 from softarm_model.model import save_params
 
 REPORT_JSON, REPORT_MD, REPORT_PNG = 'calibration.json', 'calibration.md', 'calibration.png'
@@ -282,10 +282,8 @@ def run(args):
     stage('writing the params, report and plot')
     _write_params(result, args)
     files = [os.path.join(report_dir, name) for name in (REPORT_JSON, REPORT_MD)]
-    with open(files[0], 'w', encoding='utf-8') as stream:
-        dump_json(report, stream, indent=1)
-    with open(files[1], 'w', encoding='utf-8') as stream:
-        stream.write(render_markdown(report))
+    write_atomic(files[0], json_text(report, indent=1))
+    write_atomic(files[1], render_markdown(report))
     if not args.no_plot:
         from softarm_model.plots.calibrate import plot_calibration
         files.append(os.path.join(report_dir, REPORT_PNG))

@@ -7,8 +7,8 @@ from softarm_model.analysis import robust
 from softarm_model.analysis.discover import discover, Verdict
 from softarm_model.bag import read_recording
 from softarm_model.bag.recording_io import TRACKER
-from softarm_model.commands.common import add_bag_arguments, dump_json, node_extras, \
-    params_from
+from softarm_model.commands.common import add_bag_arguments, json_text, node_extras, \
+    params_from, write_atomic
 from softarm_model.commands.common import stage as set_stage
 from softarm_model.model import EFFECTS, save_params
 from softarm_model.model.effects import arm_params
@@ -109,11 +109,8 @@ def run(args):
         from softarm_model.plots import discover as plots_discover
         plots = plots_discover.plot_all(result, args.out)
     report['plots'] = [os.path.basename(p) for p in plots]
-    with open(os.path.join(args.out, 'report.json'), 'w', encoding='utf-8') as stream:
-        dump_json(report, stream, indent=1)
-        stream.write('\n')
-    with open(os.path.join(args.out, 'report.md'), 'w', encoding='utf-8') as stream:
-        stream.write(markdown(report))
+    write_atomic(os.path.join(args.out, 'report.json'), json_text(report, indent=1) + '\n')
+    write_atomic(os.path.join(args.out, 'report.md'), markdown(report))
     print_summary(report)
     return 0
 

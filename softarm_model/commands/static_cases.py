@@ -3,7 +3,8 @@ import os
 import sys
 
 from softarm_model.analysis import cases as static
-from softarm_model.commands.common import CommandError, dump_json, node_extras
+from softarm_model.commands.common import CommandError, dump_json, json_text, node_extras, \
+    write_atomic
 from softarm_model.model import save_params
 from softarm_model.model.effects import arm_params
 
@@ -82,8 +83,7 @@ def calibrate(args, params):
     report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
     os.makedirs(report_dir, exist_ok=True)
     path = os.path.join(report_dir, 'calibration.json')
-    with open(path, 'w', encoding='utf-8') as stream:
-        dump_json(report, stream, indent=1)
+    write_atomic(path, json_text(report, indent=1))
     if args.json:
         dump_json(report, sys.stdout, indent=1)
         print()
@@ -117,9 +117,7 @@ def discover(args, params, effects):
         if os.path.exists(path):
             os.remove(path)
         report['params_updated'] = None
-    with open(os.path.join(args.out, 'report.json'), 'w', encoding='utf-8') as stream:
-        dump_json(report, stream, indent=1)
-        stream.write('\n')
+    write_atomic(os.path.join(args.out, 'report.json'), json_text(report, indent=1) + '\n')
     print(f'{args.bag}: {len(report["cases"])} {unit(recording)}, leave-one-case-out '
           f'({report["time_s"]:.1f} s)')
     for trials in report['rounds']:

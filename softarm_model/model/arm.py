@@ -37,7 +37,8 @@ class Tendon:
     """
     One tendon: name, angle [rad], offset d(s) = offset + offset_slope s [m], anchor [m].
 
-    ``gain``: the tension reaching the arm over the measured one (effect tendon_gain).
+    ``gain``, ``bias``: the tension reaching the arm is max(gain T - bias, 0) of the measured
+    T (effects tendon_gain and tendon_bias).
     """
 
     name: str
@@ -46,13 +47,14 @@ class Tendon:
     anchor: float
     offset_slope: float = 0.0
     gain: float = 1.0
+    bias: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or '.' in self.name:
             raise ValueError(f'tendons: a name must be a non-empty string without dots, '
                              f'got {self.name!r}')
         field = f'tendons.{self.name}'
-        for key in ('angle', 'offset', 'anchor', 'offset_slope', 'gain'):
+        for key in ('angle', 'offset', 'anchor', 'offset_slope', 'gain', 'bias'):
             object.__setattr__(self, key, _finite(f'{field}.{key}', getattr(self, key)))
         if not 0.0 < self.gain <= 10.0:
             raise ValueError(f'{field}.gain must lie in (0, 10], got {self.gain!r}')

@@ -288,7 +288,8 @@ def arm_tensions(params, measured):
     arm = arm_params(params)
     measured = hooked_tensions(params, np.maximum(np.asarray(measured, dtype=float), 0.0))
     gains = np.array([t.gain for t in arm.tendons]) if arm.tendons else 1.0
-    return tension_at_arm(measured, gains, arm.tension_bias)[0]
+    bias = arm.tension_bias + (np.array([t.bias for t in arm.tendons]) if arm.tendons else 0.0)
+    return tension_at_arm(measured, gains, bias)[0]
 
 
 def recorded_tensions(params, true):
@@ -362,6 +363,10 @@ class TendonEffect(_PerItem):
     (model.arm.Tendon.gain, applied in ``solve``), e.g. a pulley, guide or calibration
     difference between tendons. A common gain of every tendon trades with the stiffness,
     so discovery offers the gains of all tendons but the first (relative gains).
+    ``tendon_bias``: ``bias`` [N] is lost before the arm on that tendon, max(gain T - bias,
+    0) reaches it (Tendon.bias), e.g. friction in a tendon's drive train when the tensions
+    are commanded, or a load cell's zero; offered on every tendon (a constant does not
+    trade with a stiffness).
     """
 
     name: str
@@ -385,10 +390,15 @@ class TendonEffect(_PerItem):
         return dataclasses.replace(tendon, **{self.field: value})
 
 
-TENDON_EFFECTS = {
-    'tendon_gain': {'field': 'gain', 'null': 1.0, 'bounds': (0.6, 1.6), 'kind': 'tension',
-                    'meaning': 'tension reaching the arm = gain x measured tension, per '
-                               'tendon (relative to the first tendon)'},
+TENDON_EFFECTS = {   # name: (on every tendon, or all but the first; the entry's fields)
+    'tendon_gain': (False, {'field': 'gain', 'null': 1.0, 'bounds': (0.6, 1.6),
+                            'kind': 'tension',
+                            'meaning': 'tension reaching the arm = gain x measured tension, '
+                                       'per tendon (relative to the first tendon)'}),
+    'tendon_bias': (True, {'field': 'bias', 'null': 0.0, 'bounds': (-1.5, 1.5),
+                           'kind': 'tension',
+                           'meaning': 'tension lost before the arm on this tendon [N]: '
+                                      'max(gain T - bias, 0) reaches it'}),
 }
 
 
@@ -396,15 +406,15 @@ def tendon_effects(params, names=None):
     """
     Return the per-tendon effects of a 3-D arm with a tendon list.
 
-    Each of ``TENDON_EFFECTS`` on every tendon but the first; none for a planar arm (its
-    pair is not listed).
+    Each of ``TENDON_EFFECTS`` on its tendons (every one, or all but the first); none for
+    a planar arm (its pair is not listed).
     """
     tendons = arm_params(params).tendons
     out = []
-    for name, spec in TENDON_EFFECTS.items():
+    for name, (every, spec) in TENDON_EFFECTS.items():
         if names is not None and name not in names:
             continue
-        out += [TendonEffect(name, t.name, **spec) for t in tendons[1:]]
+        out += [TendonEffect(name, t.name, **spec) for t in (tendons if every else tendons[1:])]
     return out
 
 

@@ -221,7 +221,7 @@ def spatial_outputs(curve, total, nodes_wanted, offsets):
 
 def _arm(c, params, measured):
     """Return the arm's tensions as the solve forms them, and d arm / d measured."""
-    return tension_at_arm(measured, c['gains'], params.tension_bias)
+    return tension_at_arm(measured, c['gains'], c['bias'])
 
 
 def _jacobian3d(params, measured, directions, markers, initial, result):

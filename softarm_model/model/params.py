@@ -257,7 +257,8 @@ class ArmParams:
         return (c * gx - s * gy, s * gx + c * gy, gz)
 
 
-_TENDON_KEYS = ('angle', 'offset', 'offset_slope', 'anchor', 'gain')
+_TENDON_KEYS = ('angle', 'offset', 'offset_slope', 'anchor', 'gain', 'bias')
+_TENDON_DEFAULTS = {'gain': 1.0, 'bias': 0.0}    # written only when not at these
 _BODY_KEYS = ('stations', 'radius', 'youngs_modulus', 'density', 'poisson_ratio', 'ei', 'ae',
               'gj', 'mass_per_length', 'ei_law', 'ae_law')
 _MARKER_KEYS = ('s', 'offset')
@@ -275,7 +276,7 @@ def to_ros_parameters(params):
         out['tendons.names'] = [t.name for t in params.tendons]
         for t in params.tendons:
             for key in _TENDON_KEYS:
-                if key != 'gain' or t.gain != 1.0:
+                if getattr(t, key) != _TENDON_DEFAULTS.get(key):
                     out[f'tendons.{t.name}.{key}'] = getattr(t, key)
     if params.body is not None:
         body = params.body
@@ -353,7 +354,8 @@ def _spatial_from(values, length):
                 _number(f'{field}.offset', values[f'{field}.offset']),
                 _number(f'{field}.anchor', values.get(f'{field}.anchor', length)),
                 _number(f'{field}.offset_slope', values.get(f'{field}.offset_slope', 0.0)),
-                _number(f'{field}.gain', values.get(f'{field}.gain', 1.0))))
+                _number(f'{field}.gain', values.get(f'{field}.gain', 1.0)),
+                _number(f'{field}.bias', values.get(f'{field}.bias', 0.0))))
         tendons = tuple(tendons)
     if any(k.startswith('body.') for k in values):
         if 'body.stations' not in values:

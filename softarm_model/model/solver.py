@@ -215,8 +215,8 @@ def tension_at_arm(measured, gains, bias):
     """
     Return the tension reaching the arm, and its slope by the measured one.
 
-    Effects tendon_gain and tension_offset: max(gain T - bias, 0), so the slope is the gain
-    or 0 (right-sided at the kink).
+    Effects tendon_gain, tendon_bias and tension_offset: max(gain T - bias, 0), so the slope
+    is the gain or 0 (right-sided at the kink).
     """
     scaled = measured * gains - bias
     return np.maximum(scaled, 0.0), gains * (scaled >= 0.0)
@@ -450,6 +450,8 @@ def compiled3d(params):
            'cth': np.cos(angles), 'sth': np.sin(angles), 'ei_c': ei_c, 'ae_c': ae_c,
            'marker_index': marker_index, 'marker_offset': marker_offset}
     out['gains'] = np.array([t.gain for t in tendons])       # effect tendon_gain
+    # tension_offset (every tendon) plus tendon_bias (each its own)
+    out['bias'] = params.tension_bias + np.array([t.bias for t in tendons])
     for array in out.values():
         array.setflags(write=False)
     out['args'] = _kernel_args(out)
@@ -514,7 +516,7 @@ def _solve3d(params, tensions, directions, initial):
     n = 1 if single else measured.shape[0]
     dirs = np.ones((n, nt)) if directions is None else \
         np.ascontiguousarray(np.atleast_2d(_directions(directions, measured.shape)))
-    arm = tension_at_arm(measured.reshape(n, nt), c['gains'], params.tension_bias)[0]
+    arm = tension_at_arm(measured.reshape(n, nt), c['gains'], c['bias'])[0]
     args = c['args']
     curves = np.empty((n, c['X'].size, _kernel3d.S_T + nt + _kernel3d.N_EXTRA))
     info = np.empty((n, _kernel3d.N_INFO))
@@ -551,7 +553,7 @@ def _solve3d_single(params, c, measured, dirs, initial):
 
 def _shoot3d_single(params, c, measured, dirs, initial, refine=True):
     """Run the kernel for one checked input; return its (curve, info)."""
-    arm = tension_at_arm(measured, c['gains'], params.tension_bias)[0]
+    arm = tension_at_arm(measured, c['gains'], c['bias'])[0]
     curve = np.empty((c['X'].size, _kernel3d.S_T + measured.size + _kernel3d.N_EXTRA))
     info = np.empty(_kernel3d.N_INFO)
     guess, jac = _NAN3, _NAN9
