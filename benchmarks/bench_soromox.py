@@ -3,7 +3,8 @@ Benchmark calibrate + discover on the MEASURED SoRoMoX bag (8 static cases, 4 ma
 
 Prints wall and CPU time of each stage in process (after the numba cache is warm) beside
 one batch solve of the 8 cases measured in the same run, and the held-out figures. Target:
-the whole calibrate + discover run <= 60 s. Run:
+the whole calibrate + discover run <= 60 s. Last, what the model family can reach: each
+case fitted alone with its own stiffness scales. Run:
 
     .venv/bin/python benchmarks/bench_soromox.py
 """
@@ -12,8 +13,8 @@ import time
 
 import numpy as np
 
-from softarm_model.analysis.cases import calibrate_cases, discover_cases, predict_cases, \
-    static_cases
+from softarm_model.analysis.cases import calibrate_cases, discover_cases, Fitter, \
+    predict_cases, static_cases
 from softarm_model.bag import read_recording
 from softarm_model.model import load_params
 
@@ -29,6 +30,17 @@ def _timed(fn, *args, **kwargs):
 
 def _mm(stats):
     return ', '.join(f'{m["name"]} {m["mean"] * 1e3:.1f}' for m in stats)
+
+
+def each_case_alone(params, cases):
+    """Per case: its own two stiffness scales fitted on its markers; the tip error left."""
+    out = []
+    for case in cases:
+        fitter = Fitter(params, [case], ('ae_scale', 'ei_scale'))
+        values, _ = fitter.fit([0])
+        tip = fitter.predict(values, [0])[0, -1]
+        out.append((case.name, float(np.linalg.norm(tip - case.mean[-1]))))
+    return out
 
 
 def main():
@@ -51,6 +63,9 @@ def main():
     print(f'held-out mean [mm], calibrated: {_mm(cal["heldout_error_m"])}')
     print(f'held-out mean [mm], discovered: {_mm(disc["after_heldout_error_m"])} '
           f'(added {", ".join(e["effect"] for e in disc["selected_effects"]) or "none"})')
+    alone = each_case_alone(fitted, static_cases(recording, fitted))
+    print('tip error [mm] with each case fitted alone (its own AE and EI scales, every '
+          'marker): ' + ', '.join(f'{name} {err * 1e3:.1f}' for name, err in alone))
 
 
 if __name__ == '__main__':

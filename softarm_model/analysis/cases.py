@@ -31,6 +31,7 @@ CLAIM_FOLD_FRACTION = 0.75  # share of held-out cases that must improve (discove
 CLAIM_Z = 1.5               # paired z over the cases: the gain is not one case's
 MIN_AFFECTED = 3            # cases an effect must move to be judged (share and z)
 MOVED_M = 1e-6              # a held-out prediction moved by more than this is affected [m]
+TOL = 1e-6                  # least-squares xtol and ftol (the gains are judged at 0.25 mm)
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
 # Catalog effects that act on a static 3-D arm (time, friction and registration do not).
 STATIC_EFFECTS = ('base_tilt',)
@@ -289,7 +290,7 @@ class Fitter:
         if not self.knobs:
             return x0, None
         fit = least_squares(self.residual, x0, bounds=(lo, hi), args=(np.asarray(rows),),
-                            diff_step=1e-4, x_scale='jac', xtol=1e-8, ftol=1e-8)
+                            diff_step=1e-4, x_scale='jac', xtol=TOL, ftol=TOL)
         return fit.x, fit
 
     def fit_all(self):

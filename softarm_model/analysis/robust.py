@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 OUTLIER_K = 5.0                # robust scales off that make a sample an outlier
-SCALE_FLOOR_M = 2e-5           # floor on the robust scale [m] (noiseless or planar axes)
+SCALE_FLOOR_M = 1e-4           # floor on the robust scale [m]: a sample 0.5 mm off is no fault
 SMOOTH_S = 0.5                 # running-median window for the slow part of a residual [s]
 MIN_SAMPLES = 50               # usable tracker samples a stream needs
 MAX_OUTLIER_FRACTION = 0.20    # beyond this the tracker frame or setup is wrong
