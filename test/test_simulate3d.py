@@ -129,7 +129,8 @@ def test_3d_bad_options(tmp_path, capsys):
         (['--params', I_SUPPORT, '--second', 'constant', '--t2', '2'], 'use --tension'),
         (['--params', I_SUPPORT, '--tension', 'tendon_1=2'], 'give another tendon'),
         (['--params', I_SUPPORT, '--effect', 'tracker_registration=0.1,0,0'],
-         'planar effect'),
+         'takes 6 values for a 3-D arm (angle_rad, dx_m, dy_m, angle_x_rad, angle_y_rad, '
+         'dz_m), got 3'),
         (['--params', SOROMOX, '--markers', '3'], 'drop --markers'),
         (['--params', I_SUPPORT, '--profile', 'controller', '--tendon', 'tendon_2'],
          'not controller'),

@@ -171,12 +171,13 @@ def directions_at(recording, stamps, threshold, lag_free=False):
 
 def register(params, points):
     """
-    Return planar ``points`` (..., 2) in the tracker frame: R(angle) p + (dx, dy).
+    Return ``points`` in the tracker frame: planar (..., 2) R(angle) p + (dx, dy), 3-D (..., 3).
 
     ``tracker_registration`` of ``params`` (model.effects.SensorFrame); identity otherwise.
     """
+    points = np.asarray(points, dtype=float)
     return effects.EFFECTS['tracker_registration'].hook(
-        registration(params), np.asarray(points, dtype=float), 0.0)[0]
+        registration(params), points, None if points.shape[-1] == 3 else 0.0)[0]
 
 
 def solve_batch(params, tensions, directions, initial=None):
@@ -242,8 +243,9 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
                              effects.hooked_tensions(params, tensions[covered]),
                              directions[covered], initial)
         if result.spatial:
-            # Tip plus sensor_offset along the tip tangent, in 3-D; no planar angle.
-            sensor[covered] = result.sensor
+            # Tip plus sensor_offset along the tip tangent, in 3-D, seen through the sensor
+            # effects (tracker_registration); no planar angle.
+            sensor[covered] = effects.sensor_pose(params, result.sensor, None)[0]
         else:
             # The tracker sees the sensor through the sensor effects (tracker_registration).
             sensor[covered, :2], phi[covered] = effects.sensor_pose(params, result.sensor,

@@ -148,7 +148,8 @@ def predict_markers(params, recording, prediction=None):
     points = np.full(recording.markers.shape, np.nan)
     if at.result is not None:
         points[at.covered] = points_along(at.result, arc)
-        points[at.covered, :, :2] = register(params, points[at.covered, :, :2])
+        axes = 3 if at.result.spatial else 2
+        points[at.covered, :, :axes] = register(params, points[at.covered, :, :axes])
     points[~at.valid] = np.nan
     return arc, points, at
 
@@ -175,7 +176,7 @@ def _predict_defined(params, recording, prediction, defined):
     if at.result is not None:
         if at.result.markers is None:
             raise ValueError('the params define markers but the solve returned none')
-        points[at.covered] = at.result.markers[:, :count]
+        points[at.covered] = register(params, at.result.markers[:, :count])
     points[~at.valid] = np.nan
     return arc, points, at
 

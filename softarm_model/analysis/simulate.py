@@ -13,7 +13,7 @@ import numpy as np
 from softarm_model.analysis.recording import PLATEAU_S, Recording, register, solve_batch, \
     turning_directions
 from softarm_model.model import effects, solve
-from softarm_model.model.effects import arm_params, registration
+from softarm_model.model.effects import arm_params, quaternion_product
 from softarm_model.model.inputs import TENDON_NAMES
 
 
@@ -163,16 +163,6 @@ def _recording(stamps, start_time, tension_stamps, measured, tracker_stamps, des
                      metadata=metadata, tip_quaternion=quaternion)
 
 
-def _quaternion_product(a, b):
-    """Hamilton product of quaternions (..., 4) stored (w, x, y, z)."""
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
-
-
 def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
                      tip_disturbance, metadata):
     """
@@ -181,22 +171,22 @@ def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
     The tip orientation is the section frame R(L) (eq. 14-15), turned by a random rotation
     vector of ``noise.tracker_rad`` per axis in the section frame. Markers: the params'
     ``marker_points`` (all but the last, the tip tracker) or ``markers`` flanges on the axis.
+    Positions and orientation are seen through ``tracker_registration``: R(r) p + d, R(r) R(L).
     """
-    if any(registration(truth)):
-        raise ValueError('tracker_registration is a planar effect (a turn about z of the '
-                         'planar tracker frame): it is not simulated for a 3-D arm')
     n = tracker_stamps.size
     sensor = result.sensor.copy()
     if tip_disturbance is not None:
         extra = np.asarray(tip_disturbance(tracker_stamps, arm, result), dtype=float)
         sensor[:, :extra.shape[1]] += extra
+    # The tracker sees the sensor through the sensor effects (tracker_registration).
+    sensor, registered = effects.sensor_pose(truth, sensor, result.quaternion[:, -1])
     tip = sensor + rng.normal(0.0, noise.tracker_m, sensor.shape)
     turn = rng.normal(0.0, noise.tracker_rad, (n, 3))
     angle = np.linalg.norm(turn, axis=1)
     axis = turn / np.where(angle > 0, angle, 1.0)[:, None]
     delta = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axis],
                            axis=1)
-    wxyz = _quaternion_product(result.quaternion[:, -1], delta)
+    wxyz = quaternion_product(registered, delta)
     quaternion = wxyz[:, [1, 2, 3, 0]]
     x, y, z, w = quaternion.T
     tip_phi = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
@@ -213,7 +203,8 @@ def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
         metadata['marker_arc_positions'] = arc.tolist()
     if positions is not None:
         marker_stamps = tracker_stamps
-        positions += rng.normal(0.0, noise.tracker_m, positions.shape)
+        positions = register(truth, positions) + rng.normal(0.0, noise.tracker_m,
+                                                            positions.shape)
     return tip, tip_phi, marker_stamps, positions, quaternion
 
 

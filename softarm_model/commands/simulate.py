@@ -64,11 +64,16 @@ def _effect(text):
         values = [float(v) for v in value.split(',')]
     except ValueError:
         raise argparse.ArgumentTypeError(f'{name}: {value!r} is not a number') from None
-    if len(values) != len(parts):
-        names = ','.join(p.parameter for p in parts)
-        raise argparse.ArgumentTypeError(f'{name} takes {len(parts)} values ({names}), got '
+    # A multi-parameter effect's count depends on the arm (3-D adds parameters): see run.
+    if len(parts) == 1 and len(values) != 1:
+        raise argparse.ArgumentTypeError(f'{name} takes 1 value ({parts[0].parameter}), got '
                                          f'{value!r}')
     return name, values[0] if len(parts) == 1 else tuple(values)
+
+
+def _parts(effect, params):
+    """Return the scalar parameters of ``effect`` for the arm of ``params``."""
+    return effect.parts_of(params) if hasattr(effect, 'parts_of') else effect.components
 
 
 def _tension(text):
@@ -134,7 +139,8 @@ def add_arguments(parser):
                        help=f'switch on an effect in the true arm ({", ".join(EFFECTS)}); '
                             'a multi-parameter effect takes its values comma-separated, '
                             'e.g. tracker_registration=0.05,0.003,-0.002 (angle_rad, dx_m, '
-                            'dy_m); repeatable')
+                            'dy_m; a 3-D arm adds angle_x_rad, angle_y_rad, dz_m); '
+                            'repeatable')
     noise = Noise()
     truth.add_argument('--tracker-noise', type=float, default=noise.tracker_m,
                        help=f'tracker position noise per axis [m] (default {noise.tracker_m})')
@@ -306,7 +312,7 @@ def run(args):
                                                  dropout_s=args.dropout,
                                                  duplicates=args.duplicates), seed=args.seed)
     recording.metadata['truth_effects'] = {
-        name: dict(zip((p.parameter for p in EFFECTS[name].components),
+        name: dict(zip((p.parameter for p in _parts(EFFECTS[name], params)),
                        np.atleast_1d(value).tolist())) for name, value in effects.items()}
     recording.metadata['profile'] = {'kind': args.profile, 'levels_n': levels.tolist(),
                                      'second': args.second, 't2_n': args.t2,

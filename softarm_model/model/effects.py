@@ -25,8 +25,10 @@ from dataclasses import dataclass, field as dataclass_field
 import numpy as np
 from softarm_model.model.solver import tension_at_arm
 
-# Sensor-side fields (the tracker frame against softarm_base), held by SensorFrame.
-REGISTRATION_FIELDS = ('registration_angle', 'registration_dx', 'registration_dy')
+# Sensor-side fields (the tracker frame against softarm_base), held by SensorFrame: the
+# planar three, then the three a 3-D arm adds (rotation vector x, y and the z shift).
+REGISTRATION_FIELDS = ('registration_angle', 'registration_dx', 'registration_dy',
+                       'registration_angle_x', 'registration_angle_y', 'registration_dz')
 
 
 KINDS = ('clock', 'tension', 'mechanics', 'sensor')
@@ -48,6 +50,9 @@ class SensorFrame:
     registration_angle: float = 0.0   # [rad] about z
     registration_dx: float = 0.0      # [m]
     registration_dy: float = 0.0      # [m]
+    registration_angle_x: float = 0.0  # [rad] rotation vector x (3-D arms)
+    registration_angle_y: float = 0.0  # [rad] rotation vector y (3-D arms)
+    registration_dz: float = 0.0      # [m] (3-D arms)
     values: tuple = ()                # (field, value) of registered effects off ArmParams
 
     def __getattr__(self, name):
@@ -83,8 +88,13 @@ def arm_params(params):
 
 
 def registration(params):
-    """Return (angle_rad, dx_m, dy_m) of ``params`` (zeros for plain ArmParams)."""
-    return tuple(float(getattr(params, k, 0.0)) for k in REGISTRATION_FIELDS)
+    """
+    Return the ``tracker_registration`` values of ``params`` (zeros for plain ArmParams).
+
+    (angle_rad, dx_m, dy_m) for a planar arm, then angle_x_rad, angle_y_rad, dz_m for a 3-D
+    arm (``MultiEffect.parts_of``).
+    """
+    return tuple(float(v) for v in EFFECTS['tracker_registration'].value(params))
 
 
 @dataclass(frozen=True)
@@ -130,6 +140,7 @@ class MultiEffect:
     kind: str
     meaning: str
     hook: object = dataclass_field(default=None, compare=False)   # hook(values, points, phi)
+    spatial: tuple = ()     # the parts a 3-D arm adds after ``parts``
 
     def __post_init__(self):
         """Read the old kind names."""
@@ -137,8 +148,12 @@ class MultiEffect:
 
     @property
     def components(self):
-        """Return the scalar parameters, in contract order."""
+        """Return the scalar parameters of a planar arm, in contract order."""
         return self.parts
+
+    def parts_of(self, params):
+        """Return the scalar parameters for ``params``: ``parts``, plus ``spatial`` in 3-D."""
+        return self.parts + (self.spatial if arm_params(params).spatial else ())
 
     @property
     def parameters(self):
@@ -151,17 +166,19 @@ class MultiEffect:
         return tuple(p.null for p in self.parts)
 
     def apply(self, params, values):
-        """Return ``params`` with the parameters set to ``values`` (in ``parameters`` order)."""
-        if len(values) != len(self.parts):
-            raise ValueError(f'{self.name} takes {len(self.parts)} values '
-                             f'({", ".join(self.parameters)}), got {len(values)}')
-        for part, value in zip(self.parts, values):
+        """Return ``params`` with the parameters set to ``values`` (``parts_of`` order)."""
+        parts = self.parts_of(params)
+        if len(values) != len(parts):
+            arm = '3-D' if len(parts) > len(self.parts) else 'planar'
+            raise ValueError(f'{self.name} takes {len(parts)} values for a {arm} arm '
+                             f'({", ".join(p.parameter for p in parts)}), got {len(values)}')
+        for part, value in zip(parts, values):
             params = part.apply(params, value)
         return params
 
     def value(self, params):
-        """Return the current values in ``params``."""
-        return tuple(p.value(params) for p in self.parts)
+        """Return the current values in ``params`` (``parts_of`` order)."""
+        return tuple(p.value(params) for p in self.parts_of(params))
 
 
 def _registration_part(parameter, field, bound, meaning):
@@ -174,14 +191,60 @@ def _shift_clock(offset_s, stamps):
     return stamps - offset_s
 
 
+def rotation_matrix(rotvec):
+    """Rodrigues: R = cos t I + sin t [k]x + (1 - cos t) k k^T, t = |r|, k = r / t."""
+    r = np.asarray(rotvec, dtype=float)
+    angle = float(np.linalg.norm(r))
+    if angle == 0.0:
+        return np.eye(3)
+    k = r / angle
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.cos(angle) * np.eye(3) + np.sin(angle) * cross + \
+        (1.0 - np.cos(angle)) * np.outer(k, k)
+
+
+def rotation_quaternion(rotvec):
+    """Return the unit quaternion (w, x, y, z) of the rotation vector ``rotvec``."""
+    r = np.asarray(rotvec, dtype=float)
+    angle = float(np.linalg.norm(r))
+    axis = r / angle if angle > 0.0 else r
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
+def quaternion_product(a, b):
+    """Hamilton product of quaternions (..., 4) stored (w, x, y, z)."""
+    w1, x1, y1, z1 = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+
+
 def _register(values, points, phi):
-    """``tracker_registration``: measured = R(angle) p + (dx, dy), tip angle phi + angle."""
-    angle, dx, dy = values
-    if angle == 0.0 and dx == 0.0 and dy == 0.0:
+    """
+    ``tracker_registration``: measured = R(r) p + d, orientation R(r) R(L).
+
+    Planar points (..., 2), values (angle, dx, dy): R(angle) p + (dx, dy), tip angle
+    phi + angle. 3-D points (..., 3), values (angle, dx, dy, angle_x, angle_y, dz): the
+    rotation vector r = (angle_x, angle_y, angle) and d = (dx, dy, dz); ``phi`` is None or
+    the tip quaternions (..., 4) (w, x, y, z), turned to q(r) q.
+    """
+    values = tuple(values) + (0.0,) * (6 - len(values))
+    angle, dx, dy, angle_x, angle_y, dz = values
+    if not any(values):
         return points, phi
-    c, s = np.cos(angle), np.sin(angle)
-    x, y = points[..., 0], points[..., 1]
-    return np.stack([c * x - s * y + dx, s * x + c * y + dy], axis=-1), phi + angle
+    if points.shape[-1] == 2:
+        if angle_x or angle_y or dz:
+            raise ValueError('tracker_registration: a planar arm takes angle_rad, dx_m, dy_m')
+        c, s = np.cos(angle), np.sin(angle)
+        x, y = points[..., 0], points[..., 1]
+        return np.stack([c * x - s * y + dx, s * x + c * y + dy], axis=-1), phi + angle
+    rotvec = (angle_x, angle_y, angle)
+    out = points @ rotation_matrix(rotvec).T + np.array([dx, dy, dz])
+    if phi is not None:
+        phi = quaternion_product(rotation_quaternion(rotvec), phi)
+    return out, phi
 
 
 EFFECTS = {e.name: e for e in (
@@ -209,12 +272,19 @@ EFFECTS = {e.name: e for e in (
         _registration_part('dy_m', 'registration_dy', 0.05, 'tracker frame shifted in y')),
         'sensor',
         'the tracker frame is off softarm_base: measured tip = R(angle_rad) p + (dx_m, dy_m), '
-        'measured tip angle = phi + angle_rad (p the modelled sensor position)',
-        hook=_register),
+        'measured tip angle = phi + angle_rad (p the modelled sensor position); 3-D: R of the '
+        'rotation vector (angle_x_rad, angle_y_rad, angle_rad), shift (dx_m, dy_m, dz_m), '
+        'tip orientation R R(L)',
+        hook=_register, spatial=(
+            _registration_part('angle_x_rad', 'registration_angle_x', 0.2,
+                               'tracker frame rotation vector, x component'),
+            _registration_part('angle_y_rad', 'registration_angle_y', 0.2,
+                               'tracker frame rotation vector, y component'),
+            _registration_part('dz_m', 'registration_dz', 0.05, 'tracker frame shifted in z'))),
 )}
 # Old spellings still read: the ArmParams field names of the effects.
-ALIASES = {c.field: e.name for e in EFFECTS.values() for c in e.components
-           if c.field != e.name}
+ALIASES = {c.field: e.name for e in EFFECTS.values()
+           for c in e.components + getattr(e, 'spatial', ()) if c.field != e.name}
 
 
 def lookup(name):
@@ -308,7 +378,12 @@ def at_arm(params):
 
 
 def sensor_pose(params, points, phi):
-    """Return what the tracker reports, (points (n, 2), phi (n,)), of the modelled sensor."""
+    """
+    Return what the tracker reports, (points, phi), of the modelled sensor.
+
+    Planar: points (n, 2), phi (n,) the tip angle; 3-D: points (..., 3), phi None or the
+    tip quaternions (..., 4) (w, x, y, z).
+    """
     points = np.asarray(points, dtype=float)
     for effect in _hooked('sensor'):
         points, phi = effect.hook(_value(effect, params), points, phi)
