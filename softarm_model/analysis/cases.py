@@ -23,18 +23,19 @@ from scipy.optimize import least_squares
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import directions_at, tensions_at
 from softarm_model.model import solve, StiffnessLaw
-from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, tendon_effects
+from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, sensor_pose, \
+    tendon_effects
 
 FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
 CLAIM_M = 0.25e-3           # held-out mean marker error an effect must remove [m]
 CLAIM_FOLD_FRACTION = 0.75  # share of held-out cases that must improve (discover.py's rule)
 CLAIM_Z = 1.5               # paired z over the cases: the gain is not one case's
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
-# Catalog effects that act on a static 3-D arm (time, friction and registration do not).
+# Catalog effects that act on a static 3-D arm (time and friction do not).
 STATIC_EFFECTS = ('base_tilt',)
 # ... and on the holds of a time series (loading and unloading holds carry friction).
 HOLD_EFFECTS = ('base_tilt', 'sensor_offset', 'tip_payload', 'tendon_friction',
-                'tension_offset')
+                'tension_offset', 'tracker_registration')
 TIP = 'tip'                 # the one marker of params without marker_points: the tip tracker
 
 
@@ -148,7 +149,7 @@ def predict_cases(params, tensions, directions=None):
     # A converged shape farther out than twice the arm is a non-physical branch.
     wild = np.any(np.linalg.norm(points, axis=-1) > 2.0 * arm.length, axis=1)
     points[~result.ok | wild] = np.nan
-    return points
+    return sensor_pose(params, points, None)[0]    # the tracker frame (tracker_registration)
 
 
 # Calibration knobs: (name, meaning, start, bounds, apply(params, value)).
@@ -224,6 +225,39 @@ def default_knobs(params):
 def _effect_knob(effect):
     lo, hi = effect.bounds
     return (effect.meaning, effect.null, (lo, hi), effect.apply)
+
+
+# A multi-parameter effect (tracker_registration) is one scalar knob per parameter, named
+# ``<effect>.<parameter>``: its knobs are screened, claimed and reported together.
+def effect_knobs(effect, params):
+    """Return the knobs of one catalog effect: {knob name: knob}."""
+    parts = effect.parts_of(params) if hasattr(effect, 'parts_of') else effect.components
+    if len(parts) == 1:
+        return {parts[0].parameter: _effect_knob(parts[0])}
+    return {f'{effect.name}.{p.parameter}': _effect_knob(p) for p in parts}
+
+
+def knob_groups(table):
+    """Return {candidate: knob names}: one knob each, a multi-parameter effect's together."""
+    groups = {}
+    for name in table:
+        head = name.split('.')[0]
+        multi = head in EFFECTS and len(EFFECTS[head].components) > 1
+        groups.setdefault(head if multi else name, []).append(name)
+    return {k: tuple(v) for k, v in groups.items()}
+
+
+def _claimed(name, group, values, ci, table):
+    """The selected-effect entry of a candidate: one estimate, or one per parameter."""
+    half = list(ci) if ci else [None] * len(group)
+    if len(group) == 1:
+        return {'effect': name, 'estimate': float(values[0]), 'meaning': table[name][0]}, \
+            half[0]
+    keys = [k.split('.', 1)[1] for k in group]
+    ci95 = {k: None if h is None else [float(v - h), float(v + h)]
+            for k, v, h in zip(keys, values, half)}
+    return {'effect': name, 'parameters': dict(zip(keys, map(float, values))), 'ci95': ci95,
+            'meaning': EFFECTS[name].meaning}, None
 
 
 class Fitter:
@@ -435,8 +469,7 @@ def candidate_knobs(params, effects=None, holds=False):
         out.update({e.parameter: _effect_knob(e) for e in marker_effects(params)})
     for name in HOLD_EFFECTS if holds else STATIC_EFFECTS:
         if effects is None or name in effects:
-            e = EFFECTS[name]
-            out[e.parameter] = _effect_knob(e)
+            out.update(effect_knobs(EFFECTS[name], params))
     return out
 
 
@@ -449,15 +482,26 @@ def _paired(before, after):
     return float(gain.mean()), float(np.mean(gain > 0)), float(z)
 
 
-def _screen(fold_params, cases, name, table):
-    """Held-out markers with only ``name`` fitted per fold, the stiffness at the fold's."""
+def _screen(fold_params, cases, group, table):
+    """Held-out markers with only the knobs ``group`` fitted per fold, the stiffness fixed."""
     n = len(cases)
     points = np.full((n,) + cases[0].mean.shape, np.nan)
     for k in range(n):
-        fitter = Fitter(fold_params[k], cases, (name,), table)
+        fitter = Fitter(fold_params[k], cases, group, table)
         values, _ = fitter.fit(np.array([i for i in range(n) if i != k]))
         points[k] = fitter.predict(values, [k])[0]
     return points
+
+
+def _selected(chosen, groups, values, ci, start, table):
+    """The selected effects at the last joint fit's values (and 95 % intervals)."""
+    out = []
+    for name in chosen:
+        group = groups[name]
+        out.append(_claimed(name, group, values[start:start + len(group)],
+                            ci[start:start + len(group)] if ci else None, table)[0])
+        start += len(group)
+    return out
 
 
 def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
@@ -478,7 +522,8 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
     arm = arm_params(params)
     names = marker_names(params)
     table = candidate_knobs(params, effects, holds=from_holds(recording))
-    chosen = []
+    groups = knob_groups(table)
+    chosen, ci = [], None
     fitter = Fitter(params, cases, knobs)
     values, _ = fitter.fit_all()
     held, folds = fitter.heldout(values)
@@ -490,15 +535,17 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         # A held-out case whose solve fails scores the arm's length (it is not improved).
         reference = np.nan_to_num(case_errors(cases, held), nan=arm.length)
         trials = []
-        for name in table:
+        for name, group in groups.items():
             if name in chosen:
                 continue
-            h = _screen(fold_params, cases, name, table)
+            h = _screen(fold_params, cases, group, table)
             gain, share, z = _paired(reference, np.nan_to_num(case_errors(cases, h),
                                                               nan=arm.length))
             claim = bool(gain > CLAIM_M and share >= CLAIM_FOLD_FRACTION and z >= CLAIM_Z)
             trials.append({'effect': name, 'heldout_gain_m': gain, 'cases_improved': share,
-                           'paired_z': z, 'claimed': claim, 'meaning': table[name][0],
+                           'paired_z': z, 'claimed': claim,
+                           'meaning': table[name][0] if len(group) == 1 else
+                           EFFECTS[name].meaning,
                            'heldout_error_m': marker_stats(names, cases, h, arm.length)})
         if not trials:
             break
@@ -507,12 +554,17 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         if not best['claimed']:
             break
         chosen.append(best['effect'])
-        fitter = Fitter(params, cases, tuple(knobs) + tuple(chosen), table)
+        group = groups[best['effect']]
+        fitter = Fitter(params, cases, tuple(knobs) + sum((groups[c] for c in chosen), ()),
+                        table)
         values, fit = fitter.fit(np.arange(len(cases)), np.concatenate(
-            [values, [table[best['effect']][1]]]))
+            [values, [table[k][1] for k in group]]))
         held, folds = fitter.heldout(values)
-        best['estimate'] = float(values[-1])
-        best['ci95_half_width'] = (_ci95(fit) or [None])[-1]
+        ci = _ci95(fit)
+        entry, half = _claimed(best['effect'], group, values[-len(group):],
+                               ci[-len(group):] if ci else None, table)
+        best.update({k: v for k, v in entry.items() if k not in ('effect', 'meaning')})
+        best['ci95_half_width'] = half
     updated = fitter.apply(values)
     inside = fitter.predict(values, np.arange(len(cases)))
     report = {
@@ -520,8 +572,7 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         'cases': [c.name for c in cases],
         'markers': names,
         'knobs': list(knobs),
-        'selected_effects': [{'effect': n, 'estimate': float(values[len(knobs) + i]),
-                              'meaning': table[n][0]} for i, n in enumerate(chosen)],
+        'selected_effects': _selected(chosen, groups, values, ci, len(knobs), table),
         'rounds': rounds,
         'before_heldout_error_m': marker_stats(names, cases, start_held, arm.length),
         'after_heldout_error_m': marker_stats(names, cases, held, arm.length),
