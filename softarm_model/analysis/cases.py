@@ -33,6 +33,9 @@ CLAIM_Z = 1.5               # paired z over the cases: the gain is not one case'
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
 # Catalog effects that act on a static 3-D arm (time and friction do not).
 STATIC_EFFECTS = ('base_tilt',)
+# ... and those offered on static cases only when named (``effects``): on the measured
+# SoRoMoX cases a 6-parameter frame turn would stand in for what the model lacks.
+STATIC_ON_REQUEST = ('tracker_registration',)
 # ... and on the holds of a time series (loading and unloading holds carry friction).
 HOLD_EFFECTS = ('base_tilt', 'sensor_offset', 'tip_payload', 'tendon_friction',
                 'tension_offset', 'tracker_registration')
@@ -248,7 +251,7 @@ def knob_groups(table):
 
 
 def _claimed(name, group, values, ci, table):
-    """The selected-effect entry of a candidate: one estimate, or one per parameter."""
+    """Return the selected-effect entry of a candidate: one estimate, or one per parameter."""
     half = list(ci) if ci else [None] * len(group)
     if len(group) == 1:
         return {'effect': name, 'estimate': float(values[0]), 'meaning': table[name][0]}, \
@@ -462,12 +465,15 @@ def candidate_knobs(params, effects=None, holds=False):
     """
     Effects a static 3-D recording can test: per-tendon ones and the static catalog.
 
-    ``holds``: the cases are holds of a time series (``HOLD_EFFECTS``).
+    ``holds``: the cases are holds of a time series (``HOLD_EFFECTS``); static cases add
+    ``STATIC_ON_REQUEST`` when ``effects`` names them.
     """
     out = {e.parameter: _effect_knob(e) for e in tendon_effects(params, effects)}
     if effects is None or 'marker_mount' in effects:
         out.update({e.parameter: _effect_knob(e) for e in marker_effects(params)})
-    for name in HOLD_EFFECTS if holds else STATIC_EFFECTS:
+    offered = HOLD_EFFECTS if holds else \
+        STATIC_EFFECTS + (STATIC_ON_REQUEST if effects is not None else ())
+    for name in offered:
         if effects is None or name in effects:
             out.update(effect_knobs(EFFECTS[name], params))
     return out
@@ -494,7 +500,7 @@ def _screen(fold_params, cases, group, table):
 
 
 def _selected(chosen, groups, values, ci, start, table):
-    """The selected effects at the last joint fit's values (and 95 % intervals)."""
+    """Return the selected effects at the last joint fit's values and 95 % intervals."""
     out = []
     for name in chosen:
         group = groups[name]

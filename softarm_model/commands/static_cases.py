@@ -99,12 +99,28 @@ def calibrate(args, params):
     return 0
 
 
+def _chosen(effect):
+    """One selected effect for the summary: its estimate, or each parameter's with its CI."""
+    if 'parameters' not in effect:
+        return f'{effect["effect"]} = {effect["estimate"]:.4g}'
+    parts = []
+    for name, value in effect['parameters'].items():
+        ci = effect['ci95'].get(name)
+        parts.append(f'{name} = {value:.4g}' if ci is None else
+                     f'{name} = {value:.4g} (95% CI {ci[0]:.4g} .. {ci[1]:.4g})')
+    return f'{effect["effect"]}: {", ".join(parts)}'
+
+
 def discover(args, params, effects):
     """Discover on the static cases; write report.json and params_updated.yaml."""
     recording, account = read(args.bag, params, args.salvage)
     updated, report = static.discover_cases(recording, params, effects=effects,
                                             max_effects=args.max_effects)
     report.update(bag=args.bag, params_file=args.params, synthetic=bool(recording.synthetic))
+    if getattr(updated, 'registered', False):
+        report['tracker_registration_note'] = (
+            'tracker_registration is a property of the tracker frame, not of the arm: it is '
+            'not in params_updated.yaml; re-register the tracker (or transform its poses)')
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, 'params_updated.yaml')
     if report['explained'] or args.write_unexplained:
@@ -127,8 +143,7 @@ def discover(args, params, effects):
             print(f'  {t["effect"]:<16} held-out gain {t["heldout_gain_m"] * 1e3:+.2f} mm, '
                   f'{t["cases_improved"] * 100:.0f} % of cases, z {t["paired_z"]:.2f}'
                   f'{"  CLAIMED" if t["claimed"] else ""}')
-    chosen = ', '.join(f'{e["effect"]} = {e["estimate"]:.4g}'
-                       for e in report['selected_effects']) or 'none'
+    chosen = ', '.join(_chosen(e) for e in report['selected_effects']) or 'none'
     print(f'added: {chosen}')
     print(f'held-out marker error mean/RMS [mm], before: {_mm(report["before_heldout_error_m"])}')
     print(f'held-out marker error mean/RMS [mm], after:  {_mm(report["after_heldout_error_m"])}')
