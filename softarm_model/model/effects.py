@@ -7,7 +7,8 @@ An entry names the effect, its parameter(s), its kind and the hook that applies 
   the tension stamp it returns);
 - ``tension``: hook(value, measured) -> tensions reaching the arm, with ``record`` its
   inverse for the simulator;
-- ``sensor``: hook(value, points, phi) -> what the tracker reports of the modelled sensor;
+- ``sensor``: hook(value, points, phi) -> what the tracker reports of the modelled sensor
+  (planar points (n, 2) and tip angles; 3-D points (..., 3) and tip quaternions or None);
 - ``mechanics`` (and entries without a hook): an ArmParams field read where its physics lives
   (``solve``).
 
