@@ -23,7 +23,8 @@ from scipy.optimize import least_squares
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import directions_at, tensions_at
 from softarm_model.model import solve, StiffnessLaw
-from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, tendon_effects
+from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, sensor_pose, \
+    tendon_effects
 
 FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
 CLAIM_M = 0.25e-3           # held-out mean marker error an effect must remove [m]
@@ -33,11 +34,14 @@ MIN_AFFECTED = 3            # cases an effect must move to be judged (share and 
 MOVED_M = 1e-6              # a held-out prediction moved by more than this is affected [m]
 TOL = 1e-6                  # least-squares xtol and ftol (the gains are judged at 0.25 mm)
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
-# Catalog effects that act on a static 3-D arm (time, friction and registration do not).
+# Catalog effects that act on a static 3-D arm (time and friction do not).
 STATIC_EFFECTS = ('base_tilt',)
+# ... and those offered on static cases only when named (``effects``): on the measured
+# SoRoMoX cases a 6-parameter frame turn would stand in for what the model lacks.
+STATIC_ON_REQUEST = ('tracker_registration',)
 # ... and on the holds of a time series (loading and unloading holds carry friction).
 HOLD_EFFECTS = ('base_tilt', 'sensor_offset', 'tip_payload', 'tendon_friction',
-                'tension_offset')
+                'tension_offset', 'tracker_registration')
 TIP = 'tip'                 # the one marker of params without marker_points: the tip tracker
 
 
@@ -151,7 +155,7 @@ def predict_cases(params, tensions, directions=None):
     # A converged shape farther out than twice the arm is a non-physical branch.
     wild = np.any(np.linalg.norm(points, axis=-1) > 2.0 * arm.length, axis=1)
     points[~result.ok | wild] = np.nan
-    return points
+    return sensor_pose(params, points, None)[0]    # the tracker frame (tracker_registration)
 
 
 # Calibration knobs: (name, meaning, start, bounds, apply(params, value)).
@@ -227,6 +231,39 @@ def default_knobs(params):
 def _effect_knob(effect):
     lo, hi = effect.bounds
     return (effect.meaning, effect.null, (lo, hi), effect.apply)
+
+
+# A multi-parameter effect (tracker_registration) is one scalar knob per parameter, named
+# ``<effect>.<parameter>``: its knobs are screened, claimed and reported together.
+def effect_knobs(effect, params):
+    """Return the knobs of one catalog effect: {knob name: knob}."""
+    parts = effect.parts_of(params) if hasattr(effect, 'parts_of') else effect.components
+    if len(parts) == 1:
+        return {parts[0].parameter: _effect_knob(parts[0])}
+    return {f'{effect.name}.{p.parameter}': _effect_knob(p) for p in parts}
+
+
+def knob_groups(table):
+    """Return {candidate: knob names}: one knob each, a multi-parameter effect's together."""
+    groups = {}
+    for name in table:
+        head = name.split('.')[0]
+        multi = head in EFFECTS and len(EFFECTS[head].components) > 1
+        groups.setdefault(head if multi else name, []).append(name)
+    return {k: tuple(v) for k, v in groups.items()}
+
+
+def _claimed(name, group, values, ci, table):
+    """Return the selected-effect entry of a candidate: one estimate, or one per parameter."""
+    half = list(ci) if ci else [None] * len(group)
+    if len(group) == 1:
+        return {'effect': name, 'estimate': float(values[0]), 'meaning': table[name][0]}, \
+            half[0]
+    keys = [k.split('.', 1)[1] for k in group]
+    ci95 = {k: None if h is None else [float(v - h), float(v + h)]
+            for k, v, h in zip(keys, values, half)}
+    return {'effect': name, 'parameters': dict(zip(keys, map(float, values))), 'ci95': ci95,
+            'meaning': EFFECTS[name].meaning}, None
 
 
 class Fitter:
@@ -431,15 +468,17 @@ def candidate_knobs(params, effects=None, holds=False):
     """
     Effects a static 3-D recording can test: per-tendon ones and the static catalog.
 
-    ``holds``: the cases are holds of a time series (``HOLD_EFFECTS``).
+    ``holds``: the cases are holds of a time series (``HOLD_EFFECTS``); static cases add
+    ``STATIC_ON_REQUEST`` when ``effects`` names them.
     """
     out = {e.parameter: _effect_knob(e) for e in tendon_effects(params, effects)}
     if effects is None or 'marker_mount' in effects:
         out.update({e.parameter: _effect_knob(e) for e in marker_effects(params)})
-    for name in HOLD_EFFECTS if holds else STATIC_EFFECTS:
+    offered = HOLD_EFFECTS if holds else \
+        STATIC_EFFECTS + (STATIC_ON_REQUEST if effects is not None else ())
+    for name in offered:
         if effects is None or name in effects:
-            e = EFFECTS[name]
-            out[e.parameter] = _effect_knob(e)
+            out.update(effect_knobs(EFFECTS[name], params))
     return out
 
 
@@ -461,15 +500,26 @@ def _paired(before, after, affected):
     return float(gain.mean()), float(np.mean(moved > 0)), float(z), int(moved.size)
 
 
-def _screen(fold_params, cases, name, table):
-    """Held-out markers with only ``name`` fitted per fold, the stiffness at the fold's."""
+def _screen(fold_params, cases, group, table):
+    """Held-out markers with only the knobs ``group`` fitted per fold, the stiffness fixed."""
     n = len(cases)
     points = np.full((n,) + cases[0].mean.shape, np.nan)
     for k in range(n):
-        fitter = Fitter(fold_params[k], cases, (name,), table)
+        fitter = Fitter(fold_params[k], cases, group, table)
         values, _ = fitter.fit(np.array([i for i in range(n) if i != k]))
         points[k] = fitter.predict(values, [k])[0]
     return points
+
+
+def _selected(chosen, groups, values, ci, start, table):
+    """Return the selected effects at the last joint fit's values and 95 % intervals."""
+    out = []
+    for name in chosen:
+        group = groups[name]
+        out.append(_claimed(name, group, values[start:start + len(group)],
+                            ci[start:start + len(group)] if ci else None, table)[0])
+        start += len(group)
+    return out
 
 
 def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
@@ -491,7 +541,8 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
     arm = arm_params(params)
     names = marker_names(params)
     table = candidate_knobs(params, effects, holds=from_holds(recording))
-    chosen = []
+    groups = knob_groups(table)
+    chosen, ci = [], None
     fitter = Fitter(params, cases, knobs)
     values, _ = fitter.fit_all()
     held, folds = fitter.heldout(values)
@@ -503,17 +554,18 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         # A held-out case whose solve fails scores the arm's length (it is not improved).
         reference = np.nan_to_num(case_errors(cases, held), nan=arm.length)
         trials = []
-        for name in table:
+        for name, group in groups.items():
             if name in chosen:
                 continue
-            h = _screen(fold_params, cases, name, table)
+            h = _screen(fold_params, cases, group, table)
             moved = ~(np.max(np.abs(h - held), axis=(1, 2)) <= MOVED_M)   # NaN: moved
             gain, share, z, count = _paired(
                 reference, np.nan_to_num(case_errors(cases, h), nan=arm.length), moved)
             claim = bool(gain > CLAIM_M and share >= CLAIM_FOLD_FRACTION and z >= CLAIM_Z)
             trials.append({'effect': name, 'heldout_gain_m': gain, 'cases_improved': share,
-                           'cases_affected': count,
-                           'paired_z': z, 'claimed': claim, 'meaning': table[name][0],
+                           'cases_affected': count, 'paired_z': z, 'claimed': claim,
+                           'meaning': table[name][0] if len(group) == 1 else
+                           EFFECTS[name].meaning,
                            'heldout_error_m': marker_stats(names, cases, h, arm.length)})
         if not trials:
             break
@@ -523,12 +575,17 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
             break
         best = max(claimed, key=lambda t: t['heldout_gain_m'])
         chosen.append(best['effect'])
-        fitter = Fitter(params, cases, tuple(knobs) + tuple(chosen), table)
+        group = groups[best['effect']]
+        fitter = Fitter(params, cases, tuple(knobs) + sum((groups[c] for c in chosen), ()),
+                        table)
         values, fit = fitter.fit(np.arange(len(cases)), np.concatenate(
-            [values, [table[best['effect']][1]]]))
+            [values, [table[k][1] for k in group]]))
         held, folds = fitter.heldout(values)
-        best['estimate'] = float(values[-1])
-        best['ci95_half_width'] = (_ci95(fit) or [None])[-1]
+        ci = _ci95(fit)
+        entry, half = _claimed(best['effect'], group, values[-len(group):],
+                               ci[-len(group):] if ci else None, table)
+        best.update({k: v for k, v in entry.items() if k not in ('effect', 'meaning')})
+        best['ci95_half_width'] = half
     updated = fitter.apply(values)
     inside = fitter.predict(values, np.arange(len(cases)))
     report = {
@@ -536,8 +593,7 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         'cases': [c.name for c in cases],
         'markers': names,
         'knobs': list(knobs),
-        'selected_effects': [{'effect': n, 'estimate': float(values[len(knobs) + i]),
-                              'meaning': table[n][0]} for i, n in enumerate(chosen)],
+        'selected_effects': _selected(chosen, groups, values, ci, len(knobs), table),
         'rounds': rounds,
         'before_heldout_error_m': marker_stats(names, cases, start_held, arm.length),
         'after_heldout_error_m': marker_stats(names, cases, held, arm.length),
