@@ -16,12 +16,13 @@ is in them. Sections:
    tensions 0.04 N at 100 Hz, 1 ms jitter; each catalog effect (tracker_registration too) at
    a small and a moderate magnitude; clean recordings with and without tracker faults (1 %
    spikes of 5-30 mm, 2 s dropouts, 1 % duplicates); creep outside the catalog; the time
-   of the whole command on one such bag.
+   of the whole command on one such bag; interval coverage over seeds at the moderate
+   magnitude (section ``controller_coverage``, also run alone).
 
 Prints markdown tables (docs/discover.md quotes them). Single process. Run:
 
     .venv/bin/python benchmarks/detection_limits.py [--seeds 5] [--json FILE] [--quick]
-        [--sections detection,clean,coverage,outside,controller]
+        [--sections detection,clean,coverage,outside,controller,controller_coverage]
 """
 import argparse
 import json
@@ -177,17 +178,21 @@ def outside(seeds):
 
 CONTROLLER_NOISE = Noise(tracker_m=0.0007, tension_n=0.04, jitter_s=0.001)
 CONTROLLER_FAULTS = Faults(outliers=0.01, dropout_s=2.0, duplicates=0.01)
-# Per effect: (small, moderate) magnitudes; tracker_registration as (angle, dx, dy).
+# Per effect: (small, moderate[, large]) magnitudes; tracker_registration as (angle, dx, dy).
 CONTROLLER_LADDER = {
     'tendon_friction': (0.03, 0.1),
     'tip_payload': (0.003, 0.01),
     'sensor_offset': (0.0005, 0.002),
     'base_tilt': (0.02, 0.04),
     'time_offset': (0.03, 0.1),
-    'tension_offset': (0.25, 0.6),
+    'tension_offset': (0.25, 0.6, 1.0),
     'stiffness_scale': (1.01, 1.05),
     'tracker_registration': ((0.01, 0.001, -0.0005), (0.05, 0.003, -0.002)),
 }
+
+
+# Not found at the moderate magnitude on these profiles (docs/discover.md): no coverage row.
+COVERAGE_SKIP = ('tension_offset',)
 
 
 def controller_profiles(kind, seed):
@@ -210,6 +215,43 @@ def _values(value):
     return tuple(np.atleast_1d(value).tolist())
 
 
+def controller_coverage(seeds, show=None):
+    """
+    Section 5d: 95 % interval coverage at the moderate magnitude, per parameter.
+
+    Only the true effect is fitted (as in section 3), so the interval is judged apart from
+    the selection; the selected model's one-sided interval is used when it is claimed.
+    """
+    rows = []
+    for kind in ('antagonistic', 'controller'):
+        for name, ladder in CONTROLLER_LADDER.items():
+            if name in COVERAGE_SKIP:
+                continue
+            effect = EFFECTS[name]
+            value = ladder[1]
+            true = dict(zip([p.parameter for p in effect.components], _values(value)))
+            found, got = 0, {p: [] for p in true}
+            for seed in range(seeds):
+                rec = simulate(effect.apply(PAPER, value),
+                               *controller_profiles(kind, 1100 + seed),
+                               noise=CONTROLLER_NOISE, seed=1100 + seed)
+                report = report_dict(discover(rec, PAPER, effects=[name], max_effects=1))
+                chosen = report['selected_effects'] or report['candidates']
+                found += bool(report['selected_effects'])
+                for p in true:
+                    got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
+            for p, t in true.items():
+                est = np.array(got[p])
+                inside = int(np.sum((est[:, 1] <= t) & (t <= est[:, 2])))
+                rows.append((kind, name, p, t, found, inside, seeds,
+                             float(np.std(est[:, 0], ddof=1)) if seeds > 1 else float('nan'),
+                             float(np.mean(est[:, 2] - est[:, 1])) / 2 / 1.96,
+                             float(np.mean(est[:, 0])) - t))
+                if show:
+                    show(rows[-1])
+    return rows
+
+
 def controller_detection(seeds, show=None):
     """Section 5a: each effect at two magnitudes on both profiles (``show`` each row)."""
     rows = []
@@ -219,13 +261,16 @@ def controller_detection(seeds, show=None):
             parameters = [p.parameter for p in effect.components]
             for value in ladder:
                 truth = effect.apply(PAPER, value)
-                right = within = covered = 0
+                right = within = covered = named = 0
                 ratio, seconds = [], []
                 for seed in range(seeds):
                     report = controller_run(truth, kind, 900 + seed)
                     seconds.append(report['seconds'])
                     names = [e['name'] for e in report['selected_effects']]
                     ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
+                    alike = report['verdict'].get('indistinguishable') or {}
+                    named += names == [name] or \
+                        [name] in [a['effects'] for a in alike.get('alternatives', [])]
                     if names != [name]:
                         continue
                     right += 1
@@ -236,7 +281,7 @@ def controller_detection(seeds, show=None):
                                   0.3 * abs(true[p] - null[p]) for p in parameters)
                     covered += all(sel['ci95'][p][0] <= true[p] <= sel['ci95'][p][1]
                                    for p in parameters)
-                rows.append((kind, name, value, right, within, covered, seeds,
+                rows.append((kind, name, value, right, named, within, covered, seeds,
                              float(np.max(ratio)), float(np.max(seconds))))
                 if show:
                     show(rows[-1])
@@ -288,10 +333,10 @@ def controller_command_time():
 def print_controller(out, seeds):
     """Run and print section 5."""
     def detection_row(row):
-        kind, name, value, right, within, covered, n, ratio, secs = row
+        kind, name, value, right, named, within, covered, n, ratio, secs = row
         shown = ', '.join(f'{v:g}' for v in _values(value))
-        print(f'| {kind} | {name} | {shown} | {right}/{n} | {within}/{n} | {covered}/{n} | '
-              f'{ratio:.3f} | {secs:.1f} |', flush=True)
+        print(f'| {kind} | {name} | {shown} | {right}/{n} | {named}/{n} | {within}/{n} | '
+              f'{covered}/{n} | {ratio:.3f} | {secs:.1f} |', flush=True)
 
     def clean_row(row):
         kind, label, n, claimed, explained, floor, outliers = row
@@ -304,14 +349,29 @@ def print_controller(out, seeds):
     print('|---|---|---|---|---|---|---|', flush=True)
     out['controller_clean'] = controller_clean(seeds, clean_row)
     print('\n## Controller-like recordings: detection (2 minutes, both tendons)\n')
-    print('| profile | effect | magnitude | right effect set | each parameter within 30 % | '
-          'truth in every 95 % CI | worst held-out after / floor | worst analysis [s] |')
-    print('|---|---|---|---|---|---|---|---|', flush=True)
+    print('| profile | effect | magnitude | right effect set | right set or named '
+          'indistinguishable | each parameter within 30 % | truth in every 95 % CI | '
+          'worst held-out after / floor | worst analysis [s] |')
+    print('|---|---|---|---|---|---|---|---|---|', flush=True)
     out['controller_detection'] = controller_detection(seeds, detection_row)
     seconds = controller_command_time()
     out['controller_command_s'] = seconds
     print(f'\nsoftarm discover on a 2-minute controller bag with faults (fresh process, with '
           f'plots): {seconds:.1f} s (target 20 s)')
+
+
+def print_controller_coverage(out, seeds):
+    """Run and print section 5d."""
+    def row(cells):
+        kind, name, parameter, true, found, inside, n, sd, half, bias = cells
+        print(f'| {kind} | {name} | {parameter} = {true:g} | {found}/{n} | {inside}/{n} | '
+              f'{sd:.3g} | {half:.3g} | {bias:+.2g} |', flush=True)
+
+    print('\n## Controller-like recordings: 95 % interval coverage (moderate magnitude)\n')
+    print('| profile | effect | true value | claimed | truth inside | SD of estimates | '
+          'mean CI half-width / 1.96 | mean bias |')
+    print('|---|---|---|---|---|---|---|---|', flush=True)
+    out['controller_coverage'] = controller_coverage(seeds, row)
 
 
 def print_detection(out, seeds):
@@ -400,6 +460,8 @@ def _sections(args):
         print_outside(out, seeds)
     if 'controller' in sections:
         print_controller(out, seeds)
+    if 'controller_coverage' in sections:
+        print_controller_coverage(out, seeds)
     print(f'\n({time.perf_counter() - started:.0f} s)')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:

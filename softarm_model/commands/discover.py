@@ -41,6 +41,8 @@ def verdict_dict(judgement):
         out['excess_limit_m'] = judgement.excess_limit_m
     if judgement.stand_in is not None:
         out['stand_in'] = judgement.stand_in
+    if judgement.indistinguishable is not None:
+        out['indistinguishable'] = judgement.indistinguishable
     return out
 
 
@@ -167,6 +169,8 @@ def print_summary(report, stream=None):
           file=stream)
     if report['verdict'].get('stand_in'):
         print(f'warning: {report["verdict"]["stand_in"]["note"]}', file=stream)
+    if report['verdict'].get('indistinguishable'):
+        print(f'warning: {report["verdict"]["indistinguishable"]["note"]}', file=stream)
     faults = report.get('tracker_faults') or {}
     if faults.get('outliers') or faults.get('duplicates') or faults.get('dropouts'):
         print(f'tracker faults: {faults["outliers"]} outlier, {faults["duplicates"]} duplicate '
@@ -231,6 +235,8 @@ def markdown(report):
     if verdict.get('stand_in'):
         lines += [f'Warning: {verdict["stand_in"]["note"]}. `params_updated.yaml` is '
                   'written only with `--write-unexplained`.', '']
+    if verdict.get('indistinguishable'):
+        lines += [f'Warning: {verdict["indistinguishable"]["note"]}.', '']
     if verdict.get('excess_m') is not None:
         lines += [f'Held-out excess over the noise floor after the update: '
                   f'{_mm(verdict["excess_m"], 3)} mm (limit {_mm(verdict["excess_limit_m"], 3)}'

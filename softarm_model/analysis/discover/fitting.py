@@ -284,10 +284,18 @@ class Discoverer:
 
 
 def bound_state(value, lo, hi, null):
-    """Return 'at' / 'near' a search bound (other than the neutral value), else None."""
-    gap = min(value - lo, hi - value)
+    """
+    Return 'at' / 'near' a search bound (other than the neutral value), else None.
+
+    A bound that is the neutral value (a payload or friction at its physical floor of 0)
+    does not count: a small mass near it is a small effect, not a stand-in.
+    """
     if abs(value - null) <= 1e-3 * (hi - lo):
         return None
+    gaps = [abs(value - b) for b in (lo, hi) if abs(b - null) > 1e-3 * (hi - lo)]
+    if not gaps:
+        return None
+    gap = min(gaps)
     if gap <= 1e-3 * (hi - lo):
         return 'at'
     return 'near' if gap <= NEAR_BOUND_FRACTION * (hi - lo) else None

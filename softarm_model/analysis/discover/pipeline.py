@@ -12,8 +12,8 @@ from softarm_model.analysis.discover.report import build_report, marker_figures,
     replay_figures, Scores
 from softarm_model.analysis.discover.rules import BEAM, CLAIM_FLOOR_FRACTION, CLAIM_M, mse3, \
     UNIDENTIFIABLE_M
-from softarm_model.analysis.discover.verdict import judge, Judgement, orientation_measured, \
-    stand_in
+from softarm_model.analysis.discover.verdict import indistinguishable, judge, Judgement, \
+    orientation_measured, stand_in
 from softarm_model.analysis.holds import find_holds
 from softarm_model.model import ArmParams, EFFECTS
 from softarm_model.model.effects import ALIASES, lookup
@@ -161,6 +161,9 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     judgement = judge(after_heldout, noise, after_diag)
     if final is not None and not judgement.explained:
         judgement = stand_in(judgement, final.names)
+    if final is not None:
+        judgement = indistinguishable(judgement, final.names,
+                                      final_entry.get('ambiguous_with') or [])
     baseline, after, selected, details = build_report(
         recording, params, updated, samples, noise, base_resid, after_resid, after_heldout,
         base_diag, after_diag, stages, chosen, job)

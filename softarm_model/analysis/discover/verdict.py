@@ -5,7 +5,8 @@ import math
 
 import numpy as np
 
-from softarm_model.analysis.discover.rules import EXPLAINED_FLOOR_FRACTION, EXPLAINED_M, mse3
+from softarm_model.analysis.discover.rules import AMBIGUOUS_Z, EXPLAINED_FLOOR_FRACTION, \
+    EXPLAINED_M, mse3
 
 
 class Verdict(enum.Enum):
@@ -26,6 +27,7 @@ class Judgement:
     excess_m: float = None
     excess_limit_m: float = None
     stand_in: dict = None        # the misattribution guard, when it applies
+    indistinguishable: dict = None  # claimable models the held-out data cannot tell apart
 
     @property
     def explained(self):
@@ -66,3 +68,24 @@ def stand_in(judgement, names):
             f'{", ".join(firing) or "none (only the level is above the floor)"}')
     return dataclasses_replace(judgement, stand_in={
         'effects': list(names), 'structure_tests_firing': firing, 'note': note})
+
+
+def indistinguishable(judgement, names, alike):
+    """
+    Name the claimable models the held-out data cannot tell from the selected one.
+
+    ``alike``: the selected entry's ``ambiguous_with``; those not significantly worse
+    (paired z < ``AMBIGUOUS_Z``) are named (misattribution guard).
+    """
+    others = [{'effects': list(a['model']), 'paired_z': float(a['paired_z']),
+               'worse_rms_m': float(a['worse_rms_m'])}
+              for a in alike if a['paired_z'] < AMBIGUOUS_Z]
+    if not others:
+        return judgement
+    shown = '; '.join(f'{"+".join(o["effects"])} (paired z = {o["paired_z"]:.2f})'
+                      for o in others)
+    note = (f'the held-out data do not tell the selected {"+".join(names)} from {shown}: '
+            'either may be the cause (their fits are in candidates); a recording that '
+            'separates them is needed to decide')
+    return dataclasses_replace(judgement, indistinguishable={
+        'selected': list(names), 'alternatives': others, 'note': note})
