@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from softarm_model.analysis.discover import discover
+from softarm_model.analysis.discover.fitting import bound_state
 from softarm_model.analysis.simulate import antagonistic_profile, controller_profile, Noise, \
     simulate
 from softarm_model.bag import write_recording
@@ -68,3 +69,13 @@ def test_payload_alone_on_staircases_names_nothing_else():
     stiff, = [c for c in report['candidates'] if c['name'] == 'stiffness_scale']
     assert np.sqrt(stiff['heldout_rmse_m'] ** 2 - report['after']['heldout_rmse_m'] ** 2) > \
         5e-5
+
+
+def test_bound_state_ignores_a_bound_that_is_the_neutral_value():
+    """Payload (0, 0.3) kg: 10 g is not near a bound; 0.29 kg is; a tilt at -0.35 is 'at'."""
+    assert bound_state(0.01, 0.0, 0.3, 0.0) is None
+    assert bound_state(0.29, 0.0, 0.3, 0.0) == 'near'
+    assert bound_state(-0.35, -0.35, 0.35, 0.0) == 'at'
+    assert bound_state(0.0, 0.0, 0.3, 0.0) is None
+    # stiffness_scale (0.5, 2.0), neutral 1: both bounds count.
+    assert bound_state(0.52, 0.5, 2.0, 1.0) == 'near' and bound_state(1.05, 0.5, 2.0, 1.0) is None
