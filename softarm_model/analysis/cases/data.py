@@ -1,0 +1,124 @@
+"""Static cases of a 3-D recording (its metadata cases or its holds) and their prediction."""
+from dataclasses import dataclass
+
+import numpy as np
+
+from softarm_model.analysis.holds import find_holds
+from softarm_model.analysis.recording import directions_at, tensions_at
+from softarm_model.model import solve
+from softarm_model.model.effects import arm_params, sensor_pose
+
+TIP = 'tip'                 # the one marker of params without marker_points: the tip tracker
+
+
+@dataclass(frozen=True)
+class Case:
+    """One static case: tracker sample indices, tensions and the measured markers."""
+
+    name: str
+    index: np.ndarray       # tracker samples of the case
+    tensions: np.ndarray    # (tendons,) [N]
+    samples: np.ndarray     # (n, markers, 3): the PoseArray markers, then the tip tracker
+    mean: np.ndarray        # (markers, 3)
+    directions: np.ndarray = None   # (tendons,) of a hold; None: pulling (static cases)
+
+
+def case_index(recording, start=None):
+    """Tracker sample indices of each case in the metadata ``cases``: [(name, index)]."""
+    stamps = recording.tracker_stamps
+    if start is None:
+        firsts = [s[0] for s in (recording.tension_stamps, stamps) if s.size]
+        start = min(firsts) if firsts else 0.0
+    out = []
+    for case in recording.metadata.get('cases') or ():
+        t = stamps - start
+        idx = np.flatnonzero((t >= case['start_s']) & (t <= case['end_s']))
+        if idx.size:
+            out.append((str(case.get('name', case.get('case'))), idx))
+    return out
+
+
+def marker_names(params):
+    """Return the names of the fitted points: the params' markers, or the tip tracker."""
+    return [m.name for m in arm_params(params).markers] or [TIP]
+
+
+def from_holds(recording):
+    """Return True when the recording lists no static cases: its holds are the cases."""
+    return not recording.metadata.get('cases')
+
+
+def hold_cases(recording, params):
+    """Return the static holds of a time-series recording as ``Case`` s (at least 3)."""
+    arm = arm_params(params)
+    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
+    if count != max(len(arm.markers), 1):
+        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
+                         f'/tracker/markers), the params define {len(arm.markers)}')
+    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
+        raise ValueError('the markers must share the tip tracker stamps to fit the holds')
+    cases = []
+    for hold in find_holds(recording):
+        idx, samples = _finite_samples(recording, hold.tracker_index, count)
+        if not idx.size:
+            continue
+        middle = np.array([0.5 * (hold.start + hold.end)]) - params.time_offset
+        directions = directions_at(recording, middle, params.direction_threshold,
+                                   lag_free=True)[0]
+        cases.append(Case(f'hold{len(cases) + 1}', idx, np.maximum(hold.tensions, 0.0),
+                          samples, samples.mean(axis=0), directions.astype(float)))
+    if len(cases) < 3:
+        raise ValueError(f'the recording has {len(cases)} static holds with tracker samples; '
+                         f'at least 3 are needed to fit a 3-D arm on its holds')
+    return cases
+
+
+def _finite_samples(recording, idx, count):
+    """Return the tracker indices whose markers and tip are all finite, and those points."""
+    samples = np.concatenate([recording.markers[idx], recording.tip[idx, None]], axis=1) \
+        if count > 1 else recording.tip[idx, None]
+    keep = np.all(np.isfinite(samples), axis=(1, 2))
+    return idx[keep], samples[keep]
+
+
+def static_cases(recording, params):
+    """Return the ``Case`` list of a static recording (ValueError when it has none)."""
+    if from_holds(recording):
+        return hold_cases(recording, params)
+    arm = arm_params(params)
+    if not arm.markers:
+        raise ValueError('the params define no markers (marker_points): nothing to fit')
+    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
+    if count != len(arm.markers):
+        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
+                         f'/tracker/markers), the params define {len(arm.markers)}')
+    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
+        raise ValueError('the markers must share the tip tracker stamps in a static recording')
+    found = case_index(recording)
+    if len(found) < 3:
+        raise ValueError(f'the recording lists {len(found)} static cases with tracker samples '
+                         f'in its metadata (cases); at least 3 are needed')
+    cases = []
+    for name, idx in found:
+        idx, samples = _finite_samples(recording, idx, count)
+        if not idx.size:
+            continue
+        tensions, _ = tensions_at(recording, recording.tracker_stamps[idx[idx.size // 2:][:1]])
+        cases.append(Case(name, idx, np.maximum(tensions[0], 0.0), samples,
+                          samples.mean(axis=0)))
+    return cases
+
+
+def predict_cases(params, tensions, directions=None):
+    """Predicted markers (cases, markers, 3): defined markers, the last as the tip tracker."""
+    arm = arm_params(params)
+    result = solve(arm, np.asarray(tensions, dtype=float), directions=directions)
+    if result.markers is None or not arm.markers:
+        points = np.array(result.sensor, dtype=float)[:, None]
+    else:
+        points = np.array(result.markers, dtype=float)
+        points[:, -1] = result.sensor
+    # A converged shape farther out than twice the arm is a non-physical branch.
+    wild = np.any(np.linalg.norm(points, axis=-1) > 2.0 * arm.length, axis=1)
+    points[~result.ok | wild] = np.nan
+    return sensor_pose(params, points, None)[0]    # the tracker frame (tracker_registration)
