@@ -49,6 +49,24 @@ def test_noiseless_simulate_replays_to_the_model(tmp_path, params):
     assert report['tip_error_m']['max'] < 1e-9
     for marker in report.get('markers_error_m') or ():
         assert marker['max'] < 1e-9
+    assert report['orientation_error_deg']['max'] < 1e-6     # the full 3-D tip rotation
+
+
+def test_replay_scores_the_3d_tip_orientation(tmp_path):
+    """A tracker frame turned by r: every tip orientation is off by |r|, in any direction."""
+    turn = np.array([0.02, -0.03, 0.05])
+    bag = _simulate(tmp_path, 'turned', '--params', I_SUPPORT, '--duration', '10', '--high',
+                    '6', *NOISELESS, '--effect',
+                    'tracker_registration=' + ','.join(str(v) for v in
+                                                       (turn[2], 0, 0, turn[0], turn[1], 0)))
+    report = _replay(tmp_path, bag, I_SUPPORT)
+    angle = np.degrees(np.linalg.norm(turn))
+    orientation = report['orientation_error_deg']
+    assert orientation['mean'] == pytest.approx(angle, abs=1e-6)
+    assert orientation['max'] == pytest.approx(angle, abs=1e-6)
+    # The measured SoRoMoX bag has no orientation (identity quaternions): none is scored.
+    soromox = _replay(tmp_path, os.path.join(ROOT, 'bags', 'soromox'), SOROMOX)
+    assert soromox['orientation_error_deg']['mean'] is None
 
 
 def test_3d_bag_layout_quaternion_and_names(tmp_path):

@@ -204,7 +204,11 @@ def solve_batch(params, tensions, directions, initial=None):
 
 @dataclass(frozen=True)
 class Prediction:
-    """Model output at tracker stamps: ``sensor`` (n, 3), ``phi`` (n,), the solve result."""
+    """
+    Model output at tracker stamps: ``sensor`` (n, 3), ``phi`` (n,), the solve result.
+
+    ``quaternion`` (n, 4) (w, x, y, z): a 3-D arm's tip orientation as the tracker sees it.
+    """
 
     sensor: np.ndarray
     phi: np.ndarray
@@ -213,6 +217,7 @@ class Prediction:
     tensions: np.ndarray    # measured tensions used (n, tendons)
     directions: np.ndarray  # (n, tendons)
     result: object          # SolveResult of the covered samples
+    quaternion: np.ndarray = None
 
 
 def predict(params, recording, stamps=None, initial=None, lag_free=False):
@@ -237,6 +242,7 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     sensor = np.full((stamps.size, 3), np.nan)
     phi = np.full(stamps.size, np.nan)
     valid = np.zeros(stamps.size, bool)
+    quaternion = None
     result = None
     if np.any(covered):
         result = solve_batch(arm_params(params),
@@ -245,7 +251,9 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
         if result.spatial:
             # Tip plus sensor_offset along the tip tangent, in 3-D, seen through the sensor
             # effects (tracker_registration); no planar angle.
-            sensor[covered] = effects.sensor_pose(params, result.sensor, None)[0]
+            quaternion = np.full((stamps.size, 4), np.nan)
+            sensor[covered], quaternion[covered] = effects.sensor_pose(
+                params, result.sensor, result.quaternion[:, -1])
         else:
             # The tracker sees the sensor through the sensor effects (tracker_registration).
             sensor[covered, :2], phi[covered] = effects.sensor_pose(params, result.sensor,
@@ -254,4 +262,6 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
         valid[covered] = result.ok
         sensor[~valid] = np.nan
         phi[~valid] = np.nan
-    return Prediction(sensor, phi, valid, covered, tensions, directions, result)
+        if quaternion is not None:
+            quaternion[~valid] = np.nan
+    return Prediction(sensor, phi, valid, covered, tensions, directions, result, quaternion)

@@ -51,7 +51,17 @@ def without_gaps(recording, prediction, time_offset=0.0, max_periods=MAX_GAP_PER
     sensor[gap], phi[gap] = np.nan, np.nan
     fields = {k: getattr(prediction, k) for k in Prediction.__dataclass_fields__}
     return GappedPrediction(**dict(fields, sensor=sensor, phi=phi,
+                                   quaternion=_invalid(prediction.quaternion, gap),
                                    valid=prediction.valid & ~gap), gap=gap)
+
+
+def _invalid(quaternion, rows):
+    """Return a copy of ``quaternion`` (or None) with ``rows`` NaN."""
+    if quaternion is None:
+        return None
+    quaternion = quaternion.copy()
+    quaternion[rows] = np.nan
+    return quaternion
 
 
 def outside_calibrated(prediction):
@@ -89,6 +99,22 @@ def angle_errors(measured, predicted):
     """Absolute angle difference wrapped to [0, pi] [rad]."""
     diff = np.asarray(measured) - np.asarray(predicted)
     return np.abs(np.angle(np.exp(1j * diff)))
+
+
+def rotation_errors(measured_xyzw, predicted_wxyz):
+    """
+    Angle of the rotation between two orientations [rad], in [0, pi].
+
+    From the relative quaternion conj(q_m) q_p = (w, v): 2 atan2(|v|, |w|), exact near 0
+    where 2 acos |w| loses half the digits.
+    """
+    measured = np.asarray(measured_xyzw, dtype=float)
+    predicted = np.asarray(predicted_wxyz, dtype=float)
+    wm, vm = measured[..., 3], measured[..., :3]
+    wp, vp = predicted[..., 0], predicted[..., 1:]
+    w = wm * wp + np.sum(vm * vp, axis=-1)
+    v = wm[..., None] * vp - wp[..., None] * vm - np.cross(vm, vp)
+    return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))
 
 
 def loading(tensions, directions):

@@ -209,5 +209,8 @@ def screen_prediction(recording, prediction, account, topic):
     account = add_to_account(account, topic, account_rejections(result, prediction.valid))
     sensor, phi = prediction.sensor.copy(), prediction.phi.copy()
     sensor[rejected], phi[rejected] = np.nan, np.nan
-    return (dataclasses.replace(prediction, sensor=sensor, phi=phi,
+    quaternion = None if prediction.quaternion is None else prediction.quaternion.copy()
+    if quaternion is not None:
+        quaternion[rejected] = np.nan
+    return (dataclasses.replace(prediction, sensor=sensor, phi=phi, quaternion=quaternion,
                                 valid=prediction.valid & ~rejected), account, result)

@@ -156,7 +156,7 @@ def _pose_columns(columns, prefix):
 
 
 def _tracker(topic):
-    stream = _Stream(topic, (4,))
+    stream = _Stream(topic, (8,))     # x, y, z, angle about z, quaternion x y z w (unit)
     for group in stream.groups:
         if group.error is not None:
             continue
@@ -164,6 +164,8 @@ def _tracker(topic):
         norm = np.linalg.norm(quaternion, axis=1)
         stream.values[group.index, :3] = position
         stream.values[group.index, 3] = angle_about_z(quaternion)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            stream.values[group.index, 4:] = quaternion / norm[:, None]
         stream.stamp(group)
         stream.frame(group)
         finite = np.all(np.isfinite(position), axis=1) & np.isfinite(norm)
@@ -317,8 +319,10 @@ def read_recording(path, *, salvage=False, tendon_names=TENDON_NAMES,
     tensions, tracker = streams[0], streams[1]
     custom = bag.custom_data
     tip_phi = tracker.values[tracker.order, 3]
+    tip_quaternion = tracker.values[tracker.order, 4:]
     if custom.get('softarm.tracker_orientation') == UNMEASURED:
         tip_phi = np.full_like(tip_phi, np.nan)
+        tip_quaternion = None
     kwargs = {}
     if marker_topic is not None:
         kwargs = {'marker_stamps': streams[2].stamps[streams[2].order],
@@ -329,6 +333,7 @@ def read_recording(path, *, salvage=False, tendon_names=TENDON_NAMES,
         tracker_stamps=tracker.stamps[tracker.order],
         tip=tracker.values[tracker.order, :3],
         tip_phi=tip_phi,
+        tip_quaternion=tip_quaternion,
         synthetic=custom.get('softarm.synthetic', '').lower() == 'true',
         description=custom.get('softarm.description', ''),
         metadata=_metadata(bag), **kwargs)

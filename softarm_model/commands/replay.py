@@ -20,6 +20,14 @@ from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N, TENDON_NAMES
 from softarm_model.names import NODE_SHAPE, NODE_TIP_POSE
 
 
+
+def _orientation_errors(recording, prediction):
+    """Tip orientation errors [rad]: the 3-D rotation angle, or the planar angle about z."""
+    if prediction.quaternion is not None and recording.tip_quaternion is not None:
+        return stats.rotation_errors(recording.tip_quaternion, prediction.quaternion)
+    return stats.angle_errors(recording.tip_phi, prediction.phi)
+
+
 def add_arguments(parser):
     """Declare the options of ``softarm replay``."""
     parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a .mcap file')
@@ -108,7 +116,7 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
         'tip_error_mm': stats.scale_stats(tip, 1e3),
         'tip_error_percent_length': stats.scale_stats(tip, 100.0 / params.length),
         'orientation_error_deg': stats.scale_stats(stats.error_stats(
-            stats.angle_errors(recording.tip_phi, prediction.phi)[valid]), 180.0 / np.pi),
+            _orientation_errors(recording, prediction)[valid]), 180.0 / np.pi),
         'shape': None,
         'holds': stats.hold_table(find_holds(recording), recording.tip, prediction.sensor,
                                   prediction.directions, start=_start(recording)),
