@@ -20,7 +20,6 @@ from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N, TENDON_NAMES
 from softarm_model.names import NODE_SHAPE, NODE_TIP_POSE
 
 
-
 def _orientation_errors(recording, prediction):
     """Tip orientation errors [rad]: the 3-D rotation angle, or the planar angle about z."""
     if prediction.quaternion is not None and recording.tip_quaternion is not None:
