@@ -54,6 +54,9 @@ def test_replay_reports_every_marker_in_params_order(tmp_path):
     assert tip['mean'] > 0.03
     msgs = report['messages']
     assert msgs['used'] + sum(msgs['rejected'].values()) == msgs['read']
+    # Motion capture: no sample is a tracker fault, and the gaps between cases are by design.
+    assert msgs['rejected'] == {} and report['tracker_faults']['outliers'] == 0
+    assert report['tracker_faults']['dropouts'] == []
     for topic in msgs['topics'].values():
         assert topic['used'] + sum(topic['rejected'].values()) == topic['read']
     assert any(p.endswith('body_shapes.png') and os.path.getsize(p) > 10_000
@@ -106,6 +109,22 @@ def test_calibrated_params_round_trip_through_replay(tmp_path):
     start = [m['mean'] for m in report['start_error_m']]
     held = [m['mean'] for m in report['heldout_error_m']]
     assert held[-1] < 0.5 * start[-1]          # the tip, held out, at least halves
+
+
+def test_a_gap_inside_a_case_is_still_a_dropout():
+    """Between cases a gap is by design; inside a case it is reported."""
+    from softarm_model.analysis.robust import dropouts, dropouts_within_cases
+    stamps = np.concatenate([np.arange(0.0, 2.0, 0.02), np.arange(3.0, 5.0, 0.02),
+                             np.arange(5.6, 6.0, 0.02)])
+    cases = [{'case': 'a', 'start_s': 0.0, 'end_s': 2.0},
+             {'case': 'b', 'start_s': 3.0, 'end_s': 6.0}]
+    recording = Recording(stamps, np.zeros((stamps.size, 2)), stamps,
+                          np.zeros((stamps.size, 3)), np.zeros(stamps.size),
+                          metadata={'cases': cases})
+    gaps = dropouts(stamps)
+    assert len(gaps) == 2
+    kept = dropouts_within_cases(recording, gaps)
+    assert [round(g['start_s'], 2) for g in kept] == [4.98]
 
 
 def _cases(recording):

@@ -205,6 +205,8 @@ def screen_prediction(recording, prediction, account, topic):
     """
     result = screen(recording.tracker_stamps, recording.tip, recording.tip_phi,
                     recording.tip - prediction.sensor)
+    result = dataclasses.replace(result,
+                                 dropouts=dropouts_within_cases(recording, result.dropouts))
     rejected = ~result.keep & prediction.valid
     account = add_to_account(account, topic, account_rejections(result, prediction.valid))
     sensor, phi = prediction.sensor.copy(), prediction.phi.copy()
@@ -214,3 +216,20 @@ def screen_prediction(recording, prediction, account, topic):
         quaternion[rejected] = np.nan
     return (dataclasses.replace(prediction, sensor=sensor, phi=phi, quaternion=quaternion,
                                 valid=prediction.valid & ~rejected), account, result)
+
+
+def dropouts_within_cases(recording, gaps):
+    """
+    Keep the gaps of a recording of static ``cases`` that fall inside a case.
+
+    Between its cases such a recording has no tracker samples by design (docs/replay.md):
+    those gaps are not dropouts. Other recordings keep every gap.
+    """
+    cases = recording.metadata.get('cases') or ()
+    if not cases or not recording.tracker_stamps.size:
+        return gaps
+    start = min(s[0] for s in (recording.tension_stamps, recording.tracker_stamps) if s.size)
+    origin = recording.tracker_stamps[0]
+    spans = [(start + float(c['start_s']), start + float(c['end_s'])) for c in cases]
+    middle = [origin + g['start_s'] + 0.5 * g['length_s'] for g in gaps]
+    return [g for g, t in zip(gaps, middle) if any(lo <= t <= hi for lo, hi in spans)]
