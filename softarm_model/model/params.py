@@ -2,6 +2,7 @@
 from dataclasses import dataclass, replace
 import difflib
 import math
+import os
 import re
 
 import numpy as np
@@ -551,5 +552,12 @@ def save_params(params, path, extra=None):
             node = node.setdefault(part, {})
         node[leaf] = value
     doc = {NODE_NAME: {'ros__parameters': tree}}
-    with open(path, 'w', encoding='utf-8') as stream:
-        yaml.safe_dump(doc, stream, sort_keys=False, default_flow_style=None)
+    text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+    tmp = f'{path}.tmp{os.getpid()}'     # all or nothing: a reader never sees half a file
+    try:
+        with open(tmp, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
