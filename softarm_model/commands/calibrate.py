@@ -8,7 +8,8 @@ from softarm_model.analysis import robust
 from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
 from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
-    json_text, node_extras, params_from, stage, write_atomic
+    json_text, node_extras, params_from, stage
+from softarm_model.files import write_atomic
 from softarm_model.model import save_params
 
 REPORT_JSON, REPORT_MD, REPORT_PNG = 'calibration.json', 'calibration.md', 'calibration.png'
@@ -102,23 +103,12 @@ def read_bags(paths, salvage=False):
 
 def _write_params(result, args):
     """Write the calibrated params atomically, keeping the non-model keys of --params."""
-    extra = node_extras(args.params)
-    tmp = f'{args.out}.tmp{os.getpid()}'
-    try:
-        save_params(result.params, tmp, extra=extra)
-        with open(tmp, encoding='utf-8') as stream:
-            body = stream.read()
-        source = 'SYNTHETIC data' if result.synthetic else 'recorded data'
-        header = (f'# Stiffness laws calibrated by softarm calibrate ({result.method}) from '
-                  f'{source}: {", ".join(args.bags)}\n'
-                  f'# EI on |T1 - T2| in {list(result.ei.calibrated_range)} N, AE on T1 + T2 '
-                  f'in {list(result.ae.calibrated_range)} N; see {REPORT_MD}\n')
-        with open(tmp, 'w', encoding='utf-8') as stream:
-            stream.write(header + body)
-        os.replace(tmp, args.out)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    source = 'SYNTHETIC data' if result.synthetic else 'recorded data'
+    header = (f'# Stiffness laws calibrated by softarm calibrate ({result.method}) from '
+              f'{source}: {", ".join(args.bags)}\n'
+              f'# EI on |T1 - T2| in {list(result.ei.calibrated_range)} N, AE on T1 + T2 '
+              f'in {list(result.ae.calibrated_range)} N; see {REPORT_MD}\n')
+    save_params(result.params, args.out, extra=node_extras(args.params), header=header)
 
 
 def _mm(value):

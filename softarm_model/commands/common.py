@@ -1,7 +1,6 @@
 """Helpers shared by subcommands: the user-facing error, the params option and JSON output."""
 import json
 import math
-import os
 import shutil
 import sys
 import threading
@@ -71,18 +70,6 @@ def to_jsonable(value):
 def dump_json(value, stream, **kwargs):
     """Write ``value`` as JSON (numpy-aware, NaN as null)."""
     json.dump(to_jsonable(value), stream, **kwargs)
-
-
-def write_atomic(path, text):
-    """Write ``text`` to ``path`` through a temporary file and a rename (all or nothing)."""
-    tmp = f'{path}.tmp{os.getpid()}'
-    try:
-        with open(tmp, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def json_text(value, **kwargs):

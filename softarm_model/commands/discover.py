@@ -8,8 +8,9 @@ from softarm_model.analysis.discover import discover, Verdict
 from softarm_model.bag import read_recording
 from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_bag_arguments, json_text, node_extras, \
-    params_from, write_atomic
+    params_from
 from softarm_model.commands.common import stage as set_stage
+from softarm_model.files import write_atomic
 from softarm_model.model import EFFECTS, save_params
 from softarm_model.model.effects import arm_params
 

@@ -3,8 +3,8 @@ import os
 import sys
 
 from softarm_model.analysis import cases as static
-from softarm_model.commands.common import CommandError, dump_json, json_text, node_extras, \
-    write_atomic
+from softarm_model.commands.common import CommandError, dump_json, json_text, node_extras
+from softarm_model.files import write_atomic
 from softarm_model.model import save_params
 from softarm_model.model.effects import arm_params
 
@@ -46,17 +46,7 @@ def replay_errors(params, recording, account):
 def write_params(params, path, source, header):
     """Write ``params`` (replay and the loader read it as is) with a comment header."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f'{path}.tmp{os.getpid()}'
-    try:
-        save_params(arm_params(params), tmp, extra=node_extras(source))
-        with open(tmp, encoding='utf-8') as stream:
-            body = stream.read()
-        with open(tmp, 'w', encoding='utf-8') as stream:
-            stream.write(header + body)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    save_params(arm_params(params), path, extra=node_extras(source), header=header)
 
 
 def _mm(stats):

@@ -2,10 +2,10 @@
 from dataclasses import dataclass, replace
 import difflib
 import math
-import os
 import re
 
 import numpy as np
+from softarm_model.files import write_atomic
 from softarm_model.model.arm import Body, check_arm, Marker, Tendon
 from softarm_model.names import NODE_NAME, TENDON_NAMES
 import yaml
@@ -535,8 +535,12 @@ def load_params(path):
         raise ValueError(f'{path}: {err}') from None
 
 
-def save_params(params, path, extra=None):
-    """Write ``params`` (and optional extra node parameters) as a ROS 2 params YAML file."""
+def save_params(params, path, extra=None, header=''):
+    """
+    Write ``params`` (and optional extra node parameters) as a ROS 2 params YAML file.
+
+    ``header``: comment lines put first. The file is written all or nothing.
+    """
     tree = {}
     values = {**(extra or {}), **to_ros_parameters(params)}
     if params.tendons:
@@ -552,12 +556,4 @@ def save_params(params, path, extra=None):
             node = node.setdefault(part, {})
         node[leaf] = value
     doc = {NODE_NAME: {'ros__parameters': tree}}
-    text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
-    tmp = f'{path}.tmp{os.getpid()}'     # all or nothing: a reader never sees half a file
-    try:
-        with open(tmp, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    write_atomic(path, header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
