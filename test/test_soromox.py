@@ -97,6 +97,8 @@ def test_calibrated_params_round_trip_through_replay(tmp_path):
         report = json.load(stream)
     fitted = load_params(str(out))
     assert fitted.body.ei_law[0] == pytest.approx(report['parameters']['ei_slope']['value'])
+    msgs = report['messages']       # the same account as replay's: nothing lost, nothing hidden
+    assert msgs['used'] + sum(msgs['rejected'].values()) == msgs['read'] > 7000
     code, replayed = _replay(tmp_path / 'r', out, '--no-plots')
     assert code == 0
     for mine, theirs in zip(report['replay_error_m'], replayed['markers_error_m']):
@@ -172,6 +174,41 @@ def _synthetic(truth, seed=0, noise=2e-4):
     return Recording(stamps, np.concatenate(values), stamps, np.concatenate(tip),
                      np.zeros(stamps.size), stamps, np.concatenate(markers), synthetic=True,
                      metadata={'cases': meta})
+
+
+def _spiked(recording, fraction, seed=3):
+    """Return ``recording`` with 5-30 mm spikes on ``fraction`` of its tracker samples."""
+    rng = np.random.default_rng(seed)
+    hit = rng.random(recording.tip.shape[0]) < fraction
+    jump = rng.uniform(0.005, 0.03, (int(hit.sum()), 1)) * \
+        rng.choice([-1.0, 1.0], (int(hit.sum()), 3))
+    tip, markers = recording.tip.copy(), recording.markers.copy()
+    tip[hit] += jump
+    markers[hit] += jump[:, None]
+    return dataclasses.replace(recording, tip=tip, markers=markers), int(hit.sum())
+
+
+def test_static_cases_drop_tracker_spikes_by_the_robust_rule():
+    """1 % spikes: every one excluded and counted, the case means as without them."""
+    truth = _calibrated()
+    clean = _synthetic(truth)
+    spiked, hits = _spiked(clean, 0.02)
+    assert hits > 0
+    cases = static.static_cases(spiked, truth)
+    assert sum(c.outliers for c in cases) == hits
+    for mine, theirs in zip(cases, static.static_cases(clean, truth)):
+        assert np.max(np.abs(mine.mean - theirs.mean)) < 1e-4
+    _, report = static.calibrate_cases(spiked, truth, knobs=('ei_scale',))
+    assert report['rejected'] == {'outlier': hits}
+
+
+def test_static_cases_refuse_a_tracker_mostly_off():
+    """More than 20 % outliers is an error naming the fraction and the tracker frame."""
+    truth = _calibrated()
+    spiked, _ = _spiked(_synthetic(truth), 0.3)
+    with pytest.raises(ValueError, match=r'% of the tracker samples are outliers .*tracker '
+                                         r'frame'):
+        static.static_cases(spiked, truth)
 
 
 def _calibrated():

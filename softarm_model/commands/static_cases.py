@@ -33,6 +33,15 @@ def read(path, params, salvage=False):
     return recording, account
 
 
+def messages(account, recording, rejected):
+    """Return the message account with the samples the cases excluded (tip and markers)."""
+    from softarm_model.analysis.robust import add_to_account
+    from softarm_model.names import MARKERS, TRACKER
+    account = add_to_account(account, TRACKER, rejected)
+    return add_to_account(account, MARKERS, rejected) if recording.markers is not None \
+        else account
+
+
 def replay_errors(params, recording, account):
     """Per-marker errors of ``params`` on every sample, exactly as ``softarm replay``."""
     from softarm_model.commands.replay import analyse
@@ -69,7 +78,8 @@ def calibrate(args, params):
     report['replay_error_m'], report['replay_tip_error_m'] = \
         replay_errors(written, recording, account)
     report.update(bag=args.bags[0], params_in=args.params, params_out=args.out,
-                  synthetic=bool(recording.synthetic))
+                  synthetic=bool(recording.synthetic),
+                  messages=messages(account, recording, report.pop('rejected')))
     report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
     os.makedirs(report_dir, exist_ok=True)
     path = os.path.join(report_dir, 'calibration.json')
@@ -106,7 +116,8 @@ def discover(args, params, effects):
     recording, account = read(args.bag, params, args.salvage)
     updated, report = static.discover_cases(recording, params, effects=effects,
                                             max_effects=args.max_effects)
-    report.update(bag=args.bag, params_file=args.params, synthetic=bool(recording.synthetic))
+    report.update(bag=args.bag, params_file=args.params, synthetic=bool(recording.synthetic),
+                  messages=messages(account, recording, report.pop('rejected')))
     if getattr(updated, 'registered', False):
         report['tracker_registration_note'] = (
             'tracker_registration is a property of the tracker frame, not of the arm: it is '

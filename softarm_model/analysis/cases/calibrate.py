@@ -4,7 +4,7 @@ import time
 import numpy as np
 
 from softarm_model.analysis.cases.data import from_holds, marker_names, predict_cases, \
-    static_cases
+    rejected, static_cases
 from softarm_model.analysis.cases.fitting import case_errors, ci95_half_widths, \
     describe_knobs, Fitter, marker_stats
 from softarm_model.analysis.cases.knobs import default_knobs, LOG_KNOBS
@@ -54,6 +54,7 @@ def calibrate_cases(recording, params, knobs=None):
         'fold_parameters': {k: (np.exp(folds[:, i]) if k in LOG_KNOBS
                                 else folds[:, i]).tolist() for i, k in enumerate(knobs)},
         'solves': fitter.evaluations,
+        'rejected': rejected(cases),
         'time_s': time.perf_counter() - started,
     }
     return fitted, report

@@ -3,6 +3,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softarm_model.analysis import robust
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.recording import directions_at, tensions_at
 from softarm_model.model import solve
@@ -21,6 +22,7 @@ class Case:
     samples: np.ndarray     # (n, markers, 3): the PoseArray markers, then the tip tracker
     mean: np.ndarray        # (markers, 3)
     directions: np.ndarray = None   # (tendons,) of a hold; None: pulling (static cases)
+    outliers: int = 0               # tracker samples the robust rule excluded
 
 
 def case_index(recording, start=None):
@@ -59,18 +61,18 @@ def hold_cases(recording, params):
         raise ValueError('the markers must share the tip tracker stamps to fit the holds')
     cases = []
     for hold in find_holds(recording):
-        idx, samples = _finite_samples(recording, hold.tracker_index, count)
+        idx, samples, outliers = _screened_samples(recording, hold.tracker_index, count)
         if not idx.size:
             continue
         middle = np.array([0.5 * (hold.start + hold.end)]) - params.time_offset
         directions = directions_at(recording, middle, params.direction_threshold,
                                    lag_free=True)[0]
         cases.append(Case(f'hold{len(cases) + 1}', idx, np.maximum(hold.tensions, 0.0),
-                          samples, samples.mean(axis=0), directions.astype(float)))
+                          samples, samples.mean(axis=0), directions.astype(float), outliers))
     if len(cases) < 3:
         raise ValueError(f'the recording has {len(cases)} static holds with tracker samples; '
                          f'at least 3 are needed to fit a 3-D arm on its holds')
-    return cases
+    return _usable(cases)
 
 
 def _finite_samples(recording, idx, count):
@@ -79,6 +81,32 @@ def _finite_samples(recording, idx, count):
         if count > 1 else recording.tip[idx, None]
     keep = np.all(np.isfinite(samples), axis=(1, 2))
     return idx[keep], samples[keep]
+
+
+def _screened_samples(recording, idx, count):
+    """
+    Return the finite samples of a case less its outliers: (indices, points, outliers).
+
+    The robust rule of ``analysis.robust``, with the case's median pose as the smooth
+    reference (a static case does not move), on every coordinate of every marker.
+    """
+    idx, samples = _finite_samples(recording, idx, count)
+    if idx.size < 3:
+        return idx, samples, 0
+    outlier = robust.outlier_mask((samples - np.median(samples, axis=0)).reshape(idx.size, -1))
+    return idx[~outlier], samples[~outlier], int(np.count_nonzero(outlier))
+
+
+def _usable(cases):
+    """Return ``cases``; TrackerFaultError when the rule leaves too little (robust.py)."""
+    outliers = sum(c.outliers for c in cases)
+    robust.check_usable(sum(c.index.size for c in cases) + outliers, outliers)
+    return cases
+
+
+def rejected(cases):
+    """Return the {reason: count} of tracker samples the cases excluded."""
+    return {'outlier': int(sum(c.outliers for c in cases))}
 
 
 def static_cases(recording, params):
@@ -100,13 +128,13 @@ def static_cases(recording, params):
                          f'in its metadata (cases); at least 3 are needed')
     cases = []
     for name, idx in found:
-        idx, samples = _finite_samples(recording, idx, count)
+        idx, samples, outliers = _screened_samples(recording, idx, count)
         if not idx.size:
             continue
         tensions, _ = tensions_at(recording, recording.tracker_stamps[idx[idx.size // 2:][:1]])
         cases.append(Case(name, idx, np.maximum(tensions[0], 0.0), samples,
-                          samples.mean(axis=0)))
-    return cases
+                          samples.mean(axis=0), outliers=outliers))
+    return _usable(cases)
 
 
 def predict_cases(params, tensions, directions=None):

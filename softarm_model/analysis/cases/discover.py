@@ -4,7 +4,8 @@ import time
 
 import numpy as np
 
-from softarm_model.analysis.cases.data import from_holds, marker_names, static_cases
+from softarm_model.analysis.cases.data import from_holds, marker_names, rejected, \
+    static_cases
 from softarm_model.analysis.cases.fitting import case_errors, ci95_half_widths, Fitter, \
     marker_stats
 from softarm_model.analysis.cases.knobs import candidate_knobs, default_knobs, knob_groups
@@ -151,6 +152,7 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         'after_heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
                                      for c, row in zip(cases, case_errors(cases, held))},
         'explained': bool(chosen),
+        'rejected': rejected(cases),
         'time_s': time.perf_counter() - started,
     }
     return updated, report
