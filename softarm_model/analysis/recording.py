@@ -54,6 +54,12 @@ class Recording:
             if stamps.size > 1 and np.any(np.diff(stamps) < 0):
                 raise ValueError(f'{name} must be sorted')
 
+    @property
+    def start(self):
+        """Return the first stamp of the tension or tracker stream (0 when both are empty)."""
+        firsts = [s[0] for s in (self.tension_stamps, self.tracker_stamps) if s.size]
+        return min(firsts) if firsts else 0.0
+
     def subset(self, mask):
         """Return the recording restricted to the tracker samples where ``mask`` is True."""
         return Recording(self.tension_stamps, self.tensions, self.tracker_stamps[mask],
@@ -218,6 +224,17 @@ class Prediction:
     directions: np.ndarray  # (n, tendons)
     result: object          # SolveResult of the covered samples
     quaternion: np.ndarray = None
+
+    def without(self, rows):
+        """Return a copy with the poses of ``rows`` (bool mask) invalid and NaN."""
+        changed = {'valid': self.valid & ~rows}
+        for name in ('sensor', 'phi', 'quaternion'):
+            value = getattr(self, name)
+            if value is not None:
+                value = value.copy()
+                value[rows] = np.nan
+            changed[name] = value
+        return dataclasses.replace(self, **changed)
 
 
 def predict(params, recording, stamps=None, initial=None, lag_free=False):

@@ -47,21 +47,9 @@ def without_gaps(recording, prediction, time_offset=0.0, max_periods=MAX_GAP_PER
     stamps = recording.tracker_stamps if stamps is None else stamps
     gap = tension_gaps(recording.tension_stamps, np.asarray(stamps) - time_offset,
                        max_periods) & prediction.covered
-    sensor, phi = prediction.sensor.copy(), prediction.phi.copy()
-    sensor[gap], phi[gap] = np.nan, np.nan
-    fields = {k: getattr(prediction, k) for k in Prediction.__dataclass_fields__}
-    return GappedPrediction(**dict(fields, sensor=sensor, phi=phi,
-                                   quaternion=_invalid(prediction.quaternion, gap),
-                                   valid=prediction.valid & ~gap), gap=gap)
-
-
-def _invalid(quaternion, rows):
-    """Return a copy of ``quaternion`` (or None) with ``rows`` NaN."""
-    if quaternion is None:
-        return None
-    quaternion = quaternion.copy()
-    quaternion[rows] = np.nan
-    return quaternion
+    kept = prediction.without(gap)
+    return GappedPrediction(**{k: getattr(kept, k) for k in Prediction.__dataclass_fields__},
+                            gap=gap)
 
 
 def outside_calibrated(prediction):

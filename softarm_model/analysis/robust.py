@@ -209,13 +209,7 @@ def screen_prediction(recording, prediction, account, topic):
                                  dropouts=dropouts_within_cases(recording, result.dropouts))
     rejected = ~result.keep & prediction.valid
     account = add_to_account(account, topic, account_rejections(result, prediction.valid))
-    sensor, phi = prediction.sensor.copy(), prediction.phi.copy()
-    sensor[rejected], phi[rejected] = np.nan, np.nan
-    quaternion = None if prediction.quaternion is None else prediction.quaternion.copy()
-    if quaternion is not None:
-        quaternion[rejected] = np.nan
-    return (dataclasses.replace(prediction, sensor=sensor, phi=phi, quaternion=quaternion,
-                                valid=prediction.valid & ~rejected), account, result)
+    return prediction.without(rejected), account, result
 
 
 def dropouts_within_cases(recording, gaps):
@@ -228,8 +222,8 @@ def dropouts_within_cases(recording, gaps):
     cases = recording.metadata.get('cases') or ()
     if not cases or not recording.tracker_stamps.size:
         return gaps
-    start = min(s[0] for s in (recording.tension_stamps, recording.tracker_stamps) if s.size)
     origin = recording.tracker_stamps[0]
-    spans = [(start + float(c['start_s']), start + float(c['end_s'])) for c in cases]
+    spans = [(recording.start + float(c['start_s']), recording.start + float(c['end_s']))
+             for c in cases]
     middle = [origin + g['start_s'] + 0.5 * g['length_s'] for g in gaps]
     return [g for g, t in zip(gaps, middle) if any(lo <= t <= hi for lo, hi in spans)]

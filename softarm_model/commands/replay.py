@@ -118,7 +118,7 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
             _orientation_errors(recording, prediction)[valid]), 180.0 / np.pi),
         'shape': None,
         'holds': stats.hold_table(find_holds(recording), recording.tip, prediction.sensor,
-                                  prediction.directions, start=_start(recording)),
+                                  prediction.directions, start=recording.start),
         'solve_time_s': solve_s,
         'outside_calibrated_range': stats.outside_calibrated(prediction),
         'tracker_faults': faults.summary(),
@@ -139,11 +139,6 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
                                                         points)
     report['messages'] = account
     return report, arrays
-
-
-def _start(recording):
-    stamps = [s[0] for s in (recording.tension_stamps, recording.tracker_stamps) if s.size]
-    return min(stamps) if stamps else 0.0
 
 
 def _fmt(value, scale=1.0, digits=2):
@@ -259,7 +254,7 @@ def _run(args, params, out, tendon_names, tolerance):
                 from softarm_model.plots.replay import body_shapes
                 paths.append(body_shapes(recording, arrays['prediction'], arrays['markers'],
                                          os.path.join(out.tmp, 'body_shapes.png'),
-                                         case_index(recording, _start(recording))))
+                                         case_index(recording)))
             report['outputs']['plots'] = [out.final(p) for p in paths]
             progress.done()
         if args.through_node:

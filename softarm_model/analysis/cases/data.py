@@ -25,15 +25,11 @@ class Case:
     outliers: int = 0               # tracker samples the robust rule excluded
 
 
-def case_index(recording, start=None):
+def case_index(recording):
     """Tracker sample indices of each case in the metadata ``cases``: [(name, index)]."""
-    stamps = recording.tracker_stamps
-    if start is None:
-        firsts = [s[0] for s in (recording.tension_stamps, stamps) if s.size]
-        start = min(firsts) if firsts else 0.0
+    t = recording.tracker_stamps - recording.start
     out = []
     for case in recording.metadata.get('cases') or ():
-        t = stamps - start
         idx = np.flatnonzero((t >= case['start_s']) & (t <= case['end_s']))
         if idx.size:
             out.append((str(case.get('name', case.get('case'))), idx))
@@ -53,12 +49,7 @@ def from_holds(recording):
 def hold_cases(recording, params):
     """Return the static holds of a time-series recording as ``Case`` s (at least 3)."""
     arm = arm_params(params)
-    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
-    if count != max(len(arm.markers), 1):
-        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
-                         f'/tracker/markers), the params define {len(arm.markers)}')
-    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
-        raise ValueError('the markers must share the tip tracker stamps to fit the holds')
+    count = _tracked_count(recording, arm, max(len(arm.markers), 1), 'to fit the holds')
     cases = []
     for hold in find_holds(recording):
         idx, samples, outliers = _screened_samples(recording, hold.tracker_index, count)
@@ -73,6 +64,17 @@ def hold_cases(recording, params):
         raise ValueError(f'the recording has {len(cases)} static holds with tracker samples; '
                          f'at least 3 are needed to fit a 3-D arm on its holds')
     return _usable(cases)
+
+
+def _tracked_count(recording, arm, expected, purpose):
+    """Return the bag's tracked points (tip + markers); ValueError unless ``expected``."""
+    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
+    if count != expected:
+        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
+                         f'/tracker/markers), the params define {len(arm.markers)}')
+    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
+        raise ValueError(f'the markers must share the tip tracker stamps {purpose}')
+    return count
 
 
 def _finite_samples(recording, idx, count):
@@ -116,12 +118,7 @@ def static_cases(recording, params):
     arm = arm_params(params)
     if not arm.markers:
         raise ValueError('the params define no markers (marker_points): nothing to fit')
-    count = 1 + (recording.markers.shape[1] if recording.markers is not None else 0)
-    if count != len(arm.markers):
-        raise ValueError(f'the bag has {count} markers (tip tracker + {count - 1} on '
-                         f'/tracker/markers), the params define {len(arm.markers)}')
-    if count > 1 and not np.array_equal(recording.marker_stamps, recording.tracker_stamps):
-        raise ValueError('the markers must share the tip tracker stamps in a static recording')
+    count = _tracked_count(recording, arm, len(arm.markers), 'in a static recording')
     found = case_index(recording)
     if len(found) < 3:
         raise ValueError(f'the recording lists {len(found)} static cases with tracker samples '
