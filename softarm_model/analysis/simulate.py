@@ -13,7 +13,8 @@ import numpy as np
 from softarm_model.analysis.recording import PLATEAU_S, Recording, register, solve_batch, \
     turning_directions
 from softarm_model.model import effects, solve
-from softarm_model.model.effects import arm_params, quaternion_product
+from softarm_model.model.effects import arm_params, quaternion_product, \
+    rotation_quaternion
 from softarm_model.model.inputs import TENDON_NAMES
 
 
@@ -182,11 +183,7 @@ def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
     sensor, registered = effects.sensor_pose(truth, sensor, result.quaternion[:, -1])
     tip = sensor + rng.normal(0.0, noise.tracker_m, sensor.shape)
     turn = rng.normal(0.0, noise.tracker_rad, (n, 3))
-    angle = np.linalg.norm(turn, axis=1)
-    axis = turn / np.where(angle > 0, angle, 1.0)[:, None]
-    delta = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axis],
-                           axis=1)
-    wxyz = quaternion_product(registered, delta)
+    wxyz = quaternion_product(registered, rotation_quaternion(turn))
     quaternion = wxyz[:, [1, 2, 3, 0]]
     x, y, z, w = quaternion.T
     tip_phi = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))

@@ -205,11 +205,11 @@ def rotation_matrix(rotvec):
 
 
 def rotation_quaternion(rotvec):
-    """Return the unit quaternion (w, x, y, z) of the rotation vector ``rotvec``."""
+    """Return the unit quaternions (..., 4) (w, x, y, z) of rotation vectors (..., 3)."""
     r = np.asarray(rotvec, dtype=float)
-    angle = float(np.linalg.norm(r))
-    axis = r / angle if angle > 0.0 else r
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    axis = r / np.where(angle > 0.0, angle, 1.0)
+    return np.concatenate([np.cos(angle / 2), np.sin(angle / 2) * axis], axis=-1)
 
 
 def quaternion_product(a, b):
