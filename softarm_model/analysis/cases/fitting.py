@@ -6,6 +6,7 @@ from scipy.optimize import least_squares
 
 from softarm_model.analysis.cases.data import predict_cases
 from softarm_model.analysis.cases.knobs import KNOBS, LAW_KNOBS, LOG_KNOBS
+from softarm_model.analysis.replay import error_stats
 from softarm_model.model.effects import arm_params
 
 FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
@@ -117,12 +118,10 @@ def marker_stats(names, cases, points, length):
     """Per marker {name, mean, rms, max} [m] and the mean in % of the arm length."""
     out = []
     for name, errors in zip(names, sample_errors(cases, points)):
-        errors = errors[np.isfinite(errors)]
-        mean = float(errors.mean()) if errors.size else None
-        out.append({'name': name, 'mean': mean,
-                    'rms': float(np.sqrt(np.mean(errors ** 2))) if errors.size else None,
-                    'max': float(errors.max()) if errors.size else None,
-                    'mean_percent_length': None if mean is None else 100.0 * mean / length})
+        stats = error_stats(errors)
+        out.append({'name': name, 'mean': stats['mean'], 'rms': stats['rms'],
+                    'max': stats['max'], 'mean_percent_length':
+                    None if stats['mean'] is None else 100.0 * stats['mean'] / length})
     return out
 
 
