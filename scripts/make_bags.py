@@ -4,7 +4,8 @@ Regenerate the shipped bags in bags/ deterministically (same bytes on every run)
 
 - bags/table1: the seed paper's Table I, eight MEASURED static points;
 - bags/soromox: the SoRoMoX tentacle's eight MEASURED identification cases (MIT licence),
-  from ../shared/data/soromox (or --soromox DIR);
+  from ../shared/data/soromox (or --soromox DIR: any folder of that layout, e.g. other
+  recordings of the arm: the cases are the rows of its identification.csv);
 - bags/sweep_clean, bags/sweep_friction: SYNTHETIC two-minute sweeps from the digital twin.
 
 Usage: ``python scripts/make_bags.py [--only NAME ...] [--out DIR]``.
@@ -12,6 +13,7 @@ Usage: ``python scripts/make_bags.py [--only NAME ...] [--out DIR]``.
 import argparse
 import csv
 import os
+import re
 import shutil
 import sys
 
@@ -23,8 +25,6 @@ from softarm_model.cli import main as softarm
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SOROMOX = os.path.join(os.path.dirname(ROOT), 'shared', 'data', 'soromox')
-SOROMOX_CASES = ('m1_u01', 'm1_u015', 'm1_u02', 'm1_u025',
-                 'm2_u01', 'm2_u015', 'm2_u02', 'm2_u025')
 SOROMOX_RATE_HZ = 50.0   # tensions at the tracker's (decimated) rate
 SOROMOX_RAMP_S = 1.0     # linear ramp between cases; no tracker sample during it
 START = 1767225600.0     # 2026-01-01T00:00:00Z; the paper gives no times, these are invented
@@ -79,20 +79,39 @@ def _read_csv(path, label_column=False):
     return rows[0], [row[0] for row in rows[1:]], np.array([r[first:] for r in rows[1:]], float)
 
 
+def _columns(header, pattern):
+    """Return [(index, name)] of the header's columns matching ``pattern``, in file order."""
+    return [(i, name) for i, name in enumerate(header) if re.fullmatch(pattern, name)]
+
+
 def soromox_recording(data_dir=SOROMOX):
     """
-    Return the tentacle's 8 identification cases as one Recording (MEASURED).
+    Return the tentacle's static cases in ``data_dir`` as one Recording (MEASURED).
 
-    Each case holds its commanded tensions (constant) over its frames; 1 s linear ramps join
-    the cases. The tip tracker is M4; the markers are M1, M2, M3 (positions only).
+    The cases are the rows of ``identification.csv``, in its order, with their tensions
+    (columns ``T<k>_N``); each case's frames are ``identification/<case>.csv`` (``t_s``,
+    then ``m<k>_{x,y,z}_m``). Each case holds its commanded tensions (constant) over its
+    frames; 1 s linear ramps join the cases. The tip tracker is the last marker, the others
+    go on /tracker/markers (positions only).
     """
-    _, names, table = _read_csv(os.path.join(data_dir, 'identification.csv'), True)
-    levels = {case: row[:2] for case, row in zip(names, table)}
+    header, names, table = _read_csv(os.path.join(data_dir, 'identification.csv'), True)
+    tension_columns = [i - 1 for i, _ in _columns(header, r'T\d+_N')]
+    if not names or not tension_columns:
+        raise SystemExit(f'{data_dir}/identification.csv: no cases or no T<k>_N columns')
+    levels = {case: row[tension_columns] for case, row in zip(names, table)}
     tension_t, tension_v, tracker_t, tip, markers, cases = [], [], [], [], [], []
-    start, previous = START, None
-    for case in SOROMOX_CASES:
+    start, previous, marker_names = START, None, None
+    for case in names:
         header, _, frames = _read_csv(os.path.join(data_dir, 'identification', case + '.csv'))
-        assert header[0] == 't_s' and len(header) == 13, header
+        matches = (re.fullmatch(r'm(\d+)_[xyz]_m', h) for h in header)
+        found = sorted({m.group(1) for m in matches if m}, key=int)
+        expected = ['t_s'] + [f'm{k}_{axis}_m' for k in found for axis in 'xyz']
+        if header != expected or len(found) < 2:
+            raise SystemExit(f'{case}.csv: expected t_s then m<k>_x_m, m<k>_y_m, m<k>_z_m '
+                             f'for two or more markers, got {header}')
+        if marker_names not in (None, found):
+            raise SystemExit(f'{case}.csv: markers {found}, the first case has {marker_names}')
+        marker_names = found
         level = levels[case]
         if previous is not None:
             ramp = np.arange(1, int(SOROMOX_RAMP_S * SOROMOX_RATE_HZ)) / SOROMOX_RATE_HZ
@@ -100,16 +119,17 @@ def soromox_recording(data_dir=SOROMOX):
             tension_v.append(previous + np.outer(ramp / SOROMOX_RAMP_S, level - previous))
             start += SOROMOX_RAMP_S
         stamps = start + frames[:, 0]
-        points = frames[:, 1:].reshape(-1, 4, 3)
+        points = frames[:, 1:].reshape(-1, len(found), 3)
         tension_t.append(stamps)
         tension_v.append(np.repeat(level[None, :], stamps.size, axis=0))
         tracker_t.append(stamps)
-        tip.append(points[:, 3])
-        markers.append(points[:, :3])
+        tip.append(points[:, -1])
+        markers.append(points[:, :-1])
         cases.append({'case': case, 'tensions_n': level.tolist(),
                       'start_s': round(float(stamps[0] - START), 6),
                       'end_s': round(float(stamps[-1] - START), 6)})
         start, previous = stamps[-1] + 1.0 / SOROMOX_RATE_HZ, level
+    labels = [f'M{k}' for k in marker_names]
     tracker_stamps = np.concatenate(tracker_t)
     return Recording(
         tension_stamps=np.concatenate(tension_t), tensions=np.concatenate(tension_v),
@@ -118,14 +138,14 @@ def soromox_recording(data_dir=SOROMOX):
         marker_stamps=tracker_stamps, markers=np.concatenate(markers), synthetic=False,
         description=('MEASURED: SoRoMoX soft tentacle (github.com/tud-phi/soromox, '
                      'paper_results/secVa_system_identification, commit 4f03054a; MIT '
-                     'licence, see LICENSE-soromox.txt), the 8 static identification '
-                     'cases. Tensions are the commanded values (file value / 0.0325). Tip '
-                     'tracker = M4, markers = M1, M2, M3; orientation was not measured. '
-                     'Stamps are invented.'),
+                     f'licence, see LICENSE-soromox.txt), the {len(names)} static '
+                     'identification cases. Tensions are the commanded values (file value / '
+                     f'0.0325). Tip tracker = {labels[-1]}, markers = {", ".join(labels[:-1])}; '
+                     'orientation was not measured. Stamps are invented.'),
         metadata={'source': 'SoRoMoX, tud-phi/soromox @ 4f03054a, MIT licence',
                   'licence': 'MIT (Copyright (c) 2025-2026 SoRoMoX contributors)',
                   'frame': 'softarm_base: x_sa = -z, y_sa = x, z_sa = -y of the authors',
-                  'tip_tracker': 'M4', 'markers': ['M1', 'M2', 'M3'],
+                  'tip_tracker': labels[-1], 'markers': labels[:-1],
                   'cases': cases})
 
 
