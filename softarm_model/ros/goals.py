@@ -136,7 +136,18 @@ class GoalServer:
         # Compile the sensitivity kernels (numba, cached on disk) before the first input.
         warm = jacobian(node._params, np.ones(len(node._settings.tendon_names)))
         if self.goal_sub is not None and warm.ok:
-            inverse(node._params, warm.tip[:3] if node._params.spatial else warm.tip[:2])
+            # With the goals' bounds, so that a 3-D arm's restart table is solved here too.
+            try:
+                bounds = self._bounds(node._params)
+            except ValueError:
+                bounds = None           # refused again, and counted, at the first goal
+            inverse(node._params, warm.tip[:3] if node._params.spatial else warm.tip[:2],
+                    bounds=bounds)
+
+    def _bounds(self, params):
+        """Return the goals' TensionBounds from the live parameters (ValueError if bad)."""
+        high = self._value('goals.max_tension') or None
+        return TensionBounds.for_params(params, self._value('goals.min_tension'), high)
 
     def _value(self, name):
         """Return the live value of node parameter ``name`` (from the node's Settings)."""
@@ -190,9 +201,8 @@ class GoalServer:
             return
         if params is not self._params_seen:
             self._params_seen, self._previous = params, None
-        high = self._value('goals.max_tension') or None
         try:
-            bounds = TensionBounds.for_params(params, self._value('goals.min_tension'), high)
+            bounds = self._bounds(params)
         except ValueError as err:
             self.counts['failed'] += 1
             node._throttled('error', 'goal bounds', f'goal tension bounds: {err}')
