@@ -1,5 +1,6 @@
 """The 3-D rod (docs/model3d.md): planar special case, symmetry, invariants, order, scipy."""
 import csv
+import dataclasses
 import math
 import os
 
@@ -348,3 +349,55 @@ def test_points_at_interpolates_the_3d_curve_to_fourth_order():
     assert points.shape == (arc.size, 3)
     assert np.abs(points - positions(fine)[::5]).max() < 1e-8
     assert np.abs(coarse.points_at(coarse.X) - positions(coarse)).max() < 1e-15
+
+
+def _soft_tentacle():
+    """The SoRoMoX tentacle at a calibrated stiffness: a thin, soft, tapered distal end."""
+    params = load_params(os.path.join(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__))), 'config', 'soromox.yaml'))
+    body = dataclasses.replace(params.body, youngs_modulus=681462.0, ei_law=(0.1753, 1.0))
+    return params.replace(ei_scale=0.2354, body=body)
+
+
+def _chord_over_arc(result):
+    """
+    Largest node-to-node chord over its stretched arc length (<= 1 for a curve).
+
+    The larger lambda of the two nodes bounds a step's stretch: at a tendon anchor the node
+    stores the proximal (compressed) side.
+    """
+    points = np.stack([result.x, result.y, result.z], axis=-1)
+    chords = np.linalg.norm(np.diff(points, axis=-2), axis=-1)
+    lam = np.maximum(result.lam[..., 1:], result.lam[..., :-1])
+    return np.max(chords / (lam * np.diff(result.X)), axis=-1)
+
+
+def test_a_root_the_grid_cannot_resolve_is_not_a_shape():
+    """
+    A cold solve no longer accepts a spiral of the thin end where R stopped being a rotation.
+
+    From the straight arm, tendon_1 at 2.77 N and tendon_2 at 1.0 N once met m(L) = 0 on a
+    distal end that RK4 could not follow: status OK, the tip 19 m from the base. The solve
+    now finds the shape that a warm start from 0.5 N reaches.
+    """
+    params = _soft_tentacle()
+    cold = solve(params, [2.7669, 1.0])
+    warm = solve(params, [[2.7669, 0.5], [2.7669, 1.0]])
+    assert cold.ok and np.all(warm.status == Status.OK)
+    np.testing.assert_allclose(cold.sensor, warm.sensor[1], atol=1e-6)
+    assert _chord_over_arc(cold) <= 1.0 + 1e-3
+    assert np.linalg.norm(cold.sensor) < params.length + params.sensor_offset
+
+
+def test_every_solved_shape_is_a_curve_of_the_arm():
+    """Over a tension grid of the soft tentacle, each OK solve is a curve: chord <= arc."""
+    params = _soft_tentacle()
+    rng = np.random.default_rng(3)
+    tensions = rng.uniform(0.0, 8.0, size=(40, 2))
+    tensions[rng.random(40) < 0.5, rng.integers(0, 2)] = 0.0
+    for row in tensions:
+        result = solve(params, row)
+        if result.ok:
+            assert _chord_over_arc(result) <= 1.0 + 1e-3, row
+    batch = solve(params, tensions)
+    assert np.all(_chord_over_arc(batch)[batch.status == Status.OK] <= 1.0 + 1e-3)

@@ -33,6 +33,8 @@ N_CURVE = 11
 # Columns of the per-sample info row.
 I_STATUS, I_ITER, I_RESIDUAL, I_M0, I_SLOPE, I_OUT_OF_RANGE, I_SENSOR_X, I_SENSOR_Y = range(8)
 N_INFO = 8
+# |tangent|^2 - 1 of the RK4 frame beyond which a curl is too tight for the grid (both kernels).
+FRAME_DRIFT_MAX = 1e-2
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
@@ -147,6 +149,20 @@ def integrate(m0, t1, t2, k, ei_c, ae_c, nodes, curve):
 
 
 @numba.njit(cache=True)
+def _resolved(curve, nodes):
+    """
+    Return True if (cos, sin) stayed a unit vector along ``curve`` (within FRAME_DRIFT_MAX).
+
+    RK4 keeps it one only while the grid resolves the bend; a curl too tight for the grid
+    lets it grow, and a zero residual there is not a solution.
+    """
+    for i in range(nodes):
+        if not abs(curve[i, S_C] ** 2 + curve[i, S_S] ** 2 - 1.0) <= FRAME_DRIFT_MAX:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
 def shoot(t1, t2, k, ei_c, ae_c, nodes, tol, max_iter, m_guess, slope_guess, curve, info):
     """
     Solve for M(0) by secant iteration; ``curve`` holds the accepted integration.
@@ -182,6 +198,8 @@ def shoot(t1, t2, k, ei_c, ae_c, nodes, tol, max_iter, m_guess, slope_guess, cur
         m_a, f_a = m_b, f_b
         if status == NOT_CONVERGED and abs(f_a) <= tol:
             status = OK
+    if status == OK and not _resolved(curve, nodes):
+        status = NONPHYSICAL
     info[I_STATUS] = status
     info[I_ITER] = it
     info[I_RESIDUAL] = f_a

@@ -15,7 +15,8 @@ import numba
 import numpy as np
 
 # One status code set and one float policy for both kernels (and one polynomial evaluator).
-from softarm_model.model._kernel import _horner, FAST, NONPHYSICAL, NOT_CONVERGED, OK
+from softarm_model.model._kernel import (_horner, FAST, FRAME_DRIFT_MAX, NONPHYSICAL,
+                                         NOT_CONVERGED, OK)
 
 # Constants vector.
 C_GX, C_GY, C_GZ, C_MU, C_EIS, C_SENSOR, C_EI_LO, C_EI_HI, C_AE_LO, C_AE_HI = range(10)
@@ -211,6 +212,22 @@ def _solve3(a, b, out):
 
 
 @numba.njit(cache=True)
+def _resolved(curve):
+    """
+    Return True if R stayed a rotation along ``curve`` (|R e_x|^2 - 1 within FRAME_DRIFT_MAX).
+
+    RK4 keeps R a rotation only while the grid resolves the bend (|u| h small). A curl too
+    tight for the grid makes R grow, and m(L) = 0 can then hold on a shape that is not a
+    solution (a spiral of the thin distal end), so such a root is not accepted.
+    """
+    for i in range(curve.shape[0]):
+        t2 = curve[i, S_R] ** 2 + curve[i, S_R + 3] ** 2 + curve[i, S_R + 6] ** 2
+        if not abs(t2 - 1.0) <= FRAME_DRIFT_MAX:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
 def _norm_inf(v):
     return max(abs(v[0]), abs(v[1]), abs(v[2]))
 
@@ -257,7 +274,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                      ae_c, curve, f, work):
         return NONPHYSICAL, it
     if _norm_inf(f) <= tol:
-        return OK, it
+        return (OK if _resolved(curve) else NONPHYSICAL), it
     fresh = False           # jac was just rebuilt at x
     at_x = True             # curve holds the integration at x
     while it < max_iter:
@@ -299,7 +316,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                 f[c] = ft[c]
             fresh = False
             if _norm_inf(f) <= tol:
-                return OK, it
+                return (OK if _resolved(curve) else NONPHYSICAL), it
             if poor and it + 3 < max_iter:
                 it += 3
                 if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,
