@@ -352,9 +352,8 @@ def test_points_at_interpolates_the_3d_curve_to_fourth_order():
 
 
 def _soft_tentacle():
-    """The SoRoMoX tentacle at a calibrated stiffness: a thin, soft, tapered distal end."""
-    params = load_params(os.path.join(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__))), 'config', 'soromox.yaml'))
+    """Return the SoRoMoX tentacle at a calibrated stiffness: a thin, soft, tapered end."""
+    params = load_params(os.path.join(CONFIG, 'soromox.yaml'))
     body = dataclasses.replace(params.body, youngs_modulus=681462.0, ei_law=(0.1753, 1.0))
     return params.replace(ei_scale=0.2354, body=body)
 
