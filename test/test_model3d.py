@@ -400,3 +400,25 @@ def test_every_solved_shape_is_a_curve_of_the_arm():
             assert _chord_over_arc(result) <= 1.0 + 1e-3, row
     batch = solve(params, tensions)
     assert np.all(_chord_over_arc(batch)[batch.status == Status.OK] <= 1.0 + 1e-3)
+
+
+def test_cold_solves_of_the_tentacle_reach_the_batch_shapes():
+    """
+    The tentacle's 22 recorded inputs (geometry.md), solved cold one at a time, all succeed.
+
+    A cold start on this soft, tapered arm leans on the continuation in the tensions; with
+    fixed quarters, three of them (5.54 N alone, 6.15 N with 3.08 or 4.62 N) ended
+    NONPHYSICAL, while a batch solve, warm from its neighbours, found them.
+    """
+    params = _soft_tentacle()
+    levels = [0.05, 0.1, 0.12, 0.15, 0.18, 0.2, 0.25]
+    pairs = [(u, 0.0) for u in levels] + [(0.0, u) for u in levels] + [
+        (0.1, 0.1), (0.2, 0.2), (0.1, 0.2), (0.15, 0.2), (0.2, 0.1), (0.2, 0.15),
+        (0.1, 0.05), (0.05, 0.1)]
+    tensions = np.array(pairs) / 0.0325
+    batch = solve(params, tensions)
+    assert np.all(batch.status == Status.OK)
+    for row, sensor in zip(tensions, batch.sensor):
+        cold = solve(params, row)
+        assert cold.ok, row
+        np.testing.assert_allclose(cold.sensor, sensor, atol=1e-6)

@@ -36,6 +36,7 @@ I_JAC = 6         # 9 entries, row-major
 I_OUT_OF_RANGE = 15
 I_SENSOR = 16     # 3 entries
 N_INFO = 19
+CONTINUATION_MIN_STEP = 1.0 / 64.0   # smallest share of the tensions a stage may add
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
@@ -354,6 +355,51 @@ def _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae
 
 
 @numba.njit(cache=True)
+def _continuation(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
+                  max_iter, x, jac, curve, scratch, f, work):
+    """
+    Solve by continuation in the tensions from the straight arm; return (status, iterations).
+
+    Stages of a quarter of the tensions, each warm from the last solved one; a stage that
+    fails is halved (down to 1/64), a stage that succeeds lets the next one grow back.
+    """
+    n = tensions.shape[0]
+    stage = np.empty(n)
+    good_x = np.zeros(3)
+    good_jac = np.empty(9)
+    for j in range(n):
+        stage[j] = 0.25 * tensions[j]
+    _cold_jacobian(stage, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, good_jac)
+    done = 0.0
+    step = 0.25
+    it = 0
+    status = NOT_CONVERGED
+    while done < 1.0 and step >= CONTINUATION_MIN_STEP:
+        target = min(1.0, done + step)
+        for j in range(n):
+            stage[j] = tensions[j] * target
+        for c in range(3):
+            x[c] = good_x[c]
+        for c in range(9):
+            jac[c] = good_jac[c]
+        status, used = _newton(stage, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
+                               ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
+        it += used
+        if status == OK:
+            done = target
+            for c in range(3):
+                good_x[c] = x[c]
+            for c in range(9):
+                good_jac[c] = jac[c]
+            step = min(2.0 * step, 0.25)
+        else:
+            step *= 0.5
+    if done < 1.0:
+        return (status if status != OK else NOT_CONVERGED), it
+    return OK, it
+
+
+@numba.njit(cache=True)
 def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, tol,
           max_iter, guess, jac_guess, refine, curve, info):
     """
@@ -361,10 +407,9 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
 
     ``guess`` NaN asks for a cold start from the straight arm (m(0) = 0) and ``jac_guess``
     NaN for the cantilever estimate. A warm start that fails is retried cold; a cold start
-    that fails is retried by continuation in the tensions (1/4, 1/2, 3/4, 1 of them), each
-    stage warm-starting the next. With ``refine``, a solve that began from the estimate
-    stores a finite-difference d m(L)/d m(0) (3 integrations), so that a warm start from it
-    takes one step less.
+    that fails is retried by continuation in the tensions (``_continuation``). With
+    ``refine``, a solve that began from the estimate stores a finite-difference
+    d m(L)/d m(0) (3 integrations), so that a warm start from it takes one step less.
     """
     x = np.empty(3)
     f = np.empty(3)
@@ -393,19 +438,10 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
         estimated = True
     if status != OK:
         estimated = True
-        x[:] = 0.0
-        stage = np.empty(tensions.shape[0])
-        for k in range(1, 5):
-            for j in range(tensions.shape[0]):
-                stage[j] = tensions[j] * k / 4.0
-            if k == 1:
-                _cold_jacobian(stage, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
-                               jac)
-            status, used = _newton(stage, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth,
-                                   ei_c, ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
-            it += used
-            if status != OK:
-                break
+        status, used = _continuation(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth,
+                                     sth, ei_c, ae_c, tol, max_iter, x, jac, curve, scratch,
+                                     f, work)
+        it += used
     if status == OK and estimated and refine and it > 1:
         # The secant matrix of a start from the estimate is poor warm-start data (a warm
         # start from it takes 3 steps, from the true d m(L)/d m(0) one): rebuild it at x.
