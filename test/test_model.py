@@ -377,3 +377,29 @@ def test_points_between_nodes_are_fourth_order():
     at_nodes = coarse.points_at(coarse.X)
     np.testing.assert_allclose(at_nodes[..., 0], coarse.x, atol=1e-15)
     assert at_nodes.shape == (2, PAPER.nodes, 2)
+
+
+def test_a_bend_too_tight_for_the_grid_is_unresolved_not_a_shape():
+    """
+    A root on which RK4's (cos, sin) left the unit circle is UNRESOLVED; OK shapes are right.
+
+    At 2 % of the paper's stiffness the 16-node grid cannot follow some bends. Such roots
+    were OK with the tip up to 16 mm from a 321-node solve. Now every OK shape lies within
+    0.5 mm of the fine one, the others say UNRESOLVED (solve and Jacobian alike), and more
+    nodes resolve them.
+    """
+    from softarm_model.model.jacobian import jacobian
+    soft = PAPER.replace(ei_scale=0.02)
+    fine = soft.replace(nodes=321)
+    coarse = solve(soft, [1.0, 7.3])
+    assert coarse.status == Status.UNRESOLVED and np.all(np.isnan(coarse.y))
+    assert 'unresolved' in coarse.message
+    assert solve(fine, [1.0, 7.3]).ok
+    assert not jacobian(soft, np.array([1.0, 7.3])).ok
+    assert jacobian(fine, np.array([1.0, 7.3])).ok
+    tensions = np.random.default_rng(0).uniform(0.0, 12.0, size=(60, 2))
+    batch, reference = solve(soft, tensions), solve(fine, tensions)
+    ok = batch.status == Status.OK
+    assert 0 < ok.sum() < ok.size and np.all(reference.status == Status.OK)
+    assert Status.UNRESOLVED in set(batch.status[~ok])
+    assert np.max(np.abs(batch.tip[ok, :2] - reference.tip[ok, :2])) < 0.5e-3

@@ -408,7 +408,7 @@ def test_cold_solves_of_the_tentacle_reach_the_batch_shapes():
 
     A cold start on this soft, tapered arm leans on the continuation in the tensions; with
     fixed quarters, three of them (5.54 N alone, 6.15 N with 3.08 or 4.62 N) ended
-    NONPHYSICAL, while a batch solve, warm from its neighbours, found them.
+    failed, while a batch solve, warm from its neighbours, found them.
     """
     params = _soft_tentacle()
     levels = [0.05, 0.1, 0.12, 0.15, 0.18, 0.2, 0.25]

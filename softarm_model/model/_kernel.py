@@ -19,6 +19,7 @@ FAST = {'contract', 'arcp', 'nsz', 'reassoc', 'afn'}
 OK = 0
 NOT_CONVERGED = 1
 NONPHYSICAL = 2
+UNRESOLVED = 3       # a root on which the RK4 frame left the rotations: the grid is too coarse
 
 # Layout of the constants vector.
 (C_L, C_RC, C_RHO0, C_MP, C_GX, C_GY, C_MU, C_EIS, C_S1, C_S2, C_SENSOR, C_EI_LO, C_EI_HI,
@@ -153,8 +154,9 @@ def _resolved(curve, nodes):
     """
     Return True if (cos, sin) stayed a unit vector along ``curve`` (within FRAME_DRIFT_MAX).
 
-    RK4 keeps it one only while the grid resolves the bend; a curl too tight for the grid
-    lets it grow, and a zero residual there is not a solution.
+    RK4 keeps it one only while the grid resolves the bend (|kappa| h small). Beyond that it
+    shrinks, then grows, and a zero residual there is not a solution of the arm: its shape is
+    off by more than the grid's error, or a spiral. More ``nodes`` resolve it.
     """
     for i in range(nodes):
         if not abs(curve[i, S_C] ** 2 + curve[i, S_S] ** 2 - 1.0) <= FRAME_DRIFT_MAX:
@@ -199,7 +201,7 @@ def shoot(t1, t2, k, ei_c, ae_c, nodes, tol, max_iter, m_guess, slope_guess, cur
         if status == NOT_CONVERGED and abs(f_a) <= tol:
             status = OK
     if status == OK and not _resolved(curve, nodes):
-        status = NONPHYSICAL
+        status = UNRESOLVED
     info[I_STATUS] = status
     info[I_ITER] = it
     info[I_RESIDUAL] = f_a

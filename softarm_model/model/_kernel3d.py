@@ -16,7 +16,7 @@ import numpy as np
 
 # One status code set and one float policy for both kernels (and one polynomial evaluator).
 from softarm_model.model._kernel import (_horner, FAST, FRAME_DRIFT_MAX, NONPHYSICAL,
-                                         NOT_CONVERGED, OK)
+                                         NOT_CONVERGED, OK, UNRESOLVED)
 
 # Constants vector.
 C_GX, C_GY, C_GZ, C_MU, C_EIS, C_SENSOR, C_EI_LO, C_EI_HI, C_AE_LO, C_AE_HI = range(10)
@@ -218,8 +218,9 @@ def _resolved(curve):
     Return True if R stayed a rotation along ``curve`` (|R e_x|^2 - 1 within FRAME_DRIFT_MAX).
 
     RK4 keeps R a rotation only while the grid resolves the bend (|u| h small). A curl too
-    tight for the grid makes R grow, and m(L) = 0 can then hold on a shape that is not a
-    solution (a spiral of the thin distal end), so such a root is not accepted.
+    tight for the grid shrinks or grows R, and m(L) = 0 can then hold on a shape that is not
+    a solution (off by more than the grid's error, or a spiral of a thin distal end): such a
+    root is UNRESOLVED.
     """
     for i in range(curve.shape[0]):
         t2 = curve[i, S_R] ** 2 + curve[i, S_R + 3] ** 2 + curve[i, S_R + 6] ** 2
@@ -275,7 +276,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                      ae_c, curve, f, work):
         return NONPHYSICAL, it
     if _norm_inf(f) <= tol:
-        return (OK if _resolved(curve) else NONPHYSICAL), it
+        return (OK if _resolved(curve) else UNRESOLVED), it
     fresh = False           # jac was just rebuilt at x
     at_x = True             # curve holds the integration at x
     while it < max_iter:
@@ -317,7 +318,7 @@ def _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_
                 f[c] = ft[c]
             fresh = False
             if _norm_inf(f) <= tol:
-                return (OK if _resolved(curve) else NONPHYSICAL), it
+                return (OK if _resolved(curve) else UNRESOLVED), it
             if poor and it + 3 < max_iter:
                 it += 3
                 if _fd_jacobian(x, f, tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth,

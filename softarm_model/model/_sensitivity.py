@@ -12,9 +12,10 @@ import math
 import numba
 import numpy as np
 
-from softarm_model.model._kernel import (_rates, _sample, C_EIS, C_L, C_MU, C_RC, C_S1, C_S2,
-                                         FAST, N_STATE, NONPHYSICAL, NOT_CONVERGED, OK, S_C, S_M,
-                                         S_PHI, S_S, S_T1, S_T2, S_X, S_Y)
+from softarm_model.model._kernel import (_rates, _resolved, _sample, C_EIS, C_L, C_MU, C_RC,
+                                         C_S1, C_S2, FAST, N_STATE, NONPHYSICAL, NOT_CONVERGED,
+                                         OK, S_C, S_M, S_PHI, S_S, S_T1, S_T2, S_X, S_Y,
+                                         UNRESOLVED)
 
 # Tangent columns: one per base tension, then the shooting unknown M(0).
 P_M0 = S_T2 - S_T1 + 1
@@ -203,6 +204,8 @@ def shoot_tangent(t1, t2, k, ei_c, ae_c, nodes, tol, max_iter, m_guess, curve, d
             status = OK
             break
         m_a -= f_a / dres[P_M0]
+    if status == OK and not _resolved(curve, nodes):
+        status = UNRESOLVED               # as _kernel.shoot: the grid does not follow the bend
     info[J_STATUS] = status
     info[J_ITER] = it
     info[J_RESIDUAL] = f_a

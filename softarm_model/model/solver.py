@@ -19,6 +19,7 @@ class Status(enum.IntEnum):
     OK = _kernel.OK
     NOT_CONVERGED = _kernel.NOT_CONVERGED
     NONPHYSICAL = _kernel.NONPHYSICAL    # lambda^2 <= 0 or a stiffness <= 0 on the way
+    UNRESOLVED = _kernel.UNRESOLVED      # the root's bend is too tight for the grid: more nodes
 
 
 METHODS = ('shooting', 'functional')
