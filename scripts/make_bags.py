@@ -79,11 +79,6 @@ def _read_csv(path, label_column=False):
     return rows[0], [row[0] for row in rows[1:]], np.array([r[first:] for r in rows[1:]], float)
 
 
-def _columns(header, pattern):
-    """Return [(index, name)] of the header's columns matching ``pattern``, in file order."""
-    return [(i, name) for i, name in enumerate(header) if re.fullmatch(pattern, name)]
-
-
 def soromox_recording(data_dir=SOROMOX):
     """
     Return the tentacle's static cases in ``data_dir`` as one Recording (MEASURED).
@@ -95,7 +90,8 @@ def soromox_recording(data_dir=SOROMOX):
     go on /tracker/markers (positions only).
     """
     header, names, table = _read_csv(os.path.join(data_dir, 'identification.csv'), True)
-    tension_columns = [i - 1 for i, _ in _columns(header, r'T\d+_N')]
+    # header[0] labels the case column, which the table leaves out.
+    tension_columns = [i - 1 for i, name in enumerate(header) if re.fullmatch(r'T\d+_N', name)]
     if not names or not tension_columns:
         raise SystemExit(f'{data_dir}/identification.csv: no cases or no T<k>_N columns')
     levels = {case: row[tension_columns] for case, row in zip(names, table)}
@@ -178,7 +174,10 @@ def main(argv=None):
                         help='the SoRoMoX data folder (identification.csv, identification/)')
     args = parser.parse_args(argv)
     for name in args.only:
-        print(make(name, args.out, args.soromox))
+        try:
+            print(make(name, args.out, args.soromox))
+        except (OSError, ValueError) as err:     # a missing or malformed data file
+            raise SystemExit(f'make_bags {name}: {err}') from None
     return 0
 
 
