@@ -3,8 +3,9 @@ Benchmark calibrate + discover on the MEASURED SoRoMoX bag (8 static cases, 4 ma
 
 Prints wall and CPU time of each stage in process (after the numba cache is warm) beside
 one batch solve of the 8 cases measured in the same run, and the held-out figures. Target:
-the whole calibrate + discover run <= 60 s. Last, what the model family can reach: each
-case fitted alone with its own stiffness scales. Run:
+the whole calibrate + discover run <= 60 s. Then what the model family can reach: each
+case fitted alone with its own stiffness scales. Last, the tentacle's 22 recorded inputs
+(geometry.md) solved cold one at a time with the discovered params, beside the batch. Run:
 
     .venv/bin/python benchmarks/bench_soromox.py
 """
@@ -16,10 +17,14 @@ import numpy as np
 from softarm_model.analysis.cases import calibrate_cases, discover_cases, Fitter, \
     predict_cases, static_cases
 from softarm_model.bag import read_recording
-from softarm_model.model import load_params
+from softarm_model.model import load_params, solve, Status
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TARGET_S = 60.0
+SPOOL_M = 0.0325                # the data's tensions are (file value) / 0.0325
+LEVELS = (0.05, 0.1, 0.12, 0.15, 0.18, 0.2, 0.25)
+PAIRS = ((0.1, 0.1), (0.2, 0.2), (0.1, 0.2), (0.15, 0.2), (0.2, 0.1), (0.2, 0.15),
+         (0.1, 0.05), (0.05, 0.1))
 
 
 def _timed(fn, *args, **kwargs):
@@ -52,7 +57,7 @@ def main():
     predict_cases(params, tensions)                     # compile / load the cache
     _, solve_s, _ = _timed(predict_cases, params, tensions)
     (fitted, cal), cal_s, cal_cpu = _timed(calibrate_cases, recording, params)
-    (_, disc), disc_s, disc_cpu = _timed(discover_cases, recording, fitted)
+    (updated, disc), disc_s, disc_cpu = _timed(discover_cases, recording, fitted)
     total = cal_s + disc_s
     print(f'batch solve of the 8 cases (baseline)   {solve_s * 1e3:8.1f} ms')
     print(f'calibrate ({cal["solves"]} batch solves)          {cal_s:8.1f} s wall '
@@ -66,6 +71,26 @@ def main():
     alone = each_case_alone(fitted, static_cases(recording, fitted))
     print('tip error [mm] with each case fitted alone (its own AE and EI scales, every '
           'marker): ' + ', '.join(f'{name} {err * 1e3:.1f}' for name, err in alone))
+    cold_solves(updated)
+
+
+def cold_solves(params):
+    """Solve the 22 recorded inputs cold, one at a time; compare with one batch solve."""
+    inputs = [(u, 0.0) for u in LEVELS] + [(0.0, u) for u in LEVELS] + list(PAIRS)
+    tensions = np.array(inputs) / SPOOL_M
+    batch = solve(params, tensions)
+    results, wall = [], time.perf_counter()
+    for row in tensions:
+        results.append(solve(params, row))
+    wall = (time.perf_counter() - wall) / len(tensions)
+    ok = [r.ok for r in results]
+    gap = max(float(np.max(np.abs(r.sensor - s))) for r, s in zip(results, batch.sensor)
+              if r.ok) if any(ok) else float('nan')
+    iterations = [int(r.iterations) for r in results]
+    print(f'the 22 recorded inputs: cold single solves OK {sum(ok)}/{len(ok)}, '
+          f'{wall * 1e3:.2f} ms each, iterations median {int(np.median(iterations))} '
+          f'(max {max(iterations)}); batch OK {int(np.sum(batch.status == Status.OK))}/'
+          f'{len(ok)}; largest cold-batch tip gap {gap * 1e6:.3f} um')
 
 
 if __name__ == '__main__':

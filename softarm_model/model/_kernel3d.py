@@ -37,6 +37,7 @@ I_OUT_OF_RANGE = 15
 I_SENSOR = 16     # 3 entries
 N_INFO = 19
 CONTINUATION_MIN_STEP = 1.0 / 64.0   # smallest share of the tensions a stage may add
+COLD_ITERATIONS = 15                 # a start from the straight arm before continuation
 
 
 @numba.njit(cache=True, fastmath=FAST, inline='always')
@@ -361,12 +362,15 @@ def _continuation(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_
     """
     Solve by continuation in the tensions from the straight arm; return (status, iterations).
 
-    Stages of a quarter of the tensions, each warm from the last solved one; a stage that
-    fails is halved (down to 1/64), a stage that succeeds lets the next one grow back.
+    Stages of a quarter of the tensions, each from the last solved one extrapolated along the
+    path (the two last solved stages), with its Jacobian; a stage that fails is halved (down
+    to 1/64), a stage that succeeds lets the next one grow back.
     """
     n = tensions.shape[0]
     stage = np.empty(n)
     good_x = np.zeros(3)
+    last_x = np.zeros(3)
+    last = -1.0                  # the stage solved before ``done`` (none yet)
     good_jac = np.empty(9)
     for j in range(n):
         stage[j] = 0.25 * tensions[j]
@@ -379,16 +383,19 @@ def _continuation(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_
         target = min(1.0, done + step)
         for j in range(n):
             stage[j] = tensions[j] * target
+        slope = (target - done) / (done - last) if last >= 0.0 else 0.0
         for c in range(3):
-            x[c] = good_x[c]
+            x[c] = good_x[c] + slope * (good_x[c] - last_x[c])
         for c in range(9):
             jac[c] = good_jac[c]
         status, used = _newton(stage, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
                                ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
         it += used
         if status == OK:
+            last = done
             done = target
             for c in range(3):
+                last_x[c] = good_x[c]
                 good_x[c] = x[c]
             for c in range(9):
                 good_jac[c] = jac[c]
@@ -427,14 +434,18 @@ def shoot(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c,
         _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
     else:
         jac[:] = jac_guess
+    # A start from the straight arm that has not converged in COLD_ITERATIONS is far from
+    # the shape (a soft arm that curls): the continuation below is quicker than going on.
+    first = max_iter if not cold else min(max_iter, COLD_ITERATIONS)
     status, it = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
-                         ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
+                         ae_c, tol, first, x, jac, curve, scratch, f, work)
     if status != OK and not cold:
         # A warm start too far away: start again from the straight arm.
         x[:] = 0.0
         _cold_jacobian(tensions, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c, ae_c, jac)
         status, used = _newton(tensions, dirs, X, kc, w, fae, fei, fgj, d, act, cth, sth, ei_c,
-                               ae_c, tol, max_iter, x, jac, curve, scratch, f, work)
+                               ae_c, tol, min(max_iter, COLD_ITERATIONS), x, jac, curve,
+                               scratch, f, work)
         it += used
         estimated = True
     if status != OK:
