@@ -393,7 +393,7 @@ def test_a_bend_too_tight_for_the_grid_is_unresolved_not_a_shape():
     fine = soft.replace(nodes=321)
     coarse = solve(soft, [1.0, 7.3])
     assert coarse.status == Status.UNRESOLVED and np.all(np.isnan(coarse.y))
-    assert 'unresolved' in coarse.message
+    assert 'unresolved (a bend too tight for 16 nodes: raise nodes)' in coarse.message
     assert solve(fine, [1.0, 7.3]).ok
     assert not jacobian(soft, np.array([1.0, 7.3])).ok
     assert jacobian(fine, np.array([1.0, 7.3])).ok

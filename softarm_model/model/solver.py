@@ -110,7 +110,10 @@ class SolveResult:
         if not bad:
             return 'converged'
         kinds = sorted({Status(int(s)).name.lower() for s in status if s != Status.OK})
-        return f'{bad} of {status.size} solves failed: {", ".join(kinds)}'
+        hint = ''
+        if np.any(status == Status.UNRESOLVED):
+            hint = f' (a bend too tight for {np.shape(self.X)[-1]} nodes: raise nodes)'
+        return f'{bad} of {status.size} solves failed: {", ".join(kinds)}{hint}'
 
     def points_at(self, arc):
         """
