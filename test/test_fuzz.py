@@ -18,7 +18,7 @@ import pytest
 from softarm_model.analysis.simulate import hold_profile, simulate
 from softarm_model.bag import cdr, read_recording, Topic, write_recording
 from softarm_model.bag.recording_io import _tensions, TENSIONS
-from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES
+from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES, solve
 from softarm_model.model.inputs import check_tension_sample, REASONS, RejectedInput, verdict
 import yaml
 
@@ -180,3 +180,29 @@ def test_gate_verdicts_equal_the_bag_readers(samples, tolerance):
     topic = Topic(TENSIONS, 'sensor_msgs/msg/JointState', list(range(len(payloads))),
                   payloads)
     assert list(_tensions(topic, TENDONS, tolerance).reasons) == expected
+
+
+
+SPATIAL = load_params(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
+    __file__))), 'config', 'i_support_3t.yaml'))
+
+
+@FAST
+@given(stiffness=st.floats(0.01, 2.0), spatial=st.booleans(),
+       tensions=st.lists(st.floats(0.0, 15.0), min_size=3, max_size=3))
+def test_every_ok_shape_is_the_arms_to_the_grid_error(stiffness, spatial, tensions):
+    """
+    Whatever the stiffness and tensions, an OK solve is the arm's shape, not the grid's.
+
+    Its tip lies within 1 mm of the same solve on an eight times finer grid (when that one
+    converges). A root the grid cannot follow says UNRESOLVED instead, in one line.
+    """
+    params = (SPATIAL if spatial else ArmParams()).replace(ei_scale=stiffness)
+    tensions = tensions if spatial else tensions[:2]
+    result = solve(params, tensions)
+    if not result.ok:
+        assert result.message.count('\n') == 0 and 'solves failed' in result.message
+        return
+    fine = solve(params.replace(nodes=8 * params.nodes), tensions)
+    if fine.ok:
+        assert np.linalg.norm(np.subtract(result.sensor, fine.sensor)) <= 1e-3
