@@ -182,7 +182,6 @@ def test_gate_verdicts_equal_the_bag_readers(samples, tolerance):
     assert list(_tensions(topic, TENDONS, tolerance).reasons) == expected
 
 
-
 SPATIAL = load_params(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
     __file__))), 'config', 'i_support_3t.yaml'))
 
