@@ -1,11 +1,12 @@
 """
 Property-based fuzzing (hypothesis, bounded example counts).
 
-The bag reader on mutated real MCAP bytes, the params loaders, and the node's input gate
-against the bag reader's.
+The bag reader on mutated real MCAP bytes, the params loaders, the node's input gate
+against the bag reader's, and the solvers over stiffness and tensions.
 
 Properties: a bad input is a ValueError (CLI) or a one-line problem (node), never another
-exception; the message account always adds up; the gate's verdict is the bag reader's.
+exception; the message account always adds up; the gate's verdict is the bag reader's; an
+OK shape is the arm's to the grid's error, or its status says UNRESOLVED.
 """
 import math
 import os
