@@ -406,9 +406,9 @@ def test_cold_solves_of_the_tentacle_reach_the_batch_shapes():
     """
     The tentacle's 22 recorded inputs (geometry.md), solved cold one at a time, all succeed.
 
-    A cold start on this soft, tapered arm leans on the continuation in the tensions; with
-    fixed quarters, three of them (5.54 N alone, 6.15 N with 3.08 or 4.62 N) ended
-    failed, while a batch solve, warm from its neighbours, found them.
+    A cold start on this soft, tapered arm leans on the continuation in the tensions. With
+    fixed quarter stages, three of them failed (5.54 N alone, 6.15 N with 3.08 or 4.62 N),
+    while a batch solve, warm from its neighbours, found them.
     """
     params = _soft_tentacle()
     levels = [0.05, 0.1, 0.12, 0.15, 0.18, 0.2, 0.25]
