@@ -219,6 +219,13 @@ def _calibrated():
     return params.replace(body=body, ei_scale=0.26)
 
 
+def _with_tendon(params, index, **fields):
+    """Return ``params`` with tendon ``index`` changed by ``fields`` (gain, bias, ...)."""
+    tendons = list(params.tendons)
+    tendons[index] = dataclasses.replace(tendons[index], **fields)
+    return params.replace(tendons=tuple(tendons))
+
+
 def test_tendon_gain_is_not_claimed_on_a_symmetric_arm():
     """Null safety: two identical tendons, noise only; the gain is tried and refused."""
     truth = _calibrated()
@@ -229,16 +236,19 @@ def test_tendon_gain_is_not_claimed_on_a_symmetric_arm():
     assert report['selected_effects'] == []
 
 
-def test_tendon_gain_is_found_when_real():
-    """A 15 % stronger tendon_2 is claimed and estimated within 1 %."""
+@pytest.mark.parametrize('effect, index, field, value, tolerance', [
+    ('tendon_gain', 1, 'gain', 1.15, 0.01),    # a 15 % stronger tendon_2, within 1 %
+    ('tendon_bias', 0, 'bias', 0.4, 0.03),     # 0.4 N lost on tendon_1 only, within 0.03 N
+])
+def test_per_tendon_effect_is_found_when_real(effect, index, field, value, tolerance):
+    """A per-tendon effect in the data is claimed on that tendon and estimated closely."""
     base = _calibrated()
-    truth = base.replace(tendons=(base.tendons[0],
-                                  dataclasses.replace(base.tendons[1], gain=1.15)))
+    truth = _with_tendon(base, index, **{field: value})
     _, report = static.discover_cases(_synthetic(truth), base, knobs=('ei_scale',),
-                                      effects=['tendon_gain'], max_effects=1)
+                                      effects=[effect], max_effects=1)
     chosen = report['selected_effects']
-    assert [c['effect'] for c in chosen] == ['gain.tendon_2']
-    assert chosen[0]['estimate'] == pytest.approx(1.15, abs=0.01)
+    assert [c['effect'] for c in chosen] == [f'{field}.tendon_{index + 1}']
+    assert chosen[0]['estimate'] == pytest.approx(value, abs=tolerance)
     after = report['after_heldout_error_m'][-1]['mean']
     assert after < 0.5 * report['before_heldout_error_m'][-1]['mean']
 
@@ -246,8 +256,7 @@ def test_tendon_gain_is_found_when_real():
 def test_tendon_bias_is_exactly_a_lower_tension_on_that_tendon():
     """Tendon.bias b: the solve at T equals the solve at max(T - b, 0) on that tendon."""
     base = _calibrated()
-    biased = base.replace(tendons=(dataclasses.replace(base.tendons[0], bias=0.4),
-                                   base.tendons[1]))
+    biased = _with_tendon(base, 0, bias=0.4)
     tensions = np.array([[3.0, 0.0], [0.3, 2.0], [5.0, 1.0]])
     got = solve(biased, tensions)
     want = solve(base, np.array([[2.6, 0.0], [0.0, 2.0], [4.6, 1.0]]))
@@ -257,8 +266,7 @@ def test_tendon_bias_is_exactly_a_lower_tension_on_that_tendon():
 def test_tendon_bias_round_trips_through_the_params_file(tmp_path):
     """tendons.<name>.bias is written when set and read back; unset, it is not written."""
     base = _calibrated()
-    biased = base.replace(tendons=(dataclasses.replace(base.tendons[0], bias=0.3),
-                                   base.tendons[1]))
+    biased = _with_tendon(base, 0, bias=0.3)
     save_params(biased, tmp_path / 'b.yaml')
     assert load_params(tmp_path / 'b.yaml').tendons[0].bias == 0.3
     save_params(base, tmp_path / 'n.yaml')
@@ -275,20 +283,6 @@ def test_tendon_bias_is_not_claimed_on_a_symmetric_arm():
         ['bias.tendon_1', 'bias.tendon_2']
     assert not any(t['claimed'] for t in report['rounds'][0])
     assert report['selected_effects'] == []
-
-
-def test_tendon_bias_is_found_when_real():
-    """0.4 N lost on tendon_1 only is claimed on that tendon and estimated within 0.03 N."""
-    base = _calibrated()
-    truth = base.replace(tendons=(dataclasses.replace(base.tendons[0], bias=0.4),
-                                  base.tendons[1]))
-    _, report = static.discover_cases(_synthetic(truth), base, knobs=('ei_scale',),
-                                      effects=['tendon_bias'], max_effects=1)
-    chosen = report['selected_effects']
-    assert [c['effect'] for c in chosen] == ['bias.tendon_1']
-    assert chosen[0]['estimate'] == pytest.approx(0.4, abs=0.03)
-    after = report['after_heldout_error_m'][-1]['mean']
-    assert after < 0.5 * report['before_heldout_error_m'][-1]['mean']
 
 
 def test_predict_takes_n_tendons_from_the_params():
