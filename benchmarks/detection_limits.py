@@ -343,16 +343,14 @@ def print_controller(out, seeds):
         print(f'| {kind} | {label} | {n} | {", ".join(claimed)} | {explained}/{n} | '
               f'{floor * 1e3:.3f} | {outliers} |', flush=True)
 
-    print('\n## Controller-like recordings: no effect, tracker faults, outside the catalog\n')
-    print('| profile | recording | n | effects claimed | explained | mean floor [mm] | '
-          'outliers rejected |')
-    print('|---|---|---|---|---|---|---|', flush=True)
+    print_table_head('Controller-like recordings: no effect, tracker faults, outside the '
+                     'catalog', '| profile | recording | n | effects claimed | explained | '
+                     'mean floor [mm] | outliers rejected |')
     out['controller_clean'] = controller_clean(seeds, clean_row)
-    print('\n## Controller-like recordings: detection (2 minutes, both tendons)\n')
-    print('| profile | effect | magnitude | right effect set | right set or named '
-          'indistinguishable | each parameter within 30 % | truth in every 95 % CI | '
-          'worst held-out after / floor | worst analysis [s] |')
-    print('|---|---|---|---|---|---|---|---|---|', flush=True)
+    print_table_head('Controller-like recordings: detection (2 minutes, both tendons)',
+                     '| profile | effect | magnitude | right effect set | right set or named '
+                     'indistinguishable | each parameter within 30 % | truth in every 95 % '
+                     'CI | worst held-out after / floor | worst analysis [s] |')
     out['controller_detection'] = controller_detection(seeds, detection_row)
     seconds = controller_command_time()
     out['controller_command_s'] = seconds
@@ -367,10 +365,9 @@ def print_controller_coverage(out, seeds):
         print(f'| {kind} | {name} | {parameter} = {true:g} | {found}/{n} | {inside}/{n} | '
               f'{sd:.3g} | {half:.3g} | {bias:+.2g} |', flush=True)
 
-    print('\n## Controller-like recordings: 95 % interval coverage (moderate magnitude)\n')
-    print('| profile | effect | true value | claimed | truth inside | SD of estimates | '
-          'mean CI half-width / 1.96 | mean bias |')
-    print('|---|---|---|---|---|---|---|---|', flush=True)
+    print_table_head('Controller-like recordings: 95 % interval coverage (moderate '
+                     'magnitude)', '| profile | effect | true value | claimed | truth inside | '
+                     'SD of estimates | mean CI half-width / 1.96 | mean bias |')
     out['controller_coverage'] = controller_coverage(seeds, row)
 
 
@@ -392,12 +389,17 @@ def print_detection(out, seeds):
               f'{EFFECTS[name].parameter} |')
 
 
+def print_table_head(title, header):
+    """Print a section ``title``, a markdown ``header`` row and its separator (as many cells)."""
+    print(f'\n## {title}\n')
+    print(header)
+    print('|---' * (header.count('|') - 1) + '|', flush=True)
+
+
 def print_table(out, key, rows, title, header, line):
     """Keep ``rows`` in ``out[key]`` and print them as a markdown table under ``title``."""
     out[key] = rows
-    print(f'\n## {title}\n')
-    print(header)
-    print('|---' * (header.count('|') - 1) + '|')
+    print_table_head(title, header)
     for row in rows:
         print(line(*row))
 
