@@ -234,9 +234,10 @@ def solve(params, tensions, *, directions=None, initial=None, method='shooting',
     ``tensions`` has shape (tendons,) or (n, tendons), in ``params.tendon_names`` order
     (planar: T1, T2); ``directions`` (+1 pulling, -1 releasing, per tendon, same shape)
     sets the sign of friction, eq. (1); ``initial`` is a previous result of the same batch
-    shape (or a single one) used as a warm start. ``method`` is ``'shooting'`` (fast,
-    compiled) or ``'functional'`` (planar only: the paper's iteration on l, Fig. 5, with
-    scipy's adaptive integrator; the reference). ``model`` is ``'planar'`` or ``'spatial'``;
+    shape (or a single one) used as a warm start: a sample whose warm start fails is solved
+    again cold, so a warm status is never worse than the cold one. ``method`` is
+    ``'shooting'`` (fast, compiled) or ``'functional'`` (planar only: the paper's iteration
+    on l, Fig. 5, with scipy's adaptive integrator; the reference). ``model`` is ``'planar'`` or ``'spatial'``;
     by default planar params take the planar fast path and the others the 3-D rod
     (docs/model3d.md), which also solves planar params (to the same curve).
 
@@ -294,6 +295,11 @@ def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
             slope_guess = float(np.ravel(initial.slope)[0])
         _kernel.shoot(arm[0, 0], arm[0, 1], k, ei_c, ae_c, params.nodes, params.tolerance,
                       params.max_iterations, m_guess, slope_guess, curves[0], info[0])
+        if info[0, _kernel.I_STATUS] != _kernel.OK and math.isfinite(m_guess):
+            # A warm start that fails is no answer: the cold path (its own start) decides.
+            _kernel.shoot(arm[0, 0], arm[0, 1], k, ei_c, ae_c, params.nodes,
+                          params.tolerance, params.max_iterations, math.nan, 0.0, curves[0],
+                          info[0])
         return
     if initial is None:
         m_guess, slope_guess = np.full(n, np.nan), np.zeros(n)
@@ -310,6 +316,14 @@ def _shoot(params, row, ei_c, ae_c, arm, dirs, initial, curves, info):
     _kernel.shoot_batch(arm[:, 0], arm[:, 1], k, ei_c, ae_c, params.nodes, params.tolerance,
                         params.max_iterations, m_guess, slope_guess, order, chunks, curves,
                         info)
+    retry = np.flatnonzero((info[:, _kernel.I_STATUS] != _kernel.OK) & np.isfinite(m_guess))
+    if retry.size:      # warm starts that failed: the cold path (its own start) decides
+        sub_curves, sub_info = curves[retry], info[retry]
+        _kernel.shoot_batch(arm[retry, 0], arm[retry, 1], k[retry], ei_c, ae_c, params.nodes,
+                            params.tolerance, params.max_iterations, np.full(retry.size, np.nan),
+                            np.zeros(retry.size), np.arange(retry.size, dtype=order.dtype),
+                            retry.size, sub_curves, sub_info)   # one run each: all cold
+        curves[retry], info[retry] = sub_curves, sub_info
 
 
 def _result(X, curves, info, method):
@@ -536,17 +550,35 @@ def _solve3d(params, tensions, directions, initial):
             ok = status == _kernel3d.OK
             guess[ok] = initial.m0.reshape(n, 3)[ok]
             jac[ok] = initial.jacobian.reshape(n, 9)[ok]
-    if n == 1:
-        _kernel3d.shoot(arm[0], dirs[0], *args, params.tolerance, params.max_iterations,
-                        guess[0], jac[0], True, curves[0], info[0])
-    else:
-        order = _neighbour_order(arm, dirs)
-        chunks = min(numba.get_num_threads(), max(1, n // 64))
-        _kernel3d.shoot_batch(arm, dirs, *args, params.tolerance, params.max_iterations,
-                              guess, jac, order, chunks, curves, info)
+    _shoot3d_batch(params, args, arm, dirs, guess, jac, curves, info)
+    retry = np.flatnonzero((info[:, _kernel3d.I_STATUS] != _kernel3d.OK) &
+                           np.isfinite(guess[:, 0]))
+    if retry.size:      # warm starts that failed: the cold path (its own start) decides
+        sub_curves, sub_info = curves[retry], info[retry]
+        _shoot3d_batch(params, args, arm[retry], dirs[retry], np.full((retry.size, 3), np.nan),
+                       np.full((retry.size, 9), np.nan), sub_curves, sub_info, cold=True)
+        curves[retry], info[retry] = sub_curves, sub_info
     if single:
         curves, info = curves[0], info[0]
     return _result3d(params, c, curves, info, nt)
+
+
+def _shoot3d_batch(params, args, arm, dirs, guess, jac, curves, info, cold=False):
+    """
+    Run the kernel on rows of checked input, each warm-started by its guess.
+
+    A row with a NaN guess continues from its converged neighbour, or with ``cold`` starts
+    on its own (one run per row).
+    """
+    n = arm.shape[0]
+    if n == 1:
+        _kernel3d.shoot(arm[0], dirs[0], *args, params.tolerance, params.max_iterations,
+                        guess[0], jac[0], True, curves[0], info[0])
+        return
+    order = np.arange(n, dtype=np.int64) if cold else _neighbour_order(arm, dirs)
+    chunks = n if cold else min(numba.get_num_threads(), max(1, n // 64))
+    _kernel3d.shoot_batch(arm, dirs, *args, params.tolerance, params.max_iterations,
+                          guess, jac, order, chunks, curves, info)
 
 
 def _solve3d_single(params, c, measured, dirs, initial):
@@ -566,6 +598,10 @@ def _shoot3d_single(params, c, measured, dirs, initial, refine=True):
         jac = np.ascontiguousarray(initial.jacobian, dtype=float).reshape(9)
     _kernel3d.shoot(arm, dirs, *c['args'], params.tolerance, params.max_iterations, guess,
                     jac, refine, curve, info)
+    if info[_kernel3d.I_STATUS] != _kernel3d.OK and guess is not _NAN3:
+        # A warm start that fails is no answer: the cold path (its continuation) decides.
+        _kernel3d.shoot(arm, dirs, *c['args'], params.tolerance, params.max_iterations, _NAN3,
+                        _NAN9, refine, curve, info)
     return curve, info
 
 
