@@ -20,6 +20,7 @@ from mcap.records import Channel, Chunk, MessageIndex, Metadata, Schema, Statist
 from mcap.stream_reader import get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 from softarm_model.bag.msgdefs import schema_text, type_hash
+from softarm_model.files import atomic_path, load_yaml_text, read_yaml
 import yaml
 import zstandard
 
@@ -112,17 +113,15 @@ def dump_yaml(tree):
 # ---------------------------------------------------------------------------- writing
 
 
-def _prepare_directory(path):
-    """Create ``path`` for a new bag; replace a bag already there, refuse anything else."""
-    if os.path.exists(path):
-        if not os.path.isdir(path):
+def _check_directory(path):
+    """Create the parent of ``path``; a bag there may be replaced, anything else is refused."""
+    if os.path.lexists(path):
+        if not os.path.isdir(path) or os.path.islink(path):
             raise ValueError(f'{path} exists and is not a directory')
         entries = os.listdir(path)
         if any(not (e == 'metadata.yaml' or e.endswith('.mcap')) for e in entries):
             raise ValueError(f'{path} exists and holds files other than a bag; not replacing')
-        for entry in entries:
-            os.remove(os.path.join(path, entry))
-    os.makedirs(path, exist_ok=True)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
 
 
 def write_bag(path, topics, custom_data=None, compression=None, qos=None,
@@ -139,7 +138,7 @@ def write_bag(path, topics, custom_data=None, compression=None, qos=None,
         raise ValueError(f'compression must be None, "zstd" or "lz4", got {compression!r}')
     path = os.path.normpath(path)
     name = os.path.basename(path) + '_0.mcap'
-    _prepare_directory(path)
+    _check_directory(path)
     order = sorted((t, i, k) for i, topic in enumerate(topics)
                    for k, t in enumerate(topic.log_times))
     if order and order[0][0] < 0:
@@ -167,27 +166,33 @@ def write_bag(path, topics, custom_data=None, compression=None, qos=None,
         'custom_data': dict(custom_data) if custom_data else None,
         'ros_distro': ROS_DISTRO,
     }
-    with open(os.path.join(path, name), 'wb') as stream:
-        writer = Writer(stream, compression=COMPRESSIONS[compression], chunk_size=chunk_size)
-        writer.start(profile='ros2', library='softarm_model (mcap-python)')
-        schemas, channels = {}, []
-        for topic in topics:
-            if topic.msgtype not in schemas:
-                schemas[topic.msgtype] = writer.register_schema(
-                    topic.msgtype, 'ros2msg', schema_text(topic.msgtype).encode('utf-8'))
-            channels.append(writer.register_channel(
-                topic.name, 'cdr', schemas[topic.msgtype],
-                {'offered_qos_profiles': offered,
-                 'topic_type_hash': type_hash(topic.msgtype)}))
-        for log_time, i, k in order:
-            writer.add_message(channels[i], log_time, topics[i].payloads[k], log_time, 0)
-        writer.flush()
-        writer.add_metadata('rosbag2', {'serialized_metadata': dump_yaml(info),
-                                        'ROS_DISTRO': ROS_DISTRO})
-        writer.finish()
-    with open(os.path.join(path, 'metadata.yaml'), 'w', encoding='utf-8') as stream:
-        stream.write(dump_yaml({'rosbag2_bagfile_information': info}))
+    with atomic_path(path, directory=True) as tmp:     # the bag appears whole or not at all
+        with open(os.path.join(tmp, name), 'wb') as stream:
+            _write_mcap(stream, topics, order, info, offered,
+                        Writer(stream, compression=COMPRESSIONS[compression],
+                               chunk_size=chunk_size))
+        with open(os.path.join(tmp, 'metadata.yaml'), 'w', encoding='utf-8') as stream:
+            stream.write(dump_yaml({'rosbag2_bagfile_information': info}))
     return path
+
+
+def _write_mcap(stream, topics, order, info, offered, writer):
+    """Write the schemas, channels, messages (in ``order``) and the rosbag2 metadata."""
+    writer.start(profile='ros2', library='softarm_model (mcap-python)')
+    schemas, channels = {}, []
+    for topic in topics:
+        if topic.msgtype not in schemas:
+            schemas[topic.msgtype] = writer.register_schema(
+                topic.msgtype, 'ros2msg', schema_text(topic.msgtype).encode('utf-8'))
+        channels.append(writer.register_channel(
+            topic.name, 'cdr', schemas[topic.msgtype],
+            {'offered_qos_profiles': offered, 'topic_type_hash': type_hash(topic.msgtype)}))
+    for log_time, i, k in order:
+        writer.add_message(channels[i], log_time, topics[i].payloads[k], log_time, 0)
+    writer.flush()
+    writer.add_metadata('rosbag2', {'serialized_metadata': dump_yaml(info),
+                                    'ROS_DISTRO': ROS_DISTRO})
+    writer.finish()
 
 
 # ---------------------------------------------------------------------------- reading
@@ -412,15 +417,10 @@ class _FileReader:
 
 def _load_metadata(path):
     meta_path = os.path.join(path, 'metadata.yaml')
+    doc = read_yaml(meta_path, meta_path)
     try:
-        with open(meta_path, encoding='utf-8') as stream:
-            doc = yaml.safe_load(stream)
         info = doc['rosbag2_bagfile_information']
         paths = info['relative_file_paths']
-    except OSError as err:
-        raise ValueError(f'cannot read {meta_path}: {err.strerror}') from None
-    except yaml.YAMLError as err:
-        raise ValueError(f'{meta_path} is not valid YAML: {_first_line(err)}') from None
     except (KeyError, TypeError):
         raise ValueError(f'{meta_path} is not a rosbag2 metadata file (no '
                          f'rosbag2_bagfile_information.relative_file_paths)') from None
@@ -493,10 +493,6 @@ def _reconcile(reader, want):
     return missing, known
 
 
-def _first_line(err):
-    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-
-
 def read_bag(path, salvage=False):
     """
     Read every message of a rosbag2 directory or a bare ``.mcap`` file.
@@ -559,9 +555,9 @@ def read_bag(path, salvage=False):
 
 def _custom_from_record(record):
     try:
-        inner = yaml.safe_load(record.get('serialized_metadata', '')) or {}
+        inner = load_yaml_text(record.get('serialized_metadata', ''), 'metadata') or {}
         return {str(k): str(v) for k, v in (inner.get('custom_data') or {}).items()}
-    except (yaml.YAMLError, AttributeError):
+    except (ValueError, AttributeError):
         return {}
 
 

@@ -1,10 +1,13 @@
 """
 Output directories that are never half written: a lock, a temporary directory, a rename.
 
-``OutputDir`` refuses an ``--out`` that is (or lies inside) a bag, takes an exclusive lock
-(a second run on the same directory is refused with a clear message), lets the command
-write into a temporary directory beside the outputs, and moves the new files into place
-at the end with SIGINT held off, so a Ctrl-C or a crash leaves the old outputs or a
+``check_output`` is the one output-path check of every command that writes: never inside
+a bag, never onto a device, a FIFO or a directory (``check_replace``: ``--force`` replaces
+only an empty file or one this tool wrote, recognised by its ``# softarm-output:`` line).
+``OutputDir`` takes an exclusive lock on ``--out`` (a second run on the same directory is
+refused with a clear message), removes the partials a dead run left there, lets the
+command write into a temporary directory beside the outputs, and moves the new files into
+place at the end with SIGINT held off, so a Ctrl-C or a crash leaves the old outputs or a
 complete set of new ones (docs/reliability.md).
 """
 import errno
@@ -15,6 +18,8 @@ import signal
 import tempfile
 
 from softarm_model.commands.common import CommandError
+from softarm_model.files import OUTPUT_MARKER, PARTIAL, remove_stale_partials, replace_path, \
+    written_here
 
 LOCK_NAME = '.softarm.lock'
 
@@ -33,24 +38,54 @@ def _listdir(path):
         return []
 
 
-def refuse_inside_bag(out, bags=()):
-    """Raise CommandError if ``out`` is a bag, or is or lies inside one of ``bags``."""
-    real = os.path.realpath(out)
+def _enclosing_bag(real, bags):
+    """Return the bag (one of ``bags``, or a folder with metadata.yaml) holding ``real``."""
     for bag in bags:
-        if not os.path.isdir(bag):
-            continue                    # a bare .mcap (or nothing): nothing to be inside
         root = os.path.realpath(bag)
-        if real == root or real.startswith(root + os.sep):
-            raise CommandError(f'--out {out} is inside the bag {bag}: choose a directory '
-                               f'outside it (the bag is never written to)')
-    if os.path.isdir(real) and _is_bag(real):
-        raise CommandError(f'--out {out} is a bag: choose another directory')
+        if os.path.isdir(bag) and (real == root or real.startswith(root + os.sep)):
+            return bag
     probe = os.path.dirname(real)
     while probe != os.path.dirname(probe):
         if os.path.isfile(os.path.join(probe, 'metadata.yaml')):
-            raise CommandError(f'--out {out} is inside the bag {probe}: choose a '
-                               f'directory outside it')
+            return probe
         probe = os.path.dirname(probe)
+    return None
+
+
+def check_output(out, bags=(), directory=True, option='--out', bag_out=False):
+    """
+    Raise CommandError unless ``out`` may be written: the one output-path check.
+
+    Refused: an output that is (or lies inside) one of the input ``bags`` or any bag
+    folder, or that exists as something else than a regular file (``directory`` False)
+    or a directory (a device, a FIFO, ...). ``bag_out``: ``out`` is a bag this command
+    writes (an old bag there is replaced).
+    """
+    real = os.path.realpath(out)
+    bag = _enclosing_bag(real, bags)
+    if bag is not None:
+        raise CommandError(f'{option} {out} is inside the bag {bag}: choose a path outside '
+                           f'it (a bag is never written to)')
+    if directory and not bag_out and os.path.isdir(real) and _is_bag(real):
+        raise CommandError(f'{option} {out} is a bag: choose another directory')
+    kind = os.path.isdir if directory else os.path.isfile
+    if os.path.exists(real) and not kind(real):
+        raise CommandError(f'{option} {out} exists and is not a '
+                           f'{"directory" if directory else "regular file"}: not writing '
+                           f'there')
+
+
+def check_replace(path, force, option='--out'):
+    """Raise CommandError unless ``path`` is new, or ``force`` and it is empty or ours."""
+    check_output(path, directory=False, option=option)
+    if not os.path.exists(path):
+        return
+    if not force:
+        raise CommandError(f'{path} exists; pass --force to overwrite it')
+    if not written_here(path):
+        raise CommandError(f'{option} {path} was not written by softarm (no '
+                           f'"{OUTPUT_MARKER}" line): --force replaces only its own '
+                           f'outputs or an empty file')
 
 
 class OutputDir:
@@ -58,11 +93,11 @@ class OutputDir:
 
     def __init__(self, out, bags=(), command='softarm'):
         """Check ``out`` against ``bags``; nothing is created until ``__enter__``."""
-        refuse_inside_bag(out, bags)
+        check_output(out, bags)
         self.out = out
         self.command = command
         self.tmp = None
-        self._lock = None
+        self._lock = self._tmp_lock = None
 
     def __enter__(self):
         """Create ``out``, take its lock and a fresh temporary directory; return self."""
@@ -80,7 +115,10 @@ class OutputDir:
                 raise CommandError(f'another {self.command} is writing to {self.out}; wait '
                                    f'for it to finish or choose another --out') from None
             raise
-        self.tmp = tempfile.mkdtemp(prefix='.partial-', dir=self.out)
+        remove_stale_partials(self.out)     # we hold the lock: no live run is writing here
+        self.tmp = tempfile.mkdtemp(prefix=PARTIAL, dir=self.out)
+        self._tmp_lock = os.open(self.tmp, os.O_RDONLY)
+        fcntl.flock(self._tmp_lock, fcntl.LOCK_EX)
         return self
 
     def path(self, *parts):
@@ -98,14 +136,7 @@ class OutputDir:
         old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             for name in sorted(os.listdir(self.tmp), key=lambda n: n == 'replay.json'):
-                target = os.path.join(self.out, name)
-                if os.path.isdir(target) and not os.path.islink(target):
-                    trash = tempfile.mkdtemp(prefix='.old-', dir=self.out)
-                    os.replace(target, os.path.join(trash, name))
-                    os.replace(os.path.join(self.tmp, name), target)
-                    shutil.rmtree(trash, ignore_errors=True)
-                else:
-                    os.replace(os.path.join(self.tmp, name), target)
+                replace_path(os.path.join(self.tmp, name), os.path.join(self.out, name))
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
 
@@ -113,6 +144,7 @@ class OutputDir:
         """Drop the temporary directory (what is left of it) and release the lock."""
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
+            os.close(self._tmp_lock)
         if self._lock is not None:
             self._lock.close()
         return False

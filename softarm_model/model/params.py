@@ -5,7 +5,7 @@ import math
 import re
 
 import numpy as np
-from softarm_model.files import write_atomic
+from softarm_model.files import MARKER_LINE, read_yaml, write_atomic
 from softarm_model.model.arm import Body, check_arm, Marker, Tendon
 from softarm_model.names import NODE_NAME, TENDON_NAMES
 import yaml
@@ -500,16 +500,10 @@ def read_ros_parameters(path, node_name=NODE_NAME):
 
     The file is checked against the one schema (``check_keys``): unknown keys, mappings
     where values belong and conflicting keys are a ValueError, as are an empty file and
-    one without a section for ``node_name``.
+    one without a section for ``node_name``. The file is read by ``files.read_yaml``: a
+    regular file, bounded in size and depth, without YAML aliases.
     """
-    try:
-        with open(path, encoding='utf-8') as stream:
-            doc = yaml.safe_load(stream)
-    except OSError as err:
-        raise ValueError(f'cannot read params file {path}: {err.strerror}') from None
-    except yaml.YAMLError as err:
-        line = str(err).replace('\n', ' ')
-        raise ValueError(f'params file {path} is not valid YAML: {line}') from None
+    doc = read_yaml(path, f'params file {path}')
     if doc is None:
         raise ValueError(f'params file {path} is empty')
     if not isinstance(doc, dict):
@@ -539,7 +533,8 @@ def save_params(params, path, extra=None, header=''):
     """
     Write ``params`` (and optional extra node parameters) as a ROS 2 params YAML file.
 
-    ``header``: comment lines put first. The file is written all or nothing.
+    ``header``: comment lines put first, then the ``files.MARKER_LINE`` that lets
+    ``calibrate --force`` replace it. The file is written all or nothing.
     """
     tree = {}
     values = {**(extra or {}), **to_ros_parameters(params)}
@@ -556,4 +551,5 @@ def save_params(params, path, extra=None, header=''):
             node = node.setdefault(part, {})
         node[leaf] = value
     doc = {NODE_NAME: {'ros__parameters': tree}}
-    write_atomic(path, header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    write_atomic(path, header + MARKER_LINE +
+                 yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from softarm_model.files import read_yaml
 from softarm_model.model import (from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  read_ros_parameters)
 from softarm_model.model.params import _BODY_KEYS, _MARKER_KEYS, _TENDON_KEYS
@@ -41,7 +42,6 @@ from softarm_model.ros.parameters import (coerce, declarations, NODE_PARAMETERS,
 from softarm_model.ros.publisher import Outputs, ShapePublisher
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
-import yaml
 LOG_THROTTLE_S = 5.0        # at most one log line per rejection reason (or failure) per period
 _TYPES = {'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
           'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
@@ -356,8 +356,7 @@ def params_file_problem(args):
 def _namespaced_section(path, name, namespace):
     # A section for this node under its namespace (or a wildcard one) that the package's
     # loader, which knows no namespace, does not look for.
-    with open(path, encoding='utf-8') as stream:
-        doc = yaml.safe_load(stream) or {}
+    doc = read_yaml(path, f'params file {path}') or {}
     full = f'{namespace.rstrip("/")}/{name}'.lstrip('/')
     standard = ('/**', f'/**/{name}', name, f'/{name}')
     return isinstance(doc, dict) and any(

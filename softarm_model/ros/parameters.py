@@ -10,11 +10,11 @@ has one field per row, and ``shape_node --help`` prints it. The model's paramete
 from dataclasses import field, make_dataclass
 import math
 
+from softarm_model.files import load_yaml_text
 from softarm_model.model import ArmParams, MODEL_PARAMETER_NAMES, to_ros_parameters
 from softarm_model.model.inputs import FUTURE_TOLERANCE_S, NEGATIVE_TOLERANCE_N
 from softarm_model.model.params import PARAMETERS as MODEL_PARAMETERS
 from softarm_model.names import BASE_FRAME, TENDON_NAMES
-import yaml
 
 QOS_CHOICES = {
     'reliability': ('reliable', 'best_effort'),
@@ -164,10 +164,10 @@ def coerce(kind, value):
                 all(isinstance(v, int) and not isinstance(v, bool) for v in value):
             return [float(v) for v in value]        # a list or array('q') of integers
         if kind == 'double_array' and isinstance(value, str):
-            items = yaml.safe_load(value)
+            items = load_yaml_text(value, 'value')
             if isinstance(items, list) and not any(isinstance(v, bool) for v in items):
                 return [float(v) for v in items]
-    except (TypeError, ValueError, yaml.YAMLError):
+    except (TypeError, ValueError):
         pass
     return value
 
