@@ -187,7 +187,7 @@ def node_goals(params, targets, seconds, rate=200.0):
     lat = np.sort(np.array(latency)) * 1e3
     counts = node._goals.counts
     print(f'node tip_goal at {rate:g} Hz for {seconds:g} s: {len(latency)}/{state["i"]} '
-          f'answered ({counts["skipped"]} superseded by a newer goal), goal-to-setpoint '
+          f'answered ({counts["superseded"]} superseded by a newer goal), goal-to-setpoint '
           f'p50 {np.percentile(lat, 50):.2f} ms, '
           f'p99 {np.percentile(lat, 99):.2f} ms, max {lat[-1]:.2f} ms '
           f'(one thread runs both the node and the probe)')

@@ -161,7 +161,7 @@ def run_rate(bench, executor, rate, duration, node_pid):
                 if d.get('solve time mean [ms]', 'nan') != 'nan']
     end_counts = bench.diagnostics[-1] if bench.diagnostics else {}
     node = {key: int(end_counts.get(key, 0)) - int(start_counts.get(key, 0))
-            for key in ('received', 'published', 'skipped (newer input waiting)')}
+            for key in ('received', 'published', 'superseded (newer input waiting)')}
     return {'rate': rate, 'sent': sent, 'received': int(lat.size), 'slots': slot,
             'p50': float(np.percentile(lat, 50)), 'p99': float(np.percentile(lat, 99)),
             'max': float(lat.max()), 'first10_p50': float(np.median(lat[:k])),
@@ -226,7 +226,7 @@ def print_results(results):
         node = r['node']
         print(f'{"":8} node diagnostics over the run (to the last 1 s report): received '
               f'{node["received"]}, published {node["published"]}, skipped for a newer input '
-              f'{node["skipped (newer input waiting)"]}')
+              f'{node["superseded (newer input waiting)"]}')
         if r['slots'] > r['sent']:
             print(f'{"":8} (this process missed {r["slots"] - r["sent"]} of {r["slots"]} '
                   f'publish slots; they were dropped, not sent late)')

@@ -362,5 +362,5 @@ def test_abuse_never_kills_the_node_nor_yields_a_wrong_shape(harness):
         assert_path(shape, want, points=6)
     solver = values(diag['solver'])
     assert int(solver['published']) == len(h.tips)
-    assert int(solver['published']) + int(solver['skipped (newer input waiting)']) == \
+    assert int(solver['published']) + int(solver['superseded (newer input waiting)']) == \
         len(good_by_stamp)

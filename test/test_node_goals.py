@@ -157,5 +157,5 @@ def test_a_burst_of_goals_is_counted_and_only_the_newest_answered(goal_harness):
     got = values(status)
     answered = int(got['reached']) + int(got['nearest'])
     assert got['rejected wrong_frame'] == '1' and got['failed'] == '0'
-    assert answered + int(got['skipped']) == 25 and len(h.setpoints) == answered
+    assert answered + int(got['superseded']) == 25 and len(h.setpoints) == answered
     assert answered < 25                                # a burst does not queue answers

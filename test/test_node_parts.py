@@ -68,7 +68,7 @@ def test_table_declares_each_parameter_once_and_settings_has_one_field_per_row()
 
 
 @pytest.mark.parametrize('name, bad, words', [
-    ('path_points', -1, '[0, 100000]'),
+    ('path_points', -1, '[0, 2000]'),
     ('markers.max_rate', -0.5, 'markers.max_rate must be in'),
     ('negative_tolerance', float('nan'), 'negative_tolerance'),
     ('qos.input.reliability', 'sometimes', "one of ('reliable', 'best_effort')"),
@@ -188,19 +188,20 @@ def _parts(**settings):
 
 def test_diagnostics_of_a_period_count_what_happened():
     gate, publisher, diag, params, _ = _parts()
-    solver, inputs, model, qos = diag.statuses(NOW, gate.settings, params)
+    solver, inputs, model, qos, internal = diag.statuses(NOW, gate.settings, params)
     assert (solver.level, solver.message) == (diagnostics.OK, 'no input yet')
     assert (inputs.level, inputs.message) == (diagnostics.OK, 'no valid input yet')
     assert model.values['model'] == 'planar' and qos.level == diagnostics.OK
+    assert (internal.level, internal.values) == (diagnostics.OK, {'internal_error': 0})
     for k, tensions in enumerate(((2.0, 0.0), (3.0, 1.0), (np.nan, 0.0))):
         taken = _js(gate, tensions, NOW + k)
         if taken is not None:
             publisher.solve_and_publish(taken[0], publisher.directions(taken[0]), NOW + k)
-    solver, inputs, model, qos = diag.statuses(NOW + 10 ** 6, gate.settings, params)
+    solver, inputs, model, qos, _ = diag.statuses(NOW + 10 ** 6, gate.settings, params)
     assert solver.level == diagnostics.OK and solver.message == 'converged'
     v = solver.values
     assert (v['solves in period'], v['solved'], v['published'], v['failed']) == (2, 2, 2, 0)
-    assert v['skipped (newer input waiting)'] == 0
+    assert v['superseded (newer input waiting)'] == 0
     assert v['tendon_1 tension [N]'] == 3.0 and v['tendon_2 direction'] == 'pulling'
     assert v['tendon_1 tension range in period [N]'] == [2.0, 3.0]
     assert inputs.level == diagnostics.WARN
@@ -210,7 +211,7 @@ def test_diagnostics_of_a_period_count_what_happened():
     assert len(publisher.outputs.tip.sent) == 2
     assert publisher.outputs.shape.sent == []             # nobody listens: not built
     assert len(publisher.outputs.markers.sent) == 1       # 30 Hz at most
-    solver, inputs, _, _ = diag.statuses(NOW + 2 * 10 ** 6, gate.settings, params)
+    solver, inputs, _, _, _ = diag.statuses(NOW + 2 * 10 ** 6, gate.settings, params)
     assert solver.values['solves in period'] == 0 and 'tension range' not in str(solver.values)
     assert inputs.values['rejected in period'] == 0 and inputs.level == diagnostics.OK
 
@@ -221,7 +222,7 @@ def test_diagnostics_report_a_failed_solve_and_the_model_range():
     publisher.retune(params1, gate.settings)
     taken = _js(gate, (6.0, 0.0), NOW)
     assert not publisher.solve_and_publish(taken[0], publisher.directions(taken[0]), NOW)
-    solver, _, model, _ = diag.statuses(NOW, gate.settings, params1)
+    solver, _, model, _, _ = diag.statuses(NOW, gate.settings, params1)
     assert solver.level == diagnostics.ERROR and 'solve failed in the last period' in \
         solver.message
     assert publisher.outputs.tip.sent == [] and logged[-1][:2] == ('error', 'solve_failed')
@@ -229,7 +230,7 @@ def test_diagnostics_report_a_failed_solve_and_the_model_range():
     publisher.retune(params, gate.settings)
     taken = _js(gate, (high, 0.0), NOW + 1)
     assert publisher.solve_and_publish(taken[0], publisher.directions(taken[0]), NOW + 1)
-    _, _, model, _ = diag.statuses(NOW + 1, gate.settings, params)
+    _, _, model, _, _ = diag.statuses(NOW + 1, gate.settings, params)
     assert model.level == diagnostics.WARN
     assert model.values['outside calibrated range (solves)'] == 1
 

@@ -44,18 +44,17 @@ def test_rejected_input_then_failed_solve_does_not_kill_the_node(harness):
 
 
 def test_shipped_config_noisy_slack_tendon_then_live_max_iterations_1(harness):
+    # max_iterations 1 cannot solve the current input cold: refused (issue 21, item 5),
+    # naming the input; the node keeps its values and answers.
     h = harness(cli_args=['--ros-args', '--params-file', CONFIG],
                 overrides=RELIABLE)
     params = h.params()
     tip, _ = h.solve_one((5.0, 0.0))
     assert_tip(tip, expected(params, (5.0, 0.0)))
     h.send(joint_state((5.0, -0.8), h.now_ns()))     # beyond the noise tolerance: rejected
-    assert all(r.successful for r in h.set_parameters(max_iterations=1))
-    count = len(h.tips)
-    h.send(joint_state((6.0, 0.0), h.now_ns()))      # one iteration cannot converge
-    h.wait_diagnostics(lambda d: values(d['solver'])['failed'] == '1')
-    assert len(h.tips) == count
-    assert all(r.successful for r in h.set_parameters(max_iterations=30))
+    result, = h.set_parameters(max_iterations=1)
+    assert not result.successful and '[5.0, 0.0] N does not solve' in result.reason
+    assert h.node.get_parameter('max_iterations').value == 30
     tip, _ = h.solve_one((7.0, 0.0))
     assert_tip(tip, expected(params, (7.0, 0.0)))
 

@@ -7,6 +7,7 @@ a step along it lowers the total tension until a bound stops it. A target outsid
 workspace ends at the closest reachable pose (NEAREST), a bound-constrained least-squares
 point.
 """
+import dataclasses
 from dataclasses import dataclass
 import enum
 import math
@@ -25,6 +26,7 @@ SEED_TABLES = 8                 # restart grids kept (params, bounds, directions
 SEED_GRID = 729                 # seeds of a 3-D grid at most (9 per tendon for 3 tendons)
 _SEEDS = {}
 ANGLE_ROWS = ('phi', 'tx', 'ty', 'tz')     # weighted by the length: an arc in m
+FAR_TARGET = 20.0               # arm lengths: a target beyond is pulled in to this distance
 
 
 class InverseStatus(enum.IntEnum):
@@ -153,11 +155,36 @@ def _target(params, target, phi, direction=None):
     for name, value in named.items():
         if not math.isfinite(value):
             raise ValueError(f'target {name} must be finite, got {value}')
-    reach = 2.0 * params.length
-    if math.hypot(*values) > 10.0 * reach:
-        raise ValueError(f'target is {math.hypot(*values):.3g} m from the base; the arm is '
-                         f'{params.length} m long')
     return named
+
+
+def _pulled_in(named, length):
+    """
+    Return the target moved radially onto the sphere of ``FAR_TARGET`` lengths, or None.
+
+    A target that far is outside the workspace whatever its distance: the tensions nearest
+    it are those nearest its point on that sphere, which the solver meets with sane numbers.
+    """
+    position = np.array([named.get(k, 0.0) for k in TARGET_ROWS[:3]])
+    scale = float(np.max(np.abs(position)))
+    radius = FAR_TARGET * length
+    if scale == 0.0 or scale * float(np.linalg.norm(position / scale)) <= radius * 1.001:
+        return None
+    direction = position / scale
+    return direction * (radius / np.linalg.norm(direction))
+
+
+def _seen_from(answer, named):
+    """Re-judge an answer reached for a pulled-in target against the real ``named`` one."""
+    pose = answer.tip
+    position = np.array([pose.get(k, 0.0) - named.get(k, 0.0) for k in TARGET_ROWS[:3]])
+    scale = float(np.max(np.abs(position)))
+    distance = scale * float(np.linalg.norm(position / scale)) if scale else 0.0
+    status = answer.status if answer.status == InverseStatus.FAILED else \
+        InverseStatus.NEAREST
+    return dataclasses.replace(answer, status=status, target=named, distance=distance,
+                               message=f'target outside the workspace: nearest tensions, '
+                                       f'tip {distance:.3g} m from it')
 
 
 def _bounds(params, bounds, n):
@@ -255,6 +282,13 @@ def inverse(params, target, *, phi=None, direction=None, initial=None, bounds=No
     if not isinstance(params, ArmParams):
         raise ValueError('params must be an ArmParams')
     named = _target(params, target, phi, direction)
+    near = _pulled_in(named, params.length)
+    if near is not None:
+        given = sum(key in named for key in TARGET_ROWS[:3])        # (x, y) or (x, y, z)
+        answer = inverse(params, near[:given], phi=phi, direction=direction, initial=initial,
+                         bounds=bounds, directions=directions, tolerance=tolerance,
+                         max_iterations=max_iterations, restarts=restarts)
+        return _seen_from(answer, named)
     n = tendon_count(params)
     bounds = _bounds(params, bounds, n)
     if not (tolerance > 0 and math.isfinite(tolerance)):

@@ -237,9 +237,10 @@ def solve(params, tensions, *, directions=None, initial=None, method='shooting',
     shape (or a single one) used as a warm start: a sample whose warm start fails is solved
     again cold, so a warm status is never worse than the cold one. ``method`` is
     ``'shooting'`` (fast, compiled) or ``'functional'`` (planar only: the paper's iteration
-    on l, Fig. 5, with scipy's adaptive integrator; the reference). ``model`` is ``'planar'`` or ``'spatial'``;
-    by default planar params take the planar fast path and the others the 3-D rod
-    (docs/model3d.md), which also solves planar params (to the same curve).
+    on l, Fig. 5, with scipy's adaptive integrator; the reference). ``model`` is
+    ``'planar'`` or ``'spatial'``; by default planar params take the planar fast path and
+    the others the 3-D rod (docs/model3d.md), which also solves planar params (to the same
+    curve).
 
     Raises ValueError for bad input; a solve that fails returns a non-OK status.
     """

@@ -1,5 +1,5 @@
 """
-The node's diagnostics: the solver, input, model and qos statuses of one period.
+The node's diagnostics: the solver, input, model, qos and internal statuses of a period.
 
 Plain Python (no ROS): each builder returns a ``Status`` (level, section, message, values)
 and ``ShapeNode`` turns it into a ``diagnostic_msgs/DiagnosticStatus`` named
@@ -51,10 +51,12 @@ def fmt(value):
 class Diagnostics:
     """Build the statuses of one period from the gate and the publisher, then start anew."""
 
-    def __init__(self, gate, publisher):
-        """``gate``: the InputGate; ``publisher``: the ShapePublisher."""
+    def __init__(self, gate, publisher, guard=None):
+        """``gate``: the InputGate; ``publisher``: the ShapePublisher; ``guard``: CallbackGuard."""
         self.gate = gate
         self.publisher = publisher
+        self.guard = guard
+        self._internal_seen = 0
         self._start = time.monotonic()
         self._at_start = self._totals()
 
@@ -63,15 +65,30 @@ class Diagnostics:
                 'rejected': sum(self.gate.rejected.values())}
 
     def statuses(self, now_ns, settings, params, qos_problems=()):
-        """Return [solver, input, model, qos] of the period, and start a new period."""
+        """Return [solver, input, model, qos, internal] of the period; start a new period."""
         elapsed = max(time.monotonic() - self._start, 1e-9)
         statuses = [self.solver(settings), self.inputs(now_ns, elapsed, settings),
-                    self.model(settings, params), qos(qos_problems)]
+                    self.model(settings, params), qos(qos_problems), self.internal()]
         self._start = time.monotonic()
         self._at_start = self._totals()
         self.gate.new_period()
         self.publisher.new_period()
         return statuses
+
+    def internal(self):
+        """Return the internal status: exceptions the callback guard caught (ERROR if new)."""
+        guard = self.guard
+        count = 0 if guard is None else guard.count
+        new, self._internal_seen = count - self._internal_seen, count
+        values = {'internal_error': count}
+        if not count:
+            return Status(OK, 'internal', 'no internal errors', values)
+        values['last internal error'] = guard.last
+        if new:
+            return Status(ERROR, 'internal', f'{new} internal errors in the last period '
+                                             f'(last: {guard.last}); the node goes on', values)
+        return Status(WARN, 'internal', f'{count} internal errors since start, none in the '
+                                        f'last period', values)
 
     def solver(self, settings):
         """Return the solver status: solve and output times, totals, the last solve."""
@@ -86,7 +103,7 @@ class Diagnostics:
                   'output time max [ms]': output_w.max * 1e3,
                   'solved': counts['solved'], 'failed': counts['failed'],
                   'published': counts['published'],
-                  'skipped (newer input waiting)': counts['skipped']}
+                  'superseded (newer input waiting)': counts['superseded']}
         if pub.last_result is None:
             return Status(OK, 'solver', 'no input yet', values)
         status, iterations, residual, tensions, directions = pub.last_result

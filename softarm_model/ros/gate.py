@@ -17,6 +17,7 @@ from softarm_model.model.inputs import check_tension_sample, clip_noise, REASONS
     RejectedInput, SAMPLE_REASONS, value_reasons
 
 REJECT_REASONS = SAMPLE_REASONS + ('stamp_backwards',)
+NEWEST_WAIT_S = 0.02        # a flood defers an answer at most this long: >= 50 answers/s
 
 
 def _quiet(level, key, text):
@@ -161,17 +162,20 @@ class Newest:
     condition (``trigger``, set by the node) whose callback is ``on_guard``. The executor
     runs it in its next pass, after that pass's subscription callbacks: if those took
     more inputs, more may be waiting, so it looks again a pass later; once a pass brings
-    none, ``answer(item)`` gets the newest. A burst is counted input by input and never
-    queues answers.
+    none, or the first of them has waited ``max_wait`` s (a flood that never pauses),
+    ``answer(item)`` gets the newest. A burst is counted input by input and never queues
+    answers.
     """
 
-    def __init__(self, answer):
+    def __init__(self, answer, max_wait=NEWEST_WAIT_S):
         """Keep ``answer(item)``; set ``trigger`` before the first offer."""
         self.answer = answer
         self.trigger = None
+        self.max_wait = max_wait
         self._item = None
         self._taken = 0
         self._armed_at = None
+        self._since = 0.0
 
     def take(self):
         """Count one input taken from the executor (valid or not)."""
@@ -183,6 +187,7 @@ class Newest:
         self._item = item
         if self._armed_at is None:
             self._armed_at = self._taken
+            self._since = time.monotonic()
             self.trigger()
         return superseded
 
@@ -190,7 +195,7 @@ class Newest:
         """Answer the newest item once no further input came in the last executor pass."""
         if self._armed_at is None:          # not scheduled (a stray wake-up)
             return
-        if self._taken > self._armed_at:
+        if self._taken > self._armed_at and time.monotonic() - self._since < self.max_wait:
             self._armed_at = self._taken
             self.trigger()
             return

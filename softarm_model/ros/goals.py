@@ -107,7 +107,8 @@ class GoalServer:
         self.jacobian_pub = self.goal_sub = self.setpoint_pub = None
         self._previous = None           # last InverseResult (warm start), for _params
         self._params_seen = None
-        self.counts = dict.fromkeys(('goals', 'reached', 'nearest', 'failed', 'skipped'), 0)
+        self.counts = dict.fromkeys(('goals', 'reached', 'nearest', 'failed', 'superseded'),
+                                    0)
         self.rejected = dict.fromkeys(GOAL_REJECT_REASONS, 0)
         self._window = {'nearest': 0, 'max_distance': 0.0, 'time_max': 0.0}
         self._last = None               # (status, distance, tensions)
@@ -129,10 +130,12 @@ class GoalServer:
             goal_qos = QoSProfile(depth=GOAL_DEPTH, history=HistoryPolicy.KEEP_LAST,
                                   reliability=ReliabilityPolicy.BEST_EFFORT)
             self.goal_sub = node.create_subscription(
-                PoseStamped, 'tip_goal', self.on_goal, goal_qos,
+                PoseStamped, 'tip_goal', node._guard.wrap('the goal callback', self.on_goal),
+                goal_qos,
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
             self._newest = Newest(lambda goal: self._answer(*goal))
-            self._newest.trigger = node.create_guard_condition(self._newest.on_guard).trigger
+            self._newest.trigger = node.create_guard_condition(
+                node._guard.wrap('the goal queue', self._newest.on_guard)).trigger
         # Compile the sensitivity kernels (numba, cached on disk) before the first input.
         warm = jacobian(node._params, np.ones(len(node._settings.tendon_names)))
         if self.goal_sub is not None and warm.ok:
@@ -172,7 +175,7 @@ class GoalServer:
         self._newest.take()
         checked = self._check(msg)
         if checked is not None and self._newest.offer(checked):
-            self.counts['skipped'] += 1
+            self.counts['superseded'] += 1
 
     def _check(self, msg):
         node = self._node
@@ -210,8 +213,14 @@ class GoalServer:
         start = time.perf_counter()
         if self._previous is not None and self._previous.tensions.size != len(bounds):
             self._previous = None
-        answer = inverse(params, target if params_is_spatial(params) else target[:2],
-                         phi=phi, bounds=bounds, initial=self._previous)
+        try:
+            answer = inverse(params, target if params_is_spatial(params) else target[:2],
+                             phi=phi, bounds=bounds, initial=self._previous)
+        except ValueError as err:       # a checked goal should never get here
+            self.counts['failed'] += 1
+            self._previous = None
+            node._throttled('error', 'goal failed', f'tip goal {target}: {err}; no setpoint')
+            return
         if not params_is_spatial(params) and target[2] != 0.0:
             answer = _with_z_error(answer, target[2])
         self._window['time_max'] = max(self._window['time_max'], time.perf_counter() - start)

@@ -10,7 +10,14 @@ listed tendon, and the outputs are 3-D. Each input is taken by the executor, che
 answered in its callback; with the default depth-1 input QoS, DDS keeps only the newest
 input while the node is busy, so a burst never becomes a backlog.
 """
+import os
+import signal
 import sys
+
+if __name__ == '__main__' or os.path.basename(sys.argv[0]) == 'shape_node':
+    # The shape_node program: SIGTERM during the slow imports below is a clean stop too.
+    from softarm_model.console import exit_0_on_sigterm
+    exit_0_on_sigterm()
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
@@ -26,6 +33,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from softarm_model.console import exit_0_on_sigterm, quiet_when_stdout_closes
 from softarm_model.files import read_yaml
 from softarm_model.model import (from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  read_ros_parameters)
@@ -36,8 +44,10 @@ from softarm_model.ros import diagnostics as ros_diagnostics
 from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.diagnostics import fmt as _fmt
 from softarm_model.ros.gate import InputGate, Newest, REJECT_REASONS, Throttle  # noqa: F401
-from softarm_model.ros.parameters import (coerce, declarations, NODE_PARAMETERS,  # noqa: F401
-                                          PARAMETER_NAMES, proposal, QOS_CHOICES, same,
+from softarm_model.ros.guard import CallbackGuard
+from softarm_model.ros.parameters import (coerce, declarations,  # noqa: F401
+                                          INPUT_DEPTH_MAX, NODE_PARAMETERS, PARAMETER_NAMES,
+                                          proposal, QOS_CHOICES, same, serving_problem,
                                           Settings, STARTUP_NAMES, tendon_names_problem)
 from softarm_model.ros.publisher import Outputs, ShapePublisher
 from std_msgs.msg import Float64
@@ -88,6 +98,12 @@ def _short(policy):
     return policy.name.lower()
 
 
+def _refusal(err, parameters):
+    """Refuse a parameter change whose check failed unexpectedly, naming why."""
+    return SetParametersResult(successful=False, reason=f'internal error: '
+                                                        f'{type(err).__name__}: {err}')
+
+
 class ShapeNode(Node):
     """Subscribe tendon tensions, solve the shape, publish shape, tip pose and markers."""
 
@@ -102,15 +118,23 @@ class ShapeNode(Node):
         spatial = self._declare_spatial()
         self._values = self._declare_parameters(spatial.get('tendons.names'))
         self._values.update(spatial)
+        problem = serving_problem(self._values)
+        if problem:
+            raise ValueError(problem)
         self._params = from_ros_parameters(self._values)
         self._settings = settings = Settings.for_params(self._values, self._params)
         self._throttled = Throttle(self.get_logger(), LOG_THROTTLE_S)
+        self._guard = CallbackGuard(self._throttled, alive=self.context.ok)
+        guard = self._guard.wrap
         self._gate = InputGate(settings, self._throttled)
 
         out_qos = qos_profile(settings.qos_output_reliability, settings.qos_output_history,
                               settings.qos_output_depth, settings.qos_output_durability)
-        in_qos = qos_profile(settings.qos_input_reliability, settings.qos_input_history,
-                             settings.qos_input_depth)
+        # keep_all would queue without bound when inputs outpace the solver; the node answers
+        # the newest anyway, so it keeps the newest INPUT_DEPTH_MAX (gate.Newest).
+        keep_all = settings.qos_input_history == 'keep_all'
+        in_qos = qos_profile(settings.qos_input_reliability, 'keep_last',
+                             INPUT_DEPTH_MAX if keep_all else settings.qos_input_depth)
         # No QoS-event handlers: each would be one more waitable on every executor wake-up
         # (about 10 us each, at up to 1 kHz). Incompatible peers are found by the 1 Hz
         # check in diagnostics instead (_qos_problems), which also shows them there.
@@ -127,14 +151,16 @@ class ShapeNode(Node):
         self._goals = ros_goals.GoalServer(self, out_qos, quiet, always=outputs.always)
         self._publisher = ShapePublisher(self._params, settings, outputs, self._throttled,
                                          self._goals)
-        self._diagnostics = ros_diagnostics.Diagnostics(self._gate, self._publisher)
+        self._diagnostics = ros_diagnostics.Diagnostics(self._gate, self._publisher,
+                                                        self._guard)
         # Depth 1 keep-last (the default): DDS keeps only the newest input while the node
         # is busy, so each is answered in its callback. A deeper history could queue, so
         # there the newest of the inputs waiting together is answered (gate.Newest).
         self._newest = None
         if settings.qos_input_history == 'keep_all' or settings.qos_input_depth > 1:
             self._newest = Newest(lambda item: self._publisher.solve_and_publish(*item))
-            self._newest.trigger = self.create_guard_condition(self._newest.on_guard).trigger
+            self._newest.trigger = self.create_guard_condition(
+                guard('the input queue', self._newest.on_guard)).trigger
         events = SubscriptionEventCallbacks(use_default_callbacks=False)
         topics = settings.tendon_topics or ()
         if topics:
@@ -142,18 +168,24 @@ class ShapeNode(Node):
                 raise ValueError(f'tendon_topics must list one topic per tendon '
                                  f'{list(settings.tendon_names)}, got {list(topics)}')
             self._inputs = [self.create_subscription(
-                Float64, topic, lambda msg, i=i: self._on_tension(i, msg), in_qos,
-                event_callbacks=events) for i, topic in enumerate(topics)]
+                Float64, topic, guard(f'the {topic} callback',
+                                      lambda msg, i=i: self._on_tension(i, msg)),
+                in_qos, event_callbacks=events) for i, topic in enumerate(topics)]
         else:
-            self._inputs = [self.create_subscription(JointState, NODE_TENSIONS,
-                                                     self._on_joint_state, in_qos,
-                                                     event_callbacks=events)]
+            self._inputs = [self.create_subscription(
+                JointState, NODE_TENSIONS, guard('the tension callback', self._on_joint_state),
+                in_qos, event_callbacks=events)]
         self._publisher.warm_up()
-        self.add_pre_set_parameters_callback(self._coerce_parameters)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_pre_set_parameters_callback(guard('the parameter coercion',
+                                                   self._coerce_parameters,
+                                                   lambda err, parameters: parameters))
+        self.add_on_set_parameters_callback(guard('the parameter check',
+                                                  self._validate_parameters, _refusal))
+        self.add_post_set_parameters_callback(guard('the parameter update',
+                                                    self._apply_parameters))
         self._diag_timer = self.create_timer(settings.diagnostics_period,
-                                             self._publish_diagnostics)
+                                             guard('the diagnostics timer',
+                                                   self._publish_diagnostics))
         source = ', '.join(sub.topic_name for sub in self._inputs)
         self.get_logger().info(f'solving the shape from {source}; publishing '
                                f'{self._shape_pub.topic_name}, {self._tip_pub.topic_name} and '
@@ -236,9 +268,12 @@ class ShapeNode(Node):
         # Validate the proposal merged with the current values; get_parameter would still
         # return the old values here.
         try:
-            self._proposal(parameters)
+            _, params, _ = self._proposal(parameters)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
+        problem = self._publisher.unsolvable(params)
+        if problem:
+            return SetParametersResult(successful=False, reason=problem)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters):
@@ -279,7 +314,7 @@ class ShapeNode(Node):
         if self._newest is None:
             publisher.solve_and_publish(*item)
         elif self._newest.offer(item):
-            publisher.counts['skipped'] += 1
+            publisher.counts['superseded'] += 1
 
     # --- diagnostics ----------------------------------------------------------------------
 
@@ -347,7 +382,8 @@ def params_file_problem(args):
             params = from_ros_parameters(values)
         except (ValueError, TypeError) as err:
             return f'params file {path}: {str(err).splitlines()[0]}'
-        problem = tendon_names_problem(values.get('tendon_names'), params)
+        problem = tendon_names_problem(values.get('tendon_names'), params) or \
+            serving_problem(values)
         if problem:
             return f'params file {path}: {problem}'
     return ''
@@ -366,6 +402,14 @@ def _namespaced_section(path, name, namespace):
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM; return the exit code (1 for a bad configuration)."""
+    previous = exit_0_on_sigterm()      # rclpy.init's handler chains to it
+    try:
+        return quiet_when_stdout_closes(_run, args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args):
     from softarm_model.ros.usage import help_text, wants_help
     if wants_help(sys.argv if args is None else args):
         print(help_text(NODE_PARAMETERS, MODEL_PARAMETER_NAMES))

@@ -22,6 +22,14 @@ QOS_CHOICES = {
     'durability': ('volatile', 'transient_local'),
 }
 TYPES = ('bool', 'int', 'double', 'string', 'string_array', 'double_array', 'int_array')
+# What the node can serve within ANSWER_BUDGET_S per answer on 2 cores (measured: a cold
+# 3-D solve ~5 us per node, a planar one ~1 us; a 2000-pose 3-D shape and markers ~5 ms).
+# The model accepts more (offline tools); the node refuses more, with the reason.
+ANSWER_BUDGET_S = 0.01
+NODES_MAX = 1001
+PATH_POINTS_MAX = 2000
+SHOOTING_STEPS_MAX = 100 * NODES_MAX    # nodes x max_iterations: a failing solve's work
+INPUT_DEPTH_MAX = 100000                # keep_all inputs are served as keep_last of this
 
 
 def type_problem(kind, value):
@@ -73,8 +81,9 @@ TABLE = (
     S('tendon_topics', 'string_array', None, None,
       'std_msgs/Float64 topics, one per tendon in tendon order; unset or empty: one '
       'sensor_msgs/JointState on tendon_tensions', True),
-    S('path_points', 'int', 0, (0, 100000),
-      'poses in shape, evenly spaced in arc length (0: one per solver node)'),
+    S('path_points', 'int', 0, (0, PATH_POINTS_MAX),
+      f'poses in shape, evenly spaced in arc length (0: one per solver node; at most '
+      f'{PATH_POINTS_MAX}, what an answer within {ANSWER_BUDGET_S * 1e3:g} ms affords)'),
     S('markers.enabled', 'bool', True, None, 'publish shape_markers'),
     S('markers.max_rate', 'double', 30.0, (0.0, 100000.0),
       'shape_markers rate limit [Hz] (0: every output)'),
@@ -98,8 +107,10 @@ TABLE = (
     S('qos.input.reliability', 'string', 'best_effort',
       QOS_CHOICES['reliability'], 'tension subscriptions: reliable | best_effort', True),
     S('qos.input.history', 'string', 'keep_last', QOS_CHOICES['history'],
-      'tension subscriptions: keep_last | keep_all', True),
-    S('qos.input.depth', 'int', 1, (1, 1000000), 'tension subscriptions: history depth', True),
+      f'tension subscriptions: keep_last | keep_all (served as keep_last of '
+      f'{INPUT_DEPTH_MAX}: the newest input is answered, the others are superseded)', True),
+    S('qos.input.depth', 'int', 1, (1, INPUT_DEPTH_MAX), 'tension subscriptions: history depth',
+      True),
     S('qos.output.reliability', 'string', 'reliable', QOS_CHOICES['reliability'],
       'output publishers: reliable | best_effort', True),
     S('qos.output.history', 'string', 'keep_last', QOS_CHOICES['history'],
@@ -258,6 +269,10 @@ def declarations(tendon_list=None):
     specs = []
     for name in MODEL_PARAMETER_NAMES:
         description, value_range = MODEL_PARAMETERS[name]
+        if name == 'nodes':
+            value_range = (value_range[0], NODES_MAX)
+            description += (f' (the node serves at most {NODES_MAX}: an answer within '
+                            f'{ANSWER_BUDGET_S * 1e3:g} ms)')
         specs.append(Spec(name, model_kind(defaults[name]), defaults[name], value_range,
                           description))
     for spec in TABLE:
@@ -265,6 +280,25 @@ def declarations(tendon_list=None):
             spec = Spec(*spec[:2], list(tendon_list), *spec[3:])
         specs.append(spec)
     return specs
+
+
+def serving_problem(values):
+    """
+    Return why the node cannot serve these flat parameter values in time ('' if it can).
+
+    The model accepts finer grids than an answer within ``ANSWER_BUDGET_S`` affords; the
+    node refuses them, and a failing solve's work (nodes x max_iterations) too.
+    """
+    nodes = values.get('nodes', ArmParams.nodes)
+    iterations = values.get('max_iterations', ArmParams.max_iterations)
+    if isinstance(nodes, int) and nodes > NODES_MAX:
+        return (f'nodes must be at most {NODES_MAX} in the node (an answer within '
+                f'{ANSWER_BUDGET_S * 1e3:g} ms), got {nodes}')
+    if isinstance(nodes, int) and isinstance(iterations, int) and \
+            nodes * iterations > SHOOTING_STEPS_MAX:
+        return (f'nodes x max_iterations must be at most {SHOOTING_STEPS_MAX} in the node (a '
+                f'failing solve would stall it), got {nodes} x {iterations}')
+    return ''
 
 
 def proposal(values, changes, spatial_names=frozenset()):
@@ -288,6 +322,9 @@ def proposal(values, changes, spatial_names=frozenset()):
         elif value is None:
             raise ValueError(f'{name} cannot be unset')
         values[name] = value
+    problem = serving_problem(values)
+    if problem:
+        raise ValueError(problem)
     return values
 
 

@@ -44,7 +44,7 @@ class ShapePublisher:
         self._log = log
         self.tracker = DirectionTracker(params.direction_threshold, len(params.arm_tendons))
         self.previous = None            # last OK SolveResult (warm start)
-        self.counts = dict.fromkeys(('solved', 'failed', 'published', 'skipped',
+        self.counts = dict.fromkeys(('solved', 'failed', 'published', 'superseded',
                                      'out_of_range'), 0)
         self.window = {'solve': Window(), 'output': Window()}
         self.window_failures = {}
@@ -110,12 +110,35 @@ class ShapePublisher:
         self.window['output'].add(time.perf_counter() - solved)
         return True
 
+    def unsolvable(self, params):
+        """
+        Return why ``params`` would answer nothing ('' if they can serve).
+
+        New model values are tried on the last input (or the warm-up's) before they apply:
+        values under which it does not solve, where the current ones do, are refused.
+        """
+        if params == self.params:
+            return ''
+        tensions = self._probe_tensions()
+        directions = np.ones(len(tensions))
+        new = solve(params, tensions, directions=directions)
+        if new.ok or not solve(self.params, tensions, directions=directions).ok:
+            return ''
+        return (f'refused: with these values the input {np.asarray(tensions).tolist()} N does '
+                f'not solve ({Status(int(new.status)).name.lower()}), as it does now; the '
+                f'current values stay')
+
+    def _probe_tensions(self):
+        if self.last_result is not None:
+            return np.asarray(self.last_result[3], dtype=float)
+        tensions = np.zeros(len(self.params.arm_tendons))
+        tensions[0] = 1.0
+        return tensions
+
     def warm_up(self):
         """Compile the solver (numba, cached on disk) and the output path before input."""
         params = self.params
-        tensions = np.zeros(len(params.arm_tendons))
-        tensions[0] = 1.0
-        result = solve(params, tensions)
+        result = solve(params, self._probe_tensions())
         if result.ok:
             ros_convert.tip_pose_from_result(result, 0, 'warm_up', serialized=True)
             ros_convert.path_from_result(result, 0, 'warm_up', serialized=True)
