@@ -1,6 +1,7 @@
 """The ``softarm`` command: the soft-arm model on tensions, bags and a live shape_node."""
 # A thin shell that dispatches to softarm_model.commands.
 import argparse
+import logging
 import signal
 import sys
 
@@ -16,7 +17,8 @@ signal.signal(signal.SIGINT, _interrupted)
 
 from softarm_model.commands import (  # noqa: E402
     calibrate, discover, inverse, play, replay, simulate, solve, workspace)
-from softarm_model.commands.common import CommandError, Progress  # noqa: E402
+from softarm_model.commands.common import check_finite, CommandError, Progress  # noqa: E402
+from softarm_model.console import quiet_when_stdout_closes  # noqa: E402
 
 # Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
 SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, inverse, workspace, play)
@@ -53,7 +55,7 @@ def build_parser():
             command.add_argument('--quiet', action='store_true',
                                  help='no progress line on stderr (there is none either when '
                                       'stderr is not a terminal)')
-        command.set_defaults(run=module.run)
+        command.set_defaults(run=module.run, parser=command)
     return parser
 
 
@@ -62,7 +64,7 @@ def main(argv=None):
     if argv is not None:
         return _main(argv)
     try:
-        return _main(None)
+        return quiet_when_stdout_closes(_main, None)
     except KeyboardInterrupt:           # a Ctrl-C just after the command was done
         print('softarm: interrupted', file=sys.stderr)
         return 130
@@ -74,12 +76,31 @@ def main(argv=None):
         sys.stderr.flush()
 
 
+class _StderrLog(logging.Handler):
+    """Package log records as ``softarm CMD: message`` lines on the current stderr."""
+
+    def emit(self, record):
+        """Print one record."""
+        print(self.format(record), file=sys.stderr)
+
+
+def _log_to_stderr(command):
+    logger = logging.getLogger('softarm_model')
+    logger.handlers = [_StderrLog()]
+    logger.handlers[0].setFormatter(logging.Formatter(f'softarm {command}: %(message)s'))
+    logger.propagate = False
+
+
 def _main(argv):
     signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
+    _log_to_stderr(args.command)
     try:
+        check_finite(args.parser, args)
         with Progress(args.command, quiet=args.quiet, draw=args.command not in OWN_PROGRESS):
             return int(args.run(args) or 0)
+    except BrokenPipeError:         # stdout's reader went away: main ends quietly
+        raise
     except (CommandError, ValueError, OSError) as err:
         message = ' '.join(line.strip() for line in str(err).splitlines() if line.strip())
         print(f'softarm {args.command}: error: {message}', file=sys.stderr)

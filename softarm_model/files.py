@@ -195,7 +195,12 @@ def atomic_path(path, directory=False):
     lock = os.open(tmp, os.O_RDONLY)
     try:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        yield tmp
+        try:
+            yield tmp
+        except OSError as err:          # a full disk: say which output
+            if err.filename is None:
+                raise OSError(err.errno, f'cannot write {path}: {err.strerror}') from None
+            raise
         for root, _, files in os.walk(tmp) if directory else ():
             for entry in files:
                 _fsync(os.path.join(root, entry))

@@ -9,6 +9,8 @@ from softarm_model.analysis.calibrate import calibrate, law_degree, METHODS
 from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
     json_text, node_extras, params_from, stage
+from softarm_model.commands.common import finite_float
+from softarm_model.commands.outputs import check_output, check_replace
 from softarm_model.files import write_atomic
 from softarm_model.model import save_params
 
@@ -22,7 +24,9 @@ def add_arguments(parser):
     add_params_argument(parser)
     parser.add_argument('--out', default='params.yaml', metavar='FILE',
                         help='calibrated params YAML to write (default: params.yaml)')
-    parser.add_argument('--force', action='store_true', help='overwrite an existing --out')
+    parser.add_argument('--force', action='store_true',
+                        help='overwrite an existing --out: an empty file or one softarm wrote '
+                             '(its "# softarm-output:" line)')
     parser.add_argument('--report-dir', metavar='DIR',
                         help=f'where {REPORT_JSON}, {REPORT_MD} and {REPORT_PNG} go '
                              '(default: the directory of --out)')
@@ -36,22 +40,23 @@ def add_arguments(parser):
     parser.add_argument('--marker-arc', metavar='X,X,...',
                         help='undeformed arc positions of the markers [m] (default: the '
                              "bag's metadata, else evenly spaced with the last at the tip)")
-    parser.add_argument('--hold-window', type=float, default=0.5, metavar='S',
+    parser.add_argument('--hold-window', type=finite_float, default=0.5, metavar='S',
                         help='window over which a hold must be steady [s] (default 0.5)')
-    parser.add_argument('--hold-tolerance', type=float, metavar='N',
+    parser.add_argument('--hold-tolerance', type=finite_float, metavar='N',
                         help='allowed tension variation in that window [N] (default: from '
                              'the noise)')
-    parser.add_argument('--hold-min', type=float, default=0.5, metavar='S',
+    parser.add_argument('--hold-min', type=finite_float, default=0.5, metavar='S',
                         help='shortest hold [s] (default 0.5)')
-    parser.add_argument('--hold-settle', type=float, default=0.2, metavar='S',
+    parser.add_argument('--hold-settle', type=finite_float, default=0.2, metavar='S',
                         help='time trimmed from each end of a hold [s] (default 0.2)')
-    parser.add_argument('--outlier-sigma', type=float, default=robust.OUTLIER_K, metavar='K',
+    parser.add_argument('--outlier-sigma', type=finite_float, default=robust.OUTLIER_K,
+                        metavar='K',
                         help='reject tracker samples beyond K robust sigmas of their hold '
                              f'(default {robust.OUTLIER_K:g}, the rule of docs/discover.md)')
-    parser.add_argument('--tracker-sigma', type=float, metavar='M',
+    parser.add_argument('--tracker-sigma', type=finite_float, metavar='M',
                         help='tracker noise per axis [m] (default: the scatter within the '
                              'holds; needed when each hold has a single pose)')
-    parser.add_argument('--tension-sigma', type=float, default=0.0, metavar='N',
+    parser.add_argument('--tension-sigma', type=finite_float, default=0.0, metavar='N',
                         help='extra tension uncertainty [N] added to the intervals')
     parser.add_argument('--salvage', action='store_true',
                         help='read what can be read from damaged bags')
@@ -80,8 +85,16 @@ def _check_options(args):
             raise CommandError(f'--{name.replace("_", "-")} must be positive')
     law_degree(args.ei_law)
     law_degree(args.ae_law)
-    if os.path.exists(args.out) and not args.force:
-        raise CommandError(f'{args.out} exists; pass --force to overwrite it')
+    check_replace(args.out, args.force, args.bags)
+    report_dir = _report_dir(args)
+    check_output(report_dir, args.bags, option='--report-dir')
+    for name in (REPORT_JSON, REPORT_MD, REPORT_PNG):
+        check_output(os.path.join(report_dir, name), args.bags, directory=False,
+                     option='--report-dir')
+
+
+def _report_dir(args):
+    return args.report_dir or os.path.dirname(os.path.abspath(args.out))
 
 
 def read_bags(paths, salvage=False):
@@ -267,7 +280,7 @@ def run(args):
     report['params_out'] = args.out
     report['laws_before'] = {'EI': list(params.ei.coefficients),
                              'AE': list(params.ae.coefficients)}
-    report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
+    report_dir = _report_dir(args)
     os.makedirs(report_dir, exist_ok=True)
     stage('writing the params, report and plot')
     _write_params(result, args)

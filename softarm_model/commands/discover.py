@@ -9,7 +9,9 @@ from softarm_model.bag import read_recording
 from softarm_model.bag.recording_io import TRACKER
 from softarm_model.commands.common import add_bag_arguments, json_text, node_extras, \
     params_from
+from softarm_model.commands.common import finite_float
 from softarm_model.commands.common import stage as set_stage
+from softarm_model.commands.outputs import check_output
 from softarm_model.files import write_atomic
 from softarm_model.model import EFFECTS, save_params
 from softarm_model.model.effects import arm_params
@@ -26,7 +28,7 @@ def add_arguments(parser):
     parser.add_argument('--effects', metavar='NAMES',
                         help='comma-separated candidates (default: the whole catalog: '
                              f'{",".join(EFFECTS)})')
-    parser.add_argument('--tracker-noise', type=float, metavar='M',
+    parser.add_argument('--tracker-noise', type=finite_float, metavar='M',
                         help='per-axis tracker sigma [m], used only when the data hold no '
                              'replicate samples to estimate the noise floor from')
     parser.add_argument('--write-unexplained', action='store_true',
@@ -71,6 +73,7 @@ def report_dict(result):
 
 def run(args):
     """Read the bag, discover, write report.json, report.md, params_updated.yaml, plots."""
+    check_output(args.out, [args.bag])
     params = params_from(args)
     effects = [name.strip() for name in args.effects.split(',')] if args.effects else None
     if args.tracker_noise is not None and not args.tracker_noise > 0:

@@ -75,9 +75,9 @@ def check_output(out, bags=(), directory=True, option='--out', bag_out=False):
                            f'there')
 
 
-def check_replace(path, force, option='--out'):
-    """Raise CommandError unless ``path`` is new, or ``force`` and it is empty or ours."""
-    check_output(path, directory=False, option=option)
+def check_replace(path, force, bags=(), option='--out'):
+    """Raise CommandError unless the file ``path`` is new, or ``force`` and it is ours."""
+    check_output(path, bags, directory=False, option=option)
     if not os.path.exists(path):
         return
     if not force:

@@ -8,6 +8,8 @@ from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
     controller_profile, Faults, hold_profile, Noise, simulate, staircase, sweep_levels
 from softarm_model.bag import write_recording
 from softarm_model.commands.common import add_params_argument, params_from
+from softarm_model.commands.common import finite_float
+from softarm_model.commands.outputs import check_output
 from softarm_model.model import EFFECTS
 from softarm_model.model.effects import arm_params
 from softarm_model.model.inputs import TENDON_NAMES
@@ -110,21 +112,22 @@ def add_arguments(parser):
                               'antagonistic: staircases bending both ways over --pretension; '
                               'controller: smooth band-limited tensions on both tendons, no '
                               'holds (--duration, default 120 s)')
-    profile.add_argument('--pretension', type=float, default=1.0,
+    profile.add_argument('--pretension', type=finite_float, default=1.0,
                          help='antagonistic/controller: lowest tension of both tendons [N]')
-    profile.add_argument('--low', type=float, default=0.5, help='lowest tension [N]')
-    profile.add_argument('--high', type=float, default=10.0, help='highest tension [N]')
+    profile.add_argument('--low', type=finite_float, default=0.5, help='lowest tension [N]')
+    profile.add_argument('--high', type=finite_float, default=10.0, help='highest tension [N]')
     profile.add_argument('--steps', type=int, default=8, help='sweep levels from low to high')
     profile.add_argument('--cycles', type=int, default=1, help='up-and-down sweep cycles')
     profile.add_argument('--levels', type=_levels, help='steps profile: T1 levels, "1,4,8"')
-    profile.add_argument('--hold', type=float, default=6.0, help='hold time per level [s]')
-    profile.add_argument('--ramp', type=float, default=2.0, help='ramp time between levels [s]')
-    profile.add_argument('--duration', type=float,
+    profile.add_argument('--hold', type=finite_float, default=6.0, help='hold time per level [s]')
+    profile.add_argument('--ramp', type=finite_float, default=2.0,
+                         help='ramp time between levels [s]')
+    profile.add_argument('--duration', type=finite_float,
                          help='total duration [s]: scales hold and ramp times to fit')
     profile.add_argument('--second', choices=('slack', 'constant', 'mirror'), default='slack',
                          help='tendon_2: slack (0 N), constant (--t2) or mirror (an '
                               'antagonist: high when tendon_1 is low, T2 = min + max - T1)')
-    profile.add_argument('--t2', type=float, default=0.0, help='tendon_2 tension [N]')
+    profile.add_argument('--t2', type=finite_float, default=0.0, help='tendon_2 tension [N]')
     profile.add_argument('--tendon', metavar='NAME',
                          help='sweep/steps/ramp: the tendon that follows the profile (default: '
                               "the params file's first tendon); --second then means the "
@@ -142,30 +145,30 @@ def add_arguments(parser):
                             'dy_m; a 3-D arm adds angle_x_rad, angle_y_rad, dz_m); '
                             'repeatable')
     noise = Noise()
-    truth.add_argument('--tracker-noise', type=float, default=noise.tracker_m,
+    truth.add_argument('--tracker-noise', type=finite_float, default=noise.tracker_m,
                        help=f'tracker position noise per axis [m] (default {noise.tracker_m})')
-    truth.add_argument('--tracker-angle-noise', type=float, default=noise.tracker_rad,
+    truth.add_argument('--tracker-angle-noise', type=finite_float, default=noise.tracker_rad,
                        help=f'tracker angle noise [rad] (default {noise.tracker_rad})')
-    truth.add_argument('--tension-noise', type=float, default=noise.tension_n,
+    truth.add_argument('--tension-noise', type=finite_float, default=noise.tension_n,
                        help=f'load-cell noise [N] (default {noise.tension_n})')
-    truth.add_argument('--jitter', type=float, default=noise.jitter_s,
+    truth.add_argument('--jitter', type=finite_float, default=noise.jitter_s,
                        help=f'stamp jitter of both streams [s] (default {noise.jitter_s})')
-    truth.add_argument('--tension-rate', type=float, default=noise.tension_rate_hz,
+    truth.add_argument('--tension-rate', type=finite_float, default=noise.tension_rate_hz,
                        help=f'tension rate [Hz] (default {noise.tension_rate_hz:g})')
-    truth.add_argument('--tracker-rate', type=float, default=noise.tracker_rate_hz,
+    truth.add_argument('--tracker-rate', type=finite_float, default=noise.tracker_rate_hz,
                        help=f'tracker rate [Hz] (default {noise.tracker_rate_hz:g}; the '
                             f'streams are not synchronised)')
     truth.add_argument('--markers', type=int, default=0,
                        help='also record N positions along the arm (/tracker/markers)')
     truth.add_argument('--seed', type=int, default=0, help='random seed')
     faults = parser.add_argument_group('tracker faults')
-    faults.add_argument('--outliers', type=float, default=0.0, metavar='FRACTION',
+    faults.add_argument('--outliers', type=finite_float, default=0.0, metavar='FRACTION',
                         help='fraction of tracker samples with a 5-30 mm spike')
-    faults.add_argument('--dropout', type=float, default=0.0, metavar='SECONDS',
+    faults.add_argument('--dropout', type=finite_float, default=0.0, metavar='SECONDS',
                         help='tracker dropouts of this length, one per 40 s (at least one)')
-    faults.add_argument('--duplicates', type=float, default=0.0, metavar='FRACTION',
+    faults.add_argument('--duplicates', type=finite_float, default=0.0, metavar='FRACTION',
                         help='fraction of tracker messages sent twice (same stamp, content)')
-    parser.add_argument('--start-time', type=float, default=START_TIME,
+    parser.add_argument('--start-time', type=finite_float, default=START_TIME,
                         help='stamp of the first sample [s since the epoch]')
     parser.add_argument('--compression', choices=('none', 'zstd', 'lz4'), default='zstd',
                         help='MCAP chunk compression (default zstd)')
@@ -290,6 +293,7 @@ def describe(args, levels, effects, names=TENDON_NAMES):
 def run(args):
     """Simulate and write the bag; print what was written."""
     check_arguments(args)
+    check_output(args.out, bag_out=True)
     params = params_from(args)
     effects = dict(args.effect)
     truth = params

@@ -3,13 +3,15 @@ import sys
 
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
     params_from
+from softarm_model.commands.common import finite_float
+from softarm_model.commands.outputs import check_output
 from softarm_model.model import solve, Status
 
 
 def add_arguments(parser):
     """Declare the options of ``softarm solve``."""
-    parser.add_argument('--t1', type=float, help='tendon_1 tension [N] (planar files)')
-    parser.add_argument('--t2', type=float, default=None, help='tendon_2 tension [N]')
+    parser.add_argument('--t1', type=finite_float, help='tendon_1 tension [N] (planar files)')
+    parser.add_argument('--t2', type=finite_float, default=None, help='tendon_2 tension [N]')
     parser.add_argument('--tensions', metavar='A,B,...',
                         help="tensions [N], one per tendon in the params file's order")
     parser.add_argument('--releasing', default='none', metavar='WHICH',
@@ -62,12 +64,13 @@ def _tensions(args, names):
     if args.t1 is None:
         raise CommandError(f'give the tensions: --tensions (tendons {", ".join(names)}) or '
                            f'--t1 [--t2]')
-    values = [args.t1, 0.0 if args.t2 is None else args.t2]
-    if len(names) != 2:
-        if len(names) < 2 and args.t2 is not None:
-            raise CommandError(f'this arm has one tendon ({names[0]}): use --tensions')
-        values = values[:len(names)] + [0.0] * (len(names) - 2)
-    return values
+    if len(names) > 2:
+        raise CommandError(f'--t1/--t2 set two tendons; this file has {len(names)} '
+                           f'({", ".join(names)}): give --tensions, one value per tendon in '
+                           f'that order')
+    if len(names) < 2 and args.t2 is not None:
+        raise CommandError(f'this arm has one tendon ({names[0]}): use --tensions')
+    return [args.t1, 0.0 if args.t2 is None else args.t2][:len(names)]
 
 
 def _directions(args, names):
@@ -91,6 +94,8 @@ def _directions(args, names):
 
 def run(args):
     """Solve, print, optionally plot; exit code 2 if the solver did not converge."""
+    if args.plot:
+        check_output(args.plot, directory=False, option='--plot')
     params = params_from(args)
     names = list(params.tendon_names)
     tensions = _tensions(args, names)

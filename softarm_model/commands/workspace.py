@@ -5,8 +5,13 @@ import numpy as np
 
 from softarm_model.commands.common import add_params_argument, dump_json, params_from
 from softarm_model.commands.inverse import add_bounds_arguments, bounds_from
+from softarm_model.commands.outputs import check_output
 from softarm_model.model import solve
 from softarm_model.model.workspace import workspace, workspace3d
+
+# One bending drive per pixel across the figure (6 in at 120 dpi, plots/workspace.py):
+# more lines cannot show, they only cost solves.
+MAX_LINES = 6 * 120
 
 
 def add_arguments(parser):
@@ -15,7 +20,8 @@ def add_arguments(parser):
     add_bounds_arguments(parser)
     parser.add_argument('--out', metavar='PNG', required=True, help='write the figure here')
     parser.add_argument('--lines', type=int, default=161,
-                        help='bending drives swept (resolution, default 161)')
+                        help=f'bending drives swept (resolution, default 161; 3 to '
+                             f'{MAX_LINES}, one per pixel across the figure)')
     parser.add_argument('--samples', type=int, default=21,
                         help='3-D arms: tensions per side of each face of the box (default 21)')
     parser.add_argument('--json', action='store_true',
@@ -24,10 +30,12 @@ def add_arguments(parser):
 
 def run(args):
     """Compute the workspace, draw it, print a summary."""
+    check_output(args.out, directory=False)
     params = params_from(args)
     bounds = bounds_from(args, params)
-    if args.lines < 3:
-        raise ValueError('--lines must be at least 3')
+    if not 3 <= args.lines <= MAX_LINES:
+        raise ValueError(f'--lines must be 3 to {MAX_LINES} (one per pixel across the '
+                         f'figure), got {args.lines}')
     if params.spatial:
         return _run3d(args, params, bounds)
     ws = workspace(params, bounds=bounds, lines=args.lines)

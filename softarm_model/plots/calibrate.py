@@ -4,6 +4,7 @@ from matplotlib.ticker import MaxNLocator
 import numpy as np
 
 from softarm_model.analysis.calibrate import Z95
+from softarm_model.plots import save_figure
 
 
 def _trial_points(ax, drives, values, cis, poor, label):
@@ -70,6 +71,4 @@ def plot_calibration(result, path):
         ax.legend(fontsize=7)
     tag = 'SYNTHETIC DATA - ' if result.synthetic else ''
     fig.suptitle(f'{tag}stiffness calibration ({result.method}), cf. paper Fig. 8')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, 110)

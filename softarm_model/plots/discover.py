@@ -5,6 +5,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from softarm_model.analysis.residuals import hold_means
+from softarm_model.plots import save_figure
 
 
 def _title(result, text):
@@ -14,9 +15,7 @@ def _title(result, text):
 
 def _save(fig, result, title, path):
     fig.suptitle(_title(result, title), fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, 110)
     return path
 
 

@@ -5,12 +5,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from softarm_model.analysis.replay import loading
+from softarm_model.plots import save_figure
 
 
 def _save(fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, 110)
     return path
 
 

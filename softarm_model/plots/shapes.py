@@ -1,6 +1,8 @@
 """Predicted centroidal curves in the bending plane."""
 import matplotlib.pyplot as plt
 
+from softarm_model.plots import save_figure
+
 
 def plot_shapes(results, labels, path, title='Predicted centroidal curves', measured=None,
                 measured_label='measured'):
@@ -22,6 +24,4 @@ def plot_shapes(results, labels, path, title='Predicted centroidal curves', meas
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)

@@ -2,6 +2,8 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
+from softarm_model.plots import save_figure
+
 
 def tendon_paths(result, params):
     """Return one (nodes, 3) path per tendon: centroid + d(s) R (0, cos, sin), to its anchor."""
@@ -41,6 +43,4 @@ def plot_shapes3d(results, labels, path, params, title='Predicted shapes (3-D)')
     ax.set_zlabel('-x [m] (gravity down)')
     ax.legend(fontsize=7, loc='upper left')
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)

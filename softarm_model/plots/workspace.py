@@ -2,6 +2,8 @@
 from matplotlib.collections import LineCollection, PolyCollection
 import matplotlib.pyplot as plt
 
+from softarm_model.plots import save_figure
+
 
 def plot_workspace(ws, shapes, path):
     """Draw ``ws`` (a Workspace) and the curves of ``shapes`` (a batch SolveResult)."""
@@ -22,9 +24,7 @@ def plot_workspace(ws, shapes, path):
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc='upper right')
     ax.set_title('Tip workspace over the tension bounds')
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)
 
 
 def plot_workspace3d(ws, shapes, path, names):
@@ -48,6 +48,4 @@ def plot_workspace3d(ws, shapes, path, names):
     ax.invert_zaxis()
     ax.legend(fontsize=6, loc='upper left')
     ax.set_title('Tip workspace over the tension bounds (box faces)')
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)
