@@ -16,6 +16,21 @@ class CommandError(Exception):
     """A user-facing failure: printed to stderr without a traceback, exit code 1."""
 
 
+def finite_float(text):
+    """Parse a float option (argparse type); ``check_finite`` refuses nan and inf after."""
+    return float(text)
+
+
+def check_finite(parser, args):
+    """Raise CommandError naming the first ``finite_float`` option of ``parser`` not finite."""
+    for action in parser._actions:
+        value = getattr(args, action.dest, None) if action.type is finite_float else None
+        for number in value if isinstance(value, list) else [value]:
+            if number is not None and not math.isfinite(number):
+                raise CommandError(f'{action.option_strings[0]} must be a finite number, '
+                                   f'got {number}')
+
+
 def add_params_argument(parser):
     """Add ``--params FILE`` (a ROS 2 params YAML; default: the paper's module)."""
     parser.add_argument('--params', metavar='FILE',

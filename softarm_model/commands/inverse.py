@@ -6,6 +6,7 @@ import numpy as np
 
 from softarm_model.commands.common import (add_params_argument, CommandError, dump_json,
                                            params_from)
+from softarm_model.commands.common import finite_float
 from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
 from softarm_model.model.jacobian import tendon_count
 from softarm_model.model.params import read_ros_parameters
@@ -14,11 +15,11 @@ from softarm_model.model.solver import solve
 
 def add_arguments(parser):
     """Declare the options of ``softarm inverse``."""
-    parser.add_argument('--x', type=float, required=True, help='target tip x [m]')
-    parser.add_argument('--y', type=float, required=True, help='target tip y [m]')
-    parser.add_argument('--z', type=float, help='target tip z [m] (3-D arms)')
-    parser.add_argument('--phi', type=float, help='target tip angle [rad] (optional)')
-    parser.add_argument('--direction', type=float, nargs=3, metavar=('TX', 'TY', 'TZ'),
+    parser.add_argument('--x', type=finite_float, required=True, help='target tip x [m]')
+    parser.add_argument('--y', type=finite_float, required=True, help='target tip y [m]')
+    parser.add_argument('--z', type=finite_float, help='target tip z [m] (3-D arms)')
+    parser.add_argument('--phi', type=finite_float, help='target tip angle [rad] (optional)')
+    parser.add_argument('--direction', type=finite_float, nargs=3, metavar=('TX', 'TY', 'TZ'),
                         help='target tip direction (3-D arms, optional; normalised)')
     add_bounds_arguments(parser)
     add_params_argument(parser)
@@ -27,9 +28,9 @@ def add_arguments(parser):
 
 def add_bounds_arguments(parser):
     """Add ``--min-tension`` and ``--max-tension`` (shared with ``softarm workspace``)."""
-    parser.add_argument('--min-tension', type=float, default=0.0, metavar='N',
+    parser.add_argument('--min-tension', type=finite_float, default=0.0, metavar='N',
                         help='minimum pretension per tendon [N] (default 0)')
-    parser.add_argument('--max-tension', type=float, metavar='N',
+    parser.add_argument('--max-tension', type=finite_float, metavar='N',
                         help='maximum tension per tendon [N] (default: the upper end of the '
                              'AE law calibrated range)')
 

@@ -6,7 +6,8 @@ import numpy as np
 
 from softarm_model.bag import cdr, read_bag
 from softarm_model.bag.recording_io import TENDONS, TENSIONS
-from softarm_model.commands.common import CommandError, stage
+from softarm_model.commands.common import CommandError, finite_float, stage
+from softarm_model.names import topic_name_problem
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WAIT_S = 10.0           # default wait for a subscriber before playing
@@ -15,7 +16,7 @@ WAIT_S = 10.0           # default wait for a subscriber before playing
 def add_arguments(parser):
     """Declare the options of ``softarm play``."""
     parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a .mcap file')
-    parser.add_argument('--rate', type=float, default=1.0,
+    parser.add_argument('--rate', type=finite_float, default=1.0,
                         help='playback speed factor (2: twice as fast)')
     parser.add_argument('--loop', action='store_true',
                         help='play again from the start until Ctrl-C; header stamps move on '
@@ -29,11 +30,11 @@ def add_arguments(parser):
     parser.add_argument('--restamp', action='store_true',
                         help='stamp each message with the clock at publish time instead of '
                              'the recorded stamp')
-    parser.add_argument('--duration', type=float, metavar='S',
+    parser.add_argument('--duration', type=finite_float, metavar='S',
                         help='play only the first S seconds of the bag')
     parser.add_argument('--max-messages', type=int, metavar='N',
                         help='play only the first N tension messages')
-    parser.add_argument('--wait', type=float, default=WAIT_S, metavar='S',
+    parser.add_argument('--wait', type=finite_float, default=WAIT_S, metavar='S',
                         help='wait up to S seconds for a subscriber before playing')
 
 
@@ -76,7 +77,8 @@ def _select(args, topic):
     times = times[order]
     payloads = [topic.payloads[i] for i in order]
     if args.duration is not None and times.size:
-        keep = int(np.searchsorted(times, times[0] + int(args.duration * 1e9), side='right'))
+        span = min(int(args.duration * 1e9), int(times[-1] - times[0]))
+        keep = int(np.searchsorted(times, times[0] + span, side='right'))
         times, payloads = times[:keep], payloads[:keep]
     if args.max_messages is not None:
         times, payloads = times[:args.max_messages], payloads[:args.max_messages]
@@ -101,6 +103,11 @@ def _check(args):
         raise CommandError(f'--duration must be > 0, got {args.duration}')
     if args.max_messages is not None and args.max_messages < 1:
         raise CommandError(f'--max-messages must be >= 1, got {args.max_messages}')
+    if not args.wait >= 0:
+        raise CommandError(f'--wait must be >= 0, got {args.wait}')
+    problem = None if args.topic is None else topic_name_problem(args.topic)
+    if problem:
+        raise CommandError(f'--topic {args.topic!r} is not a ROS topic name: it {problem}')
 
 
 def run(args):
@@ -119,7 +126,7 @@ def run(args):
                            f'{err}') from None
     period = int(np.median(np.diff(times))) if times.size > 1 else 0
     shift_per_pass = int(stamps.max() - stamps.min()) + period
-    out_topic = args.topic or topic.name
+    out_topic = topic.name if args.topic is None else args.topic
 
     import rclpy
     from rclpy.duration import Duration

@@ -14,6 +14,7 @@ from softarm_model.bag.recording_io import MARKERS, SHAPE, SYNTHETIC_LABEL, TIP_
     TRACKER, TYPES
 from softarm_model.commands.common import add_params_argument, CommandError, dump_json, \
     params_from
+from softarm_model.commands.common import finite_float
 from softarm_model.commands.outputs import OutputDir
 from softarm_model.model import EFFECTS, read_ros_parameters, save_params
 from softarm_model.model.inputs import NEGATIVE_TOLERANCE_N, TENDON_NAMES
@@ -39,7 +40,7 @@ def add_arguments(parser):
     parser.add_argument('--through-node', action='store_true',
                         help='also play the tensions through a running shape_node and '
                              'compare its outputs with the offline predictions')
-    parser.add_argument('--max-tension-gap', type=float, default=stats.MAX_GAP_PERIODS,
+    parser.add_argument('--max-tension-gap', type=finite_float, default=stats.MAX_GAP_PERIODS,
                         metavar='PERIODS',
                         help='reject a pose whose tensions are interpolated over a gap longer '
                              'than this many median tension periods as tension_gap '
