@@ -154,6 +154,14 @@ def _fsync(path):
         os.close(fd)
 
 
+def sync_tree(path):
+    """Flush the file ``path``, or every file under the directory ``path``, to disk."""
+    for root, _, files in os.walk(path):
+        for entry in files:
+            _fsync(os.path.join(root, entry))
+    _fsync(path)
+
+
 def _remove(path):
     if os.path.isdir(path) and not os.path.islink(path):
         shutil.rmtree(path, ignore_errors=True)
@@ -201,10 +209,7 @@ def atomic_path(path, directory=False):
             if err.filename is None:
                 raise OSError(err.errno, f'cannot write {path}: {err.strerror}') from None
             raise
-        for root, _, files in os.walk(tmp) if directory else ():
-            for entry in files:
-                _fsync(os.path.join(root, entry))
-        _fsync(tmp)
+        sync_tree(tmp)
         replace_path(tmp, path)
         _fsync(parent)
     finally:

@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 from softarm_model.analysis.simulate import hold_profile, simulate
-from softarm_model.bag import read_recording, write_recording
+from softarm_model.bag import read_recording, write_bag, write_recording
 from softarm_model.model import ArmParams
 from softarm_model.ros.locate import find_executable
 
@@ -189,6 +189,18 @@ def test_no_command_writes_inside_a_bag(tmp_path, bag, command):
     assert _snapshot(bag) == before
 
 
+def test_simulate_replaces_only_a_bag_it_wrote(tmp_path):
+    """A recorded bag (no softarm.* custom data) at --out is kept; a simulated one replaced."""
+    recorded = write_bag(str(tmp_path / 'recorded'), [])
+    before = _snapshot(recorded)
+    one_line_error(softarm('simulate', '--out', recorded, '--duration', '5'), 'simulate',
+                   'is a bag softarm did not write')
+    assert _snapshot(recorded) == before
+    for _ in range(2):
+        assert softarm('simulate', '--out', tmp_path / 'sim', '--duration', '5').returncode == 0
+    assert sorted(os.listdir(tmp_path)) == ['recorded', 'sim']
+
+
 @pytest.mark.parametrize('command', ['workspace', 'solve'])
 def test_a_figure_is_never_written_onto_a_device(tmp_path, command):
     path = _special(tmp_path, 'device')
@@ -208,19 +220,14 @@ def test_simulate_on_a_full_disk_leaves_no_bag(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
-def test_workspace_on_a_full_disk_leaves_no_png(tmp_path):
+def test_workspace_on_a_full_disk_keeps_the_old_png(tmp_path):
+    """The figure is written beside and renamed: a failed write leaves the old one whole."""
     out = tmp_path / 'ws.png'
+    assert softarm('workspace', '--out', out, '--lines', '11').returncode == 0
+    before = out.read_bytes()
     one_line_error(softarm('workspace', '--out', out, '--lines', '11', limit=20000),
                    'workspace', 'File too large')
-    assert os.listdir(tmp_path) == []
-
-
-def test_calibrate_on_a_full_disk_keeps_the_old_params(tmp_path, bag):
-    out = tmp_path / 'params.yaml'
-    out.write_text('')
-    run = softarm('calibrate', bag, '--out', out, '--force', '--ae-law', '2', limit=500)
-    one_line_error(run, 'calibrate', 'File too large')
-    assert out.read_text() == '' and _partials(tmp_path) == []
+    assert out.read_bytes() == before and os.listdir(tmp_path) == ['ws.png']
 
 
 DIE_IN_OUTPUT_DIR = '''

@@ -18,8 +18,8 @@ import signal
 import tempfile
 
 from softarm_model.commands.common import CommandError
-from softarm_model.files import OUTPUT_MARKER, PARTIAL, remove_stale_partials, replace_path, \
-    written_here
+from softarm_model.files import OUTPUT_MARKER, PARTIAL, read_yaml, remove_stale_partials, \
+    replace_path, sync_tree, written_here
 
 LOCK_NAME = '.softarm.lock'
 
@@ -59,20 +59,30 @@ def check_output(out, bags=(), directory=True, option='--out', bag_out=False):
     Refused: an output that is (or lies inside) one of the input ``bags`` or any bag
     folder, or that exists as something else than a regular file (``directory`` False)
     or a directory (a device, a FIFO, ...). ``bag_out``: ``out`` is a bag this command
-    writes (an old bag there is replaced).
+    writes; an old bag there is replaced only if this tool wrote it (softarm.* data).
     """
     real = os.path.realpath(out)
     bag = _enclosing_bag(real, bags)
     if bag is not None:
         raise CommandError(f'{option} {out} is inside the bag {bag}: choose a path outside '
                            f'it (a bag is never written to)')
-    if directory and not bag_out and os.path.isdir(real) and _is_bag(real):
-        raise CommandError(f'{option} {out} is a bag: choose another directory')
+    if directory and os.path.isdir(real) and _is_bag(real) and not (bag_out and _ours(real)):
+        whose = ' softarm did not write' if bag_out else ''
+        raise CommandError(f'{option} {out} is a bag{whose}: choose another directory')
     kind = os.path.isdir if directory else os.path.isfile
     if os.path.exists(real) and not kind(real):
         raise CommandError(f'{option} {out} exists and is not a '
                            f'{"directory" if directory else "regular file"}: not writing '
                            f'there')
+
+
+def _ours(bag):
+    """Return True if the bag directory ``bag`` was written by this tool (softarm.* data)."""
+    try:
+        info = read_yaml(os.path.join(bag, 'metadata.yaml'), bag)['rosbag2_bagfile_information']
+        return any(str(key).startswith('softarm.') for key in info.get('custom_data') or {})
+    except (ValueError, TypeError, KeyError, AttributeError):
+        return False
 
 
 def check_replace(path, force, bags=(), option='--out'):
@@ -133,6 +143,7 @@ class OutputDir:
 
     def commit(self):
         """Move every new entry into ``out``, replacing old ones, with SIGINT held off."""
+        sync_tree(self.tmp)
         old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             for name in sorted(os.listdir(self.tmp), key=lambda n: n == 'replay.json'):
