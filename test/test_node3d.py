@@ -7,6 +7,7 @@ node's tip_pose and shape equal a cold ``solve`` to 1e-9 m, positions and quater
 """
 import math
 import os
+import re
 
 from node_helpers import DOMAIN_ID, expected, Harness, joint_state, ROOT, TOL_M, values
 import numpy as np
@@ -26,10 +27,11 @@ NAMES = ('tendon_1', 'tendon_2', 'tendon_3')
 
 def any_namespace(path, tmp_path):
     """Return a copy of a params file keyed ``/**/softarm_shape`` (the harness namespaces)."""
-    text = open(path, encoding='utf-8').read()
-    assert text.count('\nsoftarm_shape:') == 1
+    text, count = re.subn(r'(?m)^softarm_shape:', '/**/softarm_shape:',
+                          open(path, encoding='utf-8').read())
+    assert count == 1
     out = tmp_path / os.path.basename(path)
-    out.write_text(text.replace('\nsoftarm_shape:', '\n/**/softarm_shape:'), encoding='utf-8')
+    out.write_text(text, encoding='utf-8')
     return str(out)
 
 

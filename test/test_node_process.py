@@ -94,7 +94,8 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
             executor.spin_once(timeout_sec=0.05)
         names = {s.name for s in diags[-1].status}
         assert names == {'/softarm_shape: solver', '/softarm_shape: input',
-                         '/softarm_shape: model', '/softarm_shape: qos'}
+                         '/softarm_shape: model', '/softarm_shape: qos',
+                         '/softarm_shape: internal'}
     finally:
         out, err = _stop(proc)
     assert proc.returncode == 0, err
