@@ -138,3 +138,31 @@ def test_python_requirement_matches_the_pins():
     with open(os.path.join(ROOT, 'README.md'), encoding='utf-8') as stream:
         readme = stream.read()
     assert f'Python >= {floor}' in readme, floors
+
+
+# Layers, bottom up: no module imports from a layer above its own (STYLE.md).
+LAYERS = {'model': 0, 'bag': 1, 'analysis': 1, 'plots': 2, 'ros': 2, 'commands': 3}
+
+
+def _package_imports(path):
+    with open(path, encoding='utf-8') as stream:
+        tree = ast.parse(stream.read())
+    for node in ast.walk(tree):
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+            [node.module or ''] if isinstance(node, ast.ImportFrom) else []
+        for name in names:
+            parts = name.split('.')
+            if parts[0] == 'softarm_model' and len(parts) > 1:
+                yield parts[1]
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    upward = []
+    for layer, rank in LAYERS.items():
+        for folder, _, files in os.walk(os.path.join(ROOT, 'softarm_model', layer)):
+            for name in (f for f in files if f.endswith('.py')):
+                path = os.path.join(folder, name)
+                upward += [f'{os.path.relpath(path, ROOT)} imports {target}'
+                           for target in _package_imports(path)
+                           if LAYERS.get(target, -1) > rank]
+    assert upward == []

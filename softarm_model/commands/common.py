@@ -8,12 +8,9 @@ import time
 
 import numpy as np
 
+from softarm_model.errors import CommandError  # noqa: F401 -- the commands' error, here too
 from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES, \
     read_ros_parameters
-
-
-class CommandError(Exception):
-    """A user-facing failure: printed to stderr without a traceback, exit code 1."""
 
 
 def finite_float(text):

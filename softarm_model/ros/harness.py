@@ -5,7 +5,7 @@ import subprocess
 import time
 
 from softarm_model.bag import cdr
-from softarm_model.commands.common import CommandError
+from softarm_model.errors import CommandError
 from softarm_model.names import NODE_SHAPE, NODE_TENSIONS, NODE_TIP_POSE
 from softarm_model.ros.locate import find_executable
 
