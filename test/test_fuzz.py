@@ -206,3 +206,28 @@ def test_every_ok_shape_is_the_arms_to_the_grid_error(stiffness, spatial, tensio
     fine = solve(params.replace(nodes=8 * params.nodes), tensions)
     if fine.ok:
         assert np.linalg.norm(np.subtract(result.sensor, fine.sensor)) <= 1e-3
+
+
+FAR = settings(max_examples=max(10, FAST.max_examples // 5), deadline=None, derandomize=True)
+
+
+@pytest.mark.parametrize('config', ['softarm.yaml', 'i_support_3t.yaml'])
+@FAR
+@given(target=st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=3,
+                       max_size=3))
+def test_inverse_answers_any_finite_target_with_a_status(config, target):
+    """Any finite goal, up to 1e308 m: never an exception, tensions in bounds, honest distance."""
+    from softarm_model.model.inverse import inverse, InverseStatus, TensionBounds
+    params = load_params(os.path.join(os.path.dirname(__file__), '..', 'config', config))
+    answer = inverse(params, target if params.spatial else target[:2])
+    assert answer.status in tuple(InverseStatus)
+    if answer.status != InverseStatus.FAILED:
+        bounds = TensionBounds.for_params(params)
+        assert np.all(answer.tensions >= bounds.lower - 1e-9)
+        assert np.all(answer.tensions <= bounds.upper + 1e-9)
+        tip = np.array([answer.tip[k] for k in ('x', 'y', 'z') if k in answer.tip])
+        goal = np.array(target[:tip.size], dtype=float)
+        scale = max(1.0, float(np.max(np.abs(goal))))
+        with np.errstate(over='ignore'):    # beyond 1.8e308 m the honest distance is inf
+            want = scale * float(np.linalg.norm((tip - goal) / scale))
+        assert math.isclose(answer.distance, want, rel_tol=1e-9, abs_tol=1e-9)
