@@ -68,16 +68,21 @@ def load_yaml_text(text, what):
         raise ValueError(f'{what} is not valid YAML: {_one_line(err)}') from None
 
 
-def read_regular(path, what, limit=MAX_YAML_BYTES):
-    """Return the text of the regular file ``path``; anything else is a one-line ValueError."""
+def _head(path, what, size):
+    """Return the first ``size`` bytes of the regular file ``path`` (else ValueError)."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)     # a FIFO must not block
     except OSError as err:
         raise ValueError(f'cannot read {what}: {err.strerror}') from None
     with os.fdopen(fd, 'rb') as stream:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             raise ValueError(f'{what} is not a regular file')
-        data = stream.read(limit + 1)
+        return stream.read(size)
+
+
+def read_regular(path, what, limit=MAX_YAML_BYTES):
+    """Return the text of the regular file ``path``; anything else is a one-line ValueError."""
+    data = _head(path, what, limit + 1)
     if len(data) > limit:
         raise ValueError(f'{what} is larger than {limit // 1024} KiB')
     try:
@@ -94,25 +99,25 @@ def read_yaml(path, what):
 def written_here(path):
     """Return True if ``path`` is empty or a YAML file this tool wrote (``OUTPUT_MARKER``)."""
     try:
-        head = read_regular(path, path, limit=1 << 30)[:65536]
+        head = _head(path, path, 65536)
     except ValueError:
         return False
     for line in head.splitlines():
-        if not line.startswith('#'):
+        if not line.startswith(b'#'):
             break
-        if line.startswith(OUTPUT_MARKER):
+        if line.startswith(OUTPUT_MARKER.encode()):
             return True
     return not head
 
 
-def _refuse_target(path, directory):
-    """Raise ValueError if ``path`` is not a place an output may replace."""
+def unwritable(path, directory=False):
+    """Return why an output may not replace ``path`` (in a bag, a device, ...), or ''."""
     parent = os.path.dirname(os.path.abspath(path))
     if os.path.isfile(os.path.join(parent, 'metadata.yaml')):
-        raise ValueError(f'{path} is inside the bag {parent}: not writing there')
+        return f'is inside the bag {parent}'
     if os.path.lexists(path) and not (os.path.isdir if directory else os.path.isfile)(path):
-        raise ValueError(f'{path} exists and is not a '
-                         f'{"directory" if directory else "regular file"}: not replacing it')
+        return f'exists and is not a {"directory" if directory else "regular file"}'
+    return ''
 
 
 def _held(path):
@@ -130,6 +135,13 @@ def _held(path):
         os.close(fd)
 
 
+def _remove(path):
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path, ignore_errors=True)
+    elif os.path.lexists(path):
+        os.remove(path)
+
+
 def remove_stale_partials(directory, prefix=PARTIAL):
     """Remove the entries ``prefix*`` of ``directory`` that no live process holds; log each."""
     try:
@@ -139,10 +151,7 @@ def remove_stale_partials(directory, prefix=PARTIAL):
     for name in names:
         path = os.path.join(directory, name)
         if name.startswith(prefix) and not os.path.islink(path) and not _held(path):
-            if os.path.isdir(path):
-                shutil.rmtree(path, ignore_errors=True)
-            else:
-                os.remove(path)
+            _remove(path)
             LOG.warning(f'removed {path}: a partial output of a run that did not finish')
 
 
@@ -160,13 +169,6 @@ def sync_tree(path):
         for entry in files:
             _fsync(os.path.join(root, entry))
     _fsync(path)
-
-
-def _remove(path):
-    if os.path.isdir(path) and not os.path.islink(path):
-        shutil.rmtree(path, ignore_errors=True)
-    elif os.path.lexists(path):
-        os.remove(path)
 
 
 def replace_path(new, target):
@@ -188,10 +190,11 @@ def atomic_path(path, directory=False):
 
     ``directory``: the temporary path is a new directory (a bag). A target inside a bag
     or of another kind (a device, ...) is refused; stale partials of the same output are
-    removed first; the partial is locked while it is built, flushed to
-    disk and renamed into place; on any error it is removed.
+    removed first; the partial is locked while it is built, flushed to disk and renamed
+    into place; on any error it is removed.
     """
-    _refuse_target(path, directory)
+    if unwritable(path, directory):
+        raise ValueError(f'{path} {unwritable(path, directory)}: not writing there')
     parent, name = os.path.split(os.path.abspath(path))
     remove_stale_partials(parent, f'{PARTIAL}{name}-')
     if directory:

@@ -59,7 +59,7 @@ def one_line_error(run, command, words):
 
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
-    """A SYNTHETIC bag of holds that calibrate, replay and discover accept."""
+    """Return a SYNTHETIC bag of holds that calibrate, replay and discover accept."""
     stamps, tensions = hold_profile(LEVELS, hold_s=1.5, ramp_s=0.5)
     recording = simulate(ArmParams(), stamps, tensions, seed=1, start_time=1000.0)
     return write_recording(recording, str(tmp_path_factory.mktemp('bags') / 'bag'))
@@ -230,14 +230,14 @@ def test_workspace_on_a_full_disk_keeps_the_old_png(tmp_path):
     assert out.read_bytes() == before and os.listdir(tmp_path) == ['ws.png']
 
 
-DIE_IN_OUTPUT_DIR = '''
+DIE_IN_OUTPUT_DIR = """
 import os, signal, sys
 from softarm_model.commands.outputs import OutputDir
 with OutputDir(sys.argv[1], command='softarm replay') as out:
     with open(out.path('replay.json'), 'w') as stream:
         stream.write('{"half": ')
     os.kill(os.getpid(), signal.SIGKILL)
-'''
+"""
 
 
 def test_replay_removes_the_partial_of_a_killed_run(tmp_path, bag):

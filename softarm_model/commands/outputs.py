@@ -19,7 +19,7 @@ import tempfile
 
 from softarm_model.commands.common import CommandError
 from softarm_model.files import OUTPUT_MARKER, PARTIAL, read_yaml, remove_stale_partials, \
-    replace_path, sync_tree, written_here
+    replace_path, sync_tree, unwritable, written_here
 
 LOCK_NAME = '.softarm.lock'
 
@@ -69,11 +69,8 @@ def check_output(out, bags=(), directory=True, option='--out', bag_out=False):
     if directory and os.path.isdir(real) and _is_bag(real) and not (bag_out and _ours(real)):
         whose = ' softarm did not write' if bag_out else ''
         raise CommandError(f'{option} {out} is a bag{whose}: choose another directory')
-    kind = os.path.isdir if directory else os.path.isfile
-    if os.path.exists(real) and not kind(real):
-        raise CommandError(f'{option} {out} exists and is not a '
-                           f'{"directory" if directory else "regular file"}: not writing '
-                           f'there')
+    if unwritable(real, directory):
+        raise CommandError(f'{option} {out} {unwritable(real, directory)}: not writing there')
 
 
 def _ours(bag):
