@@ -63,12 +63,14 @@ def _run3d(args, params, bounds):
     shapes = solve(params, ws.shapes)
     from softarm_model.plots.workspace import plot_workspace3d
     plot_workspace3d(ws, shapes, args.out, params.tendon_names)
-    cloud = ws.points.reshape(-1, 3)
+    cloud = ws.points[ws.solved]
     low, high = cloud.min(axis=0), cloud.max(axis=0)
+    unsolved = int(ws.solved.size - cloud.shape[0])
     summary = {'x_m': [low[0], high[0]], 'y_m': [low[1], high[1]], 'z_m': [low[2], high[2]],
                'bounds_n': {'minimum': list(bounds.minimum), 'maximum': list(bounds.maximum)},
                'tendons': list(params.tendon_names), 'surface_points': int(cloud.shape[0]),
-               'spacing_m': ws.spacing, 'figure': args.out}
+               'whole_box': ws.whole_box, 'unsolved_points': unsolved,
+               'unsolved': ws.unsolved, 'spacing_m': ws.spacing, 'figure': args.out}
     if args.json:
         dump_json(summary, sys.stdout, indent=1)
         print()
@@ -76,4 +78,6 @@ def _run3d(args, params, bounds):
         print(f'workspace: x {low[0]:.4f} .. {high[0]:.4f} m, y {low[1]:.4f} .. {high[1]:.4f} m, '
               f'z {low[2]:.4f} .. {high[2]:.4f} m over tensions {bounds.minimum} .. '
               f'{bounds.maximum} N ({cloud.shape[0]} surface points); figure {args.out}')
+        if unsolved:
+            print(f'workspace: {unsolved} tension sets left blank: {ws.unsolved}')
     return 0

@@ -6,6 +6,8 @@ summed tension S the bounds allow. On each line the candidates for the boundary 
 ends (tendons at a bound) and its folds, where det(d tip / dT) changes sign (the strain
 S / AE(S) of eq. (36) is not monotonic, so the map folds inside the box). The one farthest
 from the base is on the outer boundary, the nearest on the inner one.
+
+3-D arms (any tendon count): tips sampled on the faces of the tension box (workspace3d).
 """
 from dataclasses import dataclass
 
@@ -224,77 +226,113 @@ def _chain(segments):
     return tuple(np.array(line) for line in lines)
 
 
+# Tension sets one workspace3d solves at most (one batch: about 4 s for the 16-node
+# I-Support arm, 40 s for the 41-node SoRoMoX tentacle, on one core).
+MAX_POINTS = 100_000
+
+
 @dataclass(frozen=True)
 class Workspace3D:
     """
-    Reachable tip positions over a tension box, 3-D: a sampled surface.
+    Reachable tip positions over a tension box, 3-D: sampled sheets [m].
 
-    ``points`` (faces, s, s, 3) [m] are the tips on the faces of the tension box (one tendon
-    at its minimum or maximum, the others on an s x s grid; faces ordered tendon 1 min, max,
-    tendon 2 min, ...), the boundary of the reachable set lies on these sheets (and on folds
-    of the map inside the box, det(d tip / dT) = 0, not sampled). ``tensions`` matches
-    ``points``; ``shapes`` are a few tension sets to draw.
+    ``points`` (faces, s, ..., s, 3) are the tips on a grid of ``tensions`` (same leading
+    shape). With three or more tendons the grids are the faces of the tension box (one
+    tendon at its minimum or maximum, the other n - 1 on an s^(n-1) grid; faces ordered
+    tendon 1 min, max, tendon 2 min, ...): the boundary of the reachable set lies on these
+    sheets (and on folds of the map inside the box, det(d tip / dT) = 0, not sampled).
+    With one or two tendons the set is a curve or a surface: one grid over the whole box.
+    ``shapes`` are a few tension sets to draw. Samples the solver cannot resolve (a bend
+    too tight for the nodes) are NaN in ``points``, ``unsolved`` the solver's message.
     """
 
     points: np.ndarray
     tensions: np.ndarray
     bounds: TensionBounds
     shapes: np.ndarray
+    unsolved: str = ''
+
+    @property
+    def solved(self):
+        """Mask of the samples with a tip (the solve converged)."""
+        return np.isfinite(self.points).all(axis=-1)
+
+    @property
+    def whole_box(self):
+        """True when the grid covers the whole tension box (one or two tendons)."""
+        return self.tensions.shape[-1] <= 2
 
     @property
     def spacing(self):
-        """Largest distance [m] between neighbouring samples on a face."""
+        """Largest distance [m] between neighbouring solved samples on a face."""
         p = self.points
-        steps = [np.linalg.norm(np.diff(p, axis=a), axis=-1).max() for a in (1, 2)]
+        steps = [np.nanmax(np.linalg.norm(np.diff(p, axis=a), axis=-1))
+                 for a in range(1, p.ndim - 1)]
         return float(max(steps))
 
     def distance(self, points):
-        """Return the distance [m] of points (..., 3) to the nearest sampled surface point."""
+        """Return the distance [m] of points (..., 3) to the nearest solved sample."""
         p = np.asarray(points, dtype=float)
-        flat = p.reshape(-1, 1, 3)
-        cloud = self.points.reshape(1, -1, 3)
-        gap = np.sqrt(((flat - cloud) ** 2).sum(axis=-1)).min(axis=-1)
-        return gap.reshape(p.shape[:-1])
+        flat = p.reshape(-1, 3)
+        cloud = self.points[self.solved]
+        chunk = max(1, 2_000_000 // cloud.shape[0])
+        gap = [np.sqrt(((flat[i:i + chunk, None] - cloud) ** 2).sum(axis=-1)).min(axis=-1)
+               for i in range(0, flat.shape[0], chunk)]
+        return np.concatenate(gap or [np.empty(0)]).reshape(p.shape[:-1])
+
+
+def sample_count(tendons, samples):
+    """Return the tension sets workspace3d solves: (1 or 2n faces) x samples^(grid dims)."""
+    faces, dims = (1, tendons) if tendons <= 2 else (2 * tendons, tendons - 1)
+    return faces * samples ** dims
+
+
+def _grids(lo, hi, samples):
+    """Tension grids (faces, s, ..., s, n): the whole box for n <= 2, else its 2n faces."""
+    n = lo.size
+    axes = [lo[i] + np.linspace(0.0, 1.0, samples) * (hi[i] - lo[i]) for i in range(n)]
+    if n <= 2:
+        return np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1)[None]
+    faces = []
+    for k in range(n):
+        for end in (lo[k], hi[k]):
+            grid = np.meshgrid(*(axes[:k] + [np.array([end])] + axes[k + 1:]), indexing='ij')
+            faces.append(np.stack(grid, axis=-1).squeeze(axis=k))
+    return np.stack(faces)
 
 
 def workspace3d(params, *, bounds=None, directions=None, samples=21):
     """
-    Return the Workspace3D of a 3-D arm with three tendons over ``bounds``.
+    Return the Workspace3D of a 3-D arm with any number of tendons over ``bounds``.
 
-    Each face of the tension box is sampled on ``samples`` x ``samples`` tensions (one batch
-    solve). Raises ValueError for bad input or a solve that fails inside the bounds.
+    Each face of the tension box (the whole box for one or two tendons) is sampled on
+    ``samples`` tensions per side, at most MAX_POINTS in all (one batch solve). Raises
+    ValueError for bad input, too many samples or a solve that fails everywhere.
     """
     n = tendon_count(params)
     bounds = bounds or TensionBounds.for_params(params)
     if not isinstance(bounds, TensionBounds) or len(bounds) != n:
         raise ValueError(f'bounds must be a TensionBounds for {n} tendons')
-    if n != 3:
-        raise ValueError(f'workspace3d samples the faces of a 3-tendon box; this arm has {n} '
-                         f'tendons')
     if not (isinstance(samples, int) and samples >= 2):
         raise ValueError('samples must be an integer >= 2')
+    if sample_count(n, samples) > MAX_POINTS:
+        most = max((s for s in range(2, samples) if sample_count(n, s) <= MAX_POINTS),
+                   default=None)
+        raise ValueError(f'samples {samples} gives {sample_count(n, samples)} tension sets for '
+                         f'{n} tendons, more than {MAX_POINTS}' +
+                         (f': use samples <= {most}' if most else ''))
     lo, hi = bounds.lower, bounds.upper
-    frac = np.linspace(0.0, 1.0, samples)
-    faces = []
-    for k in range(n):
-        others = [i for i in range(n) if i != k]
-        for end in (lo[k], hi[k]):
-            grid = np.empty((samples, samples, n))
-            grid[..., k] = end
-            a, b = np.meshgrid(lo[others[0]] + frac * (hi[others[0]] - lo[others[0]]),
-                               lo[others[1]] + frac * (hi[others[1]] - lo[others[1]]),
-                               indexing='ij')
-            grid[..., others[0]], grid[..., others[1]] = a, b
-            faces.append(grid)
-    tensions = np.stack(faces)
+    tensions = _grids(lo, hi, samples)
     flat = tensions.reshape(-1, n)
     dirs = None if directions is None else \
         np.broadcast_to(np.asarray(directions, dtype=float), flat.shape)
     result = solve(params, flat, directions=dirs)
-    if not result.ok.all():
-        raise ValueError(f'workspace: the solve fails at {int((~result.ok).sum())} tension '
-                         f'sets inside the bounds')
-    points = result.tip[:, :3].reshape(tensions.shape[:-1] + (3,))
+    if not result.ok.any():
+        raise ValueError(f'workspace: the solve fails at every tension set inside the bounds '
+                         f'({result.message})')
+    tips = np.where(result.ok[:, None], result.tip[:, :3], np.nan)
+    points = tips.reshape(tensions.shape[:-1] + (3,))
     shapes = np.array([lo] + [np.where(np.arange(n) == k, hi, lo) for k in range(n)] +
                       [0.5 * (lo + hi)])
-    return Workspace3D(points, tensions, bounds, shapes)
+    return Workspace3D(points, tensions, bounds, shapes,
+                       '' if result.ok.all() else result.message)
