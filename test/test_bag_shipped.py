@@ -5,6 +5,7 @@ import shutil
 
 import numpy as np
 import pytest
+from shared_data import needs, SOROMOX_DATA
 
 from softarm_model.bag import read_recording
 
@@ -68,9 +69,6 @@ def test_bags_folder_stays_small():
     assert total < 4 * 2 ** 20
 
 
-SOROMOX_DATA = os.path.join(os.path.dirname(ROOT), 'shared', 'data', 'soromox')
-
-
 def test_soromox_is_measured_and_attributed():
     """The tentacle bag: MEASURED, MIT licence beside it, M4 as tip, three markers."""
     recording, account = read_recording(os.path.join(BAGS, 'soromox'))
@@ -91,7 +89,7 @@ def test_soromox_is_measured_and_attributed():
                                       np.broadcast_to(case['tensions_n'], (held.sum(), 2)))
 
 
-@pytest.mark.skipif(not os.path.isdir(SOROMOX_DATA), reason='shared/data/soromox not beside')
+@needs(SOROMOX_DATA)
 def test_soromox_matches_the_data_folder(tmp_path):
     """Per-case mean marker positions equal identification.csv; regenerates byte for byte."""
     make_bags = _make_bags()
@@ -131,7 +129,7 @@ def _folder(root, cases, data=None):
     return str(root)
 
 
-@pytest.mark.skipif(not os.path.isdir(SOROMOX_DATA), reason='shared/data/soromox not beside')
+@needs(SOROMOX_DATA)
 def test_soromox_converter_takes_any_cases_of_the_arm(tmp_path):
     """Other recordings of the arm: the index's rows, in its order, not the eight names."""
     make_bags = _make_bags()
@@ -157,7 +155,7 @@ def test_soromox_converter_takes_any_cases_of_the_arm(tmp_path):
         np.testing.assert_array_equal(recording.markers[inside], shipped.markers[there])
 
 
-@pytest.mark.skipif(not os.path.isdir(SOROMOX_DATA), reason='shared/data/soromox not beside')
+@needs(SOROMOX_DATA)
 def test_soromox_converter_refuses_a_bad_case_file_in_one_line(tmp_path):
     """A case file without the t_s, m<k>_{x,y,z}_m columns stops with one line naming it."""
     make_bags = _make_bags()

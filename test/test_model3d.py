@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from shared_data import needs, SOROMOX_DATA
 
 from softarm_model.model import load_params, solve, Status
 from softarm_model.model.arm import Body, check_tendon_names, Marker, Tendon
@@ -16,7 +17,7 @@ CONFIG = os.path.join(ROOT, 'config')
 PLANAR = load_params(os.path.join(CONFIG, 'softarm.yaml'))
 THREE = load_params(os.path.join(CONFIG, 'i_support_3t.yaml'))
 TENTACLE = load_params(os.path.join(CONFIG, 'soromox.yaml'))
-SOROMOX_CSV = '/work/shared/data/soromox/identification.csv'
+SOROMOX_CSV = os.path.join(SOROMOX_DATA, 'identification.csv')
 
 
 def positions(result):
@@ -188,9 +189,14 @@ def test_scipy_reference_agrees(params, tensions, directions):
     assert np.abs(positions(result) - reference).max() < 1e-7
 
 
-def test_configs_solve_and_the_tentacle_meets_its_data():
-    """Both shipped 3-D configs solve; the tentacle's markers land near the measured ones."""
+def test_the_three_tendon_config_solves():
+    """The shipped 3-tendon config solves."""
     assert solve(THREE, [[1, 2, 3], [9, 0, 4], [0, 0, 11]]).ok.all()
+
+
+@needs(SOROMOX_CSV)
+def test_the_tentacle_meets_its_data():
+    """The tentacle's markers land near the measured ones (shared/data/soromox)."""
     with open(SOROMOX_CSV, encoding='utf-8') as stream:
         rows = list(csv.DictReader(stream))
     tensions = [[float(r['T1_N']), float(r['T2_N'])] for r in rows]

@@ -38,9 +38,11 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
     save_params(params, params_file, extra={
         'negative_tolerance': NEGATIVE_TOLERANCE_N, 'markers.enabled': False,
         'qos.input.reliability': 'reliable', 'qos.input.depth': 1000,
-        'qos.output.reliability': 'reliable', 'qos.output.depth': 1000})
+        'qos.output.reliability': 'reliable', 'qos.output.depth': 1000,
+        'diagnostics_period': 0.2})
     run = NodeRun(str(params_file), DOMAIN_ID, str(tmp_path / 'node.log'), label='test')
     try:
+        counts = _node_counts(run)
         run.connect()
         play = subprocess.Popen(
             [sys.executable, '-m', 'softarm_model.cli', 'play', BAG, '--topic',
@@ -52,13 +54,17 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
         played = [cdr.header_stamp_ns(p)
                   for p in read_bag(BAG).topics[TENSIONS].payloads[:MESSAGES]]
         run.spin_until(lambda: played[-1] in run.answers['tip_pose'], 10.0)
+        tips = run.answers['tip_pose']
+        run.spin_until(lambda: _all_answered(counts, len(tips)), 30.0)
     finally:
         run.close()
     assert f'played {MESSAGES} tension messages' in out
     assert f"on {run.topics['tendon_tensions']}" in out
-    tips = run.answers['tip_pose']
     assert set(tips) <= set(played) and played[-1] in tips
-    assert len(tips) >= MESSAGES // 10      # at 1 kHz the node skips to the newest input
+    # None lost that DDS delivered: each input the node took was answered (and the answer
+    # reached us) or superseded by a newer one waiting; how many it answered is speed,
+    # measured by benchmarks/bench_play.py.
+    assert _all_answered(counts, len(tips)), (_answer_counts(counts), len(tips))
     recording, _ = read_recording(BAG)
     ts = recording.tension_stamps               # seconds: take the recording's own floats
     want = np.array(sorted(tips)) * 1e-9
@@ -73,6 +79,33 @@ def test_play_into_a_live_node_gives_the_offline_answers(tmp_path):
     np.testing.assert_allclose(got[:, 1], offline.result.y[:, -1], rtol=0, atol=TOL_M)
     directions = offline.directions
     assert np.any(directions != directions[0])     # loading and unloading both played
+
+
+def _node_counts(run):
+    """Subscribe to the node's /diagnostics; return the dict its newest counts go into."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    counts = {}
+
+    def store(msg):
+        for status in msg.status:
+            counts.update({f'{status.name.rsplit(": ", 1)[-1]} {kv.key}': kv.value
+                           for kv in status.values})
+    run.node.create_subscription(DiagnosticArray, '/diagnostics', store, 10)
+    return counts
+
+
+def _answer_counts(counts):
+    """Return the node's (accepted, rejected, published, failed, newer-input-waiting) totals."""
+    waiting = [v for k, v in counts.items() if k.endswith('(newer input waiting)')]
+    return tuple(int(v) for v in [counts.get(k, -1) for k in (
+        'input accepted', 'input rejected', 'solver published', 'solver failed')] +
+        (waiting or [-1]))
+
+
+def _all_answered(counts, tips):
+    """Return True if each input the node accepted was answered (``tips`` of them) or passed."""
+    accepted, rejected, published, failed, waiting = _answer_counts(counts)
+    return rejected == failed == 0 and published == tips and accepted == published + waiting
 
 
 def test_bad_input_is_one_line(capsys):
