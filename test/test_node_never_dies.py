@@ -210,8 +210,8 @@ def test_a_node_asked_to_start_beyond_what_it_serves_exits_1_with_the_reason(sou
 @pytest.mark.parametrize('config', [CONFIG, CONFIG_3T])
 @pytest.mark.parametrize('change', [{'gravity': [1e300, 0.0]}, {'length': 1e-300},
                                     {'ei_scale': 1e-12}])
-def test_values_under_which_the_current_input_cannot_solve_are_refused(make, config, change,
-                                                                     tmp_path):
+def test_values_under_which_the_current_input_cannot_solve_are_refused(
+        make, config, change, tmp_path):
     h = make(cli_args=['--ros-args', '--params-file', any_namespace(config, tmp_path)])
     params = load_params(config)
     names = list(params.tendon_names)

@@ -53,7 +53,7 @@ def test_the_parts_import_no_ros():
 def test_table_declares_each_parameter_once_and_settings_has_one_field_per_row():
     names = [spec.name for spec in TABLE]
     assert len(names) == len(set(names)) == len(NODE_PARAMETERS)
-    assert set(names) == set(NODE_KEYS) - {'use_sim_time'}
+    assert set(names) == set(NODE_KEYS) - {'use_sim_time', 'start_type_description_service'}
     assert list(Settings.__dataclass_fields__) == [s.field for s in TABLE] + ['tendon_count']
     assert set(STARTUP_NAMES) == {s.name for s in TABLE if s.startup}
     assert {'tendon_topics', 'diagnostics_period', 'goals.enabled'} <= set(STARTUP_NAMES)

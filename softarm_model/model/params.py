@@ -308,9 +308,16 @@ NODE_KEYS = ('frame_id', 'tendon_names', 'tendon_topics', 'path_points', 'marker
              'qos.input.reliability',
              'qos.input.history', 'qos.input.depth', 'qos.output.reliability',
              'qos.output.history', 'qos.output.depth', 'qos.output.durability',
-             'use_sim_time')
+             'use_sim_time', 'start_type_description_service')
 _SPATIAL_KEY = re.compile(r'^(tendons\.names|marker_points\.names|body\.[^.]+|'
                           r'tendons\.[^.]+\.[^.]+|marker_points\.[^.]+\.[^.]+)$')
+
+
+def is_spatial_key(name):
+    """Return True for a 3-D arm key of a params file (tendons.*, marker_points.*, body.*)."""
+    return bool(_SPATIAL_KEY.match(name))
+
+
 # YAML 1.1 (PyYAML, rclpy) reads 1e-10 as a string; YAML 1.2 and rcl read it as a float.
 _FLOAT_TEXT = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$')
 

@@ -45,6 +45,7 @@ from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.diagnostics import fmt as _fmt
 from softarm_model.ros.gate import InputGate, Newest, REJECT_REASONS, Throttle  # noqa: F401
 from softarm_model.ros.guard import CallbackGuard
+from softarm_model.ros.param_services import ParameterServices
 from softarm_model.ros.parameters import (coerce, declarations,  # noqa: F401
                                           INPUT_DEPTH_MAX, NODE_PARAMETERS, PARAMETER_NAMES,
                                           proposal, QOS_CHOICES, same, serving_problem,
@@ -114,7 +115,7 @@ class ShapeNode(Node):
         ``kwargs`` go to ``rclpy.node.Node`` (namespace, parameter_overrides, context, ...).
         Raises ValueError (or an rclpy ParameterException) for an invalid configuration.
         """
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **{'start_parameter_services': False, **kwargs})
         spatial = self._declare_spatial()
         self._values = self._declare_parameters(spatial.get('tendons.names'))
         self._values.update(spatial)
@@ -126,6 +127,8 @@ class ShapeNode(Node):
         self._throttled = Throttle(self.get_logger(), LOG_THROTTLE_S)
         self._guard = CallbackGuard(self._throttled, alive=self.context.ok)
         guard = self._guard.wrap
+        if not kwargs.get('start_parameter_services', False):
+            ParameterServices(self, self._guard)
         self._gate = InputGate(settings, self._throttled)
 
         out_qos = qos_profile(settings.qos_output_reliability, settings.qos_output_history,
@@ -208,9 +211,14 @@ class ShapeNode(Node):
         # to the file's tendons.names (a 3-D arm), else the planar pair.
         values, self._types = {}, {}
         for spec in declarations(tendon_list):
-            default = _TYPES[spec.kind] if spec.default is None else spec.default
-            values[spec.name] = self.declare_parameter(spec.name, default,
-                                                       _descriptor(spec)).value
+            empty = spec.default is None or (isinstance(spec.default, list) and not spec.default)
+            default = _TYPES[spec.kind] if empty else spec.default
+            parameter = self.declare_parameter(spec.name, default, _descriptor(spec))
+            if parameter.type_ == Parameter.Type.NOT_SET and spec.default is not None:
+                # An empty list: typed, and set, so that get_parameters answers for it.
+                parameter = Parameter(spec.name, _TYPES[spec.kind], [])
+                self.set_parameters([parameter])
+            values[spec.name] = parameter.value
             self._types[spec.name] = spec.kind
         return values
 
@@ -230,7 +238,9 @@ class ShapeNode(Node):
                                              dynamic_typing=True)
             value = self.declare_parameter(name, None, descriptor).value
             self._spatial_names.append(name)
-            if value is not None:
+            if value is None:           # not given: no unset parameter to dump or get
+                self.undeclare_parameter(name)
+            else:
                 values[name] = value
             return value
 

@@ -78,7 +78,7 @@ TABLE = (
     S('tendon_names', 'string_array', list(TENDON_NAMES), None,
       'JointState names of tendon 1 (+y side) and tendon 2 (3-D files: the tendons.names '
       'list, which this may only repeat)'),
-    S('tendon_topics', 'string_array', None, None,
+    S('tendon_topics', 'string_array', [], None,
       'std_msgs/Float64 topics, one per tendon in tendon order; unset or empty: one '
       'sensor_msgs/JointState on tendon_tensions', True),
     S('path_points', 'int', 0, (0, PATH_POINTS_MAX),
