@@ -45,7 +45,7 @@ def test_inverse_outside_is_nearest_with_distance():
 
 
 @pytest.mark.parametrize('args, fragment', [
-    (('--x', 'nan', '--y', '0'), 'target x must be finite'),
+    (('--x', 'nan', '--y', '0'), '--x must be a finite number, got nan'),
     (('--x', '0.1', '--y', '0', '--max-tension', '-1'), 'minimum < maximum'),
     (('--x', '0.1', '--y', '0', '--params', '/nonexistent.yaml'), 'cannot read params'),
 ])
