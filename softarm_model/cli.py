@@ -1,6 +1,11 @@
 """The ``softarm`` command: the soft-arm model on tensions, bags and a live shape_node."""
-# A thin shell that dispatches to softarm_model.commands.
+# A thin shell that dispatches to softarm_model.commands. Only the chosen subcommand's
+# module is imported (numpy, numba and scipy take seconds): `softarm --help` reads the
+# summaries from the modules' source.
 import argparse
+import ast
+import importlib
+import importlib.util
 import logging
 import signal
 import sys
@@ -15,13 +20,12 @@ def _interrupted(signum, frame):
 # Ctrl-C while the commands (numpy, numba, ...) load: a message, not a traceback.
 signal.signal(signal.SIGINT, _interrupted)
 
-from softarm_model.commands import (  # noqa: E402
-    calibrate, discover, inverse, play, replay, simulate, solve, workspace)
-from softarm_model.commands.common import check_finite, CommandError, Progress  # noqa: E402
 from softarm_model.console import quiet_when_stdout_closes  # noqa: E402
+from softarm_model.errors import CommandError  # noqa: E402
 
-# Each module has add_arguments(parser) and run(args); the subcommand is the module's name.
-SUBCOMMANDS = (solve, replay, discover, calibrate, simulate, inverse, workspace, play)
+# softarm_model.commands.NAME has add_arguments(parser) and run(args).
+SUBCOMMANDS = ('solve', 'replay', 'discover', 'calibrate', 'simulate', 'inverse', 'workspace',
+               'play')
 OWN_PROGRESS = ('replay',)      # draws its own progress bar (tqdm); the others get Progress
 
 
@@ -39,17 +43,37 @@ def plain(text):
     return text.replace('``', '')
 
 
-def build_parser():
-    """Return the argument parser with every subcommand."""
+def summary(name):
+    """Return the first docstring line of subcommand ``name``, read without importing it."""
+    spec = importlib.util.find_spec(f'softarm_model.commands.{name}')
+    with open(spec.origin, encoding='utf-8') as stream:
+        doc = ast.get_docstring(ast.parse(stream.read())) or name
+    return plain(doc.strip().splitlines()[0])
+
+
+def chosen(argv):
+    """Return the subcommand named in ``argv`` (its first word that is one), or None."""
+    return next((word for word in argv if word in SUBCOMMANDS), None)
+
+
+def build_parser(only=None):
+    """
+    Return the argument parser with every subcommand.
+
+    ``only``: the one subcommand whose module is imported and whose options are added; the
+    others are listed by name and summary (None: all of them in full).
+    """
     parser = argparse.ArgumentParser(prog='softarm', description=plain(__doc__.splitlines()[0]),
                                      formatter_class=HelpFormatter,
                                      epilog='softarm COMMAND --help gives the options of one '
                                             'command.')
     sub = parser.add_subparsers(dest='command', required=True)
-    for module in SUBCOMMANDS:
-        name = module.__name__.rsplit('.', 1)[1]
-        doc = plain((module.__doc__ or name).strip().splitlines()[0])
+    for name in SUBCOMMANDS:
+        doc = summary(name)
         command = sub.add_parser(name, help=doc, description=doc, formatter_class=HelpFormatter)
+        if only is not None and name != only:
+            continue
+        module = importlib.import_module(f'softarm_model.commands.{name}')
         module.add_arguments(command)
         if '--quiet' not in command._option_string_actions:
             command.add_argument('--quiet', action='store_true',
@@ -93,7 +117,9 @@ def _log_to_stderr(command):
 
 def _main(argv):
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(only=chosen(argv) or '').parse_args(argv)
+    from softarm_model.commands.common import check_finite, Progress
     _log_to_stderr(args.command)
     try:
         check_finite(args.parser, args)

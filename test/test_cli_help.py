@@ -17,8 +17,8 @@ def test_top_level_help_lists_every_command_in_plain_text():
     """Every subcommand is listed with its summary; no reST markup."""
     out = _help()
     assert out.startswith('usage: softarm')
-    for module in SUBCOMMANDS:
-        assert module.__name__.rsplit('.', 1)[1] in out
+    for name in SUBCOMMANDS:
+        assert name in out
     assert 'play' in out and 'softarm COMMAND --help' in out
     assert not re.search(r'``|:(class|func|mod):|\.\. ', out)
 
@@ -33,8 +33,8 @@ def _sub_help(name):
 def test_subcommand_help_shows_defaults():
     """Defaults appear once each (ArgumentDefaultsHelpFormatter), never 'default: None'."""
     assert _help('play').startswith('usage: softarm play')
-    for module in SUBCOMMANDS:
-        out = _sub_help(module.__name__.rsplit('.', 1)[1])
+    for name in SUBCOMMANDS:
+        out = _sub_help(name)
         assert '``' not in out and 'default: None' not in out and 'default: False' not in out
         assert not re.search(r'\(default: [^)]*\)\s*\(default:', out)
     flat = ' '.join(_sub_help('play').split())

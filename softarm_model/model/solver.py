@@ -7,7 +7,6 @@ import math
 
 import numba
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from softarm_model.model import _kernel, _kernel3d
 from softarm_model.model.params import ArmParams
@@ -351,6 +350,7 @@ def functional_iteration(params, arm_tensions, directions, curve, rtol=1e-12, at
     the weight's moment about the base from the new shape. Fills ``curve`` (nodes,
     N_CURVE) and returns the kernel's info row.
     """
+    from scipy.integrate import solve_ivp     # the reference only: keep scipy out of the fast path
     t1, t2 = (float(v) for v in arm_tensions)
     rc, length = params.tendon_offset, params.length
     rho0, mp = params.mass / length, params.payload_mass
