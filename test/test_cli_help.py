@@ -41,3 +41,16 @@ def test_subcommand_help_shows_defaults():
     assert '(default: 1.0)' in flat and '(default: 10.0)' in flat
     assert '(default: out/replay)' in ' '.join(_sub_help('replay').split())
     assert '(default: 0.0)' in ' '.join(_sub_help('simulate').split())
+
+
+def test_top_level_help_imports_no_subcommand_and_no_numerics():
+    """`softarm --help` loads neither a subcommand nor numpy or numba (the slow imports)."""
+    code = ('import sys, contextlib, io\n'
+            'from softarm_model import cli\n'
+            'with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n'
+            '    cli.main(["--help"])\n'
+            'print(sorted(m for m in sys.modules if m.split(".")[0] in ("numpy", "numba") or '
+            'm.startswith("softarm_model.commands.")))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    assert out.strip() == '[]'
