@@ -249,7 +249,8 @@ def _run(args, params, out, tendon_names, tolerance):
         if not args.no_plots:
             progress.stage('plotting')
             from softarm_model.plots.replay import replay_plots
-            paths = replay_plots(recording, arrays['prediction'], arrays['errors'], out.tmp)
+            paths = replay_plots(recording, arrays['prediction'], arrays['errors'], out.tmp,
+                                 params)
             if arrays.get('markers') is not None and params.markers:
                 from softarm_model.analysis.cases import case_index
                 from softarm_model.plots.replay import body_shapes
