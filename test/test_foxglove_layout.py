@@ -24,6 +24,6 @@ def test_layout_plots_the_tip_in_three_axes():
 
 def test_layout_plots_each_tendon_of_the_three_tendon_file():
     names = load_params(os.path.join(ROOT, 'config', 'i_support_3t.yaml')).tendon_names
-    series = dict((label, value) for value, label in _plotted())
+    series = {label: value for value, label in _plotted()}
     for k, name in enumerate(names):
         assert series.get(name) == f'/softarm/tendon_tensions.effort[{k}]'

@@ -56,7 +56,7 @@ def _lines(fig):
 
 
 def _static_series(fig):
-    """The error-bar series (static cases) of every axes."""
+    """Return the error-bar series (static cases) of every axes."""
     return [c for ax in fig.axes for c in ax.containers if isinstance(c, ErrorbarContainer)]
 
 

@@ -6,11 +6,10 @@ import sys
 
 import numpy as np
 import pytest
-import yaml
-
 from softarm_model.model import load_params, solve
 from softarm_model.model.inverse import TensionBounds
 from softarm_model.model.workspace import MAX_POINTS, sample_count, workspace, workspace3d
+import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SOROMOX = os.path.join(ROOT, 'config', 'soromox.yaml')
@@ -44,9 +43,9 @@ def soromox():
 
 @pytest.fixture(scope='module')
 def four(tmp_path_factory):
-    """The I-Support module with a fourth tendon: four 90 deg apart."""
+    """Return the I-Support module with four tendons, 90 deg apart."""
     doc = yaml.safe_load(open(I_SUPPORT))
-    tendons = doc['softarm_shape']['ros__parameters']['tendons']
+    tendons = doc['/**/softarm_shape']['ros__parameters']['tendons']
     tendons['names'] = [f'tendon_{k}' for k in range(1, 5)]
     for k in range(4):
         tendons[f'tendon_{k + 1}'] = {'angle': k * np.pi / 2, 'offset': 0.03, 'anchor': 0.15}

@@ -259,7 +259,7 @@ class Workspace3D:
 
     @property
     def whole_box(self):
-        """True when the grid covers the whole tension box (one or two tendons)."""
+        """Return True when the grid covers the whole tension box (one or two tendons)."""
         return self.tensions.shape[-1] <= 2
 
     @property

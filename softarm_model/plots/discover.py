@@ -5,7 +5,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from softarm_model.analysis.residuals import hold_means
-from softarm_model.plots import legend, save_figure, SERIES, STATIC_SHARE, static_points
+from softarm_model.plots import legend, save_figure, SERIES, static_points, STATIC_SHARE
 
 
 def _title(result, text):

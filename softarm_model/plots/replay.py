@@ -8,7 +8,7 @@ from softarm_model.analysis.cases import case_index
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.replay import loading
 from softarm_model.names import BASE_FRAME
-from softarm_model.plots import axis_label, legend, save_figure, STATIC_SHARE, static_points
+from softarm_model.plots import axis_label, legend, save_figure, static_points, STATIC_SHARE
 
 
 def _save(fig, path):
