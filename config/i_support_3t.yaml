@@ -1,7 +1,7 @@
 # The seed paper's I-Support module with three tendons 120 deg apart (docs/model3d.md).
 # Angles in rad, in the cross-section's y-z plane from +y toward +z; a tendon pulled alone
 # bends the arm toward its own angle. Laws: eq. (35)-(36) on the generalised drives.
-softarm_shape:
+/**/softarm_shape:
   ros__parameters:
     length: 0.15
     mass: 0.14

@@ -1,4 +1,4 @@
-softarm_shape:
+/**/softarm_shape:
   ros__parameters:
     length: 0.15
     tendon_offset: 0.03

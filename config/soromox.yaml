@@ -1,7 +1,7 @@
 # The SoRoMoX soft tentacle (../shared/data/soromox/geometry.md, MIT licence, cite the
 # project): hanging, tapered, two tendons 120 deg apart over segment 1, a passive tip segment.
 # Frame softarm_base: x down the undeformed axis (gravity), tendon angles from +y toward +z.
-softarm_shape:
+/**/softarm_shape:
   ros__parameters:
     length: 0.36
     nodes: 41

@@ -1,7 +1,8 @@
 """
-shape_node, its params file, /softarm topics and a static transform (as shape.launch.xml).
+shape_node, its params file, one namespace for every interface and a static transform.
 
-ros2 launch softarm_model shape.launch.py [params_file:=FILE] [topic_prefix:=/softarm]
+ros2 launch softarm_model shape.launch.py [namespace:=/softarm] [params_file:=FILE]
+    [use_sim_time:=false] [parent_frame:=world]     (as shape.launch.xml)
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
@@ -9,32 +10,33 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-TOPICS = ('tendon_tensions', 'shape', 'tip_pose', 'shape_markers')
-
 
 def generate_launch_description():
-    """Return the node, its remaps under topic_prefix and the static transform."""
+    """Return the node in its namespace, with its params file, and the static transform."""
+    namespace = LaunchConfiguration('namespace')
     params_file = LaunchConfiguration('params_file')
-    prefix = LaunchConfiguration('topic_prefix')
+    sim_time = LaunchConfiguration('use_sim_time')
     parent = LaunchConfiguration('parent_frame')
     return LaunchDescription([
+        DeclareLaunchArgument(
+            'namespace', default_value='/softarm',
+            description='namespace of every topic, parameter and service of the node'),
         DeclareLaunchArgument(
             'params_file',
             default_value=PathJoinSubstitution(
                 [FindPackageShare('softarm_model'), 'config', 'softarm.yaml']),
             description='ROS 2 params file of the node (model and node parameters)'),
         DeclareLaunchArgument(
-            'topic_prefix', default_value='/softarm',
-            description="the node's topics go under this prefix "
-                        '(bags: /softarm/tendon_tensions)'),
+            'use_sim_time', default_value='false',
+            description='run the node on /clock (softarm play --clock, ros2 bag play --clock)'),
         DeclareLaunchArgument(
             'parent_frame', default_value='world',
             description='frame the static transform places softarm_base in'),
         Node(package='softarm_model', executable='shape_node', name='softarm_shape',
-             output='screen', parameters=[params_file],
-             remappings=[(topic, [prefix, '/', topic]) for topic in TOPICS]),
+             namespace=namespace, output='screen',
+             parameters=[params_file, {'use_sim_time': sim_time}]),
         Node(package='tf2_ros', executable='static_transform_publisher',
-             name='softarm_base_tf',
+             name='softarm_base_tf', parameters=[{'use_sim_time': sim_time}],
              arguments=['--frame-id', parent, '--child-frame-id', 'softarm_base',
                         '--pitch', '1.5708']),
     ])

@@ -10,13 +10,16 @@ NODE_TENSIONS = 'tendon_tensions'
 NODE_SHAPE = 'shape'
 NODE_TIP_POSE = 'tip_pose'
 
+# The launch's namespace (launch/shape.launch.xml): bags record the node's topics under it.
+NAMESPACE = '/softarm'
+
 # Topics of a recorded bag.
-TENSIONS = '/softarm/tendon_tensions'
+TENSIONS = f'{NAMESPACE}/{NODE_TENSIONS}'
 TRACKER = '/tracker/tip_pose'
 MARKERS = '/tracker/markers'
-SHAPE = '/softarm/shape'
-TIP_POSE = '/softarm/tip_pose'
-TIP_ERROR = '/softarm/tip_error'
+SHAPE = f'{NAMESPACE}/{NODE_SHAPE}'
+TIP_POSE = f'{NAMESPACE}/{NODE_TIP_POSE}'
+TIP_ERROR = f'{NAMESPACE}/tip_error'
 
 
 def topic_name_problem(name):

@@ -54,7 +54,7 @@ def test_params_file_carries_the_laws_and_keeps_other_keys(calibrated):
     with open(out, encoding='utf-8') as stream:
         text = stream.read()
     assert text.startswith('# Stiffness laws calibrated') and 'SYNTHETIC' in text
-    node = yaml.safe_load(text)['softarm_shape']['ros__parameters']
+    node = yaml.safe_load(text)['/**/softarm_shape']['ros__parameters']
     assert node['markers'] == {'max_rate': 12.5} and node['frame_id'] == 'arm_base'
     assert report['synthetic'] is True and report['method'] == 'two-stage'
     assert os.path.getsize(root / 'calibration.png') > 10000

@@ -31,6 +31,7 @@ DECLARED = {
     'nav_msgs': ('nav_msgs', 'ros-jazzy-common-interfaces'),
     'visualization_msgs': ('visualization_msgs', 'ros-jazzy-common-interfaces'),
     'diagnostic_msgs': ('diagnostic_msgs', 'ros-jazzy-common-interfaces'),
+    'rosgraph_msgs': ('rosgraph_msgs', 'ros-jazzy-rclpy'),
 }
 
 

@@ -16,7 +16,6 @@ import yaml
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PREFIX = '/softarm'
 OUTPUTS = {'shape': 'Path', 'tip_pose': 'Pose', 'shape_markers': 'MarkerArray'}
-TOPICS = ('tendon_tensions',) + tuple(OUTPUTS)
 
 
 def _read(*parts):
@@ -25,13 +24,15 @@ def _read(*parts):
 
 
 def _xml_launch():
-    """Return (args {name: default}, nodes [{pkg, exec, name, args, params, remaps}])."""
+    """Return (args {name: default}, nodes [{pkg, exec, name, namespace, args, params}])."""
     root = ElementTree.fromstring(_read('launch', 'shape.launch.xml'))
     assert root.tag == 'launch'
     args = {a.get('name'): a.get('default') for a in root.findall('arg')}
     nodes = [{'pkg': n.get('pkg'), 'exec': n.get('exec'), 'name': n.get('name'),
+              'namespace': n.get('namespace'),
               'args': re.findall(r'\$\([^)]*\)|\S+', n.get('args') or ''),
-              'params': [p.get('from') for p in n.findall('param')],
+              'params': [p.get('from') or f"{p.get('name')}={p.get('value')}"
+                         for p in n.findall('param')],
               'remaps': {r.get('from'): r.get('to') for r in n.findall('remap')}}
              for n in root.findall('node')]
     return args, nodes
@@ -48,9 +49,7 @@ def _py_launch():
     for node in ast.walk(tree):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', None) in calls:
             calls[node.func.id].append(node)
-    topics = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
-                  and n.targets[0].id == 'TOPICS')
-    return calls, topics, source
+    return calls, source
 
 
 def _keyword(call, name):
@@ -61,16 +60,17 @@ def _keyword(call, name):
         return ast.unparse(value)
 
 
-def test_xml_launch_starts_the_node_with_its_params_remaps_and_a_static_transform():
-    """Node shape_node as softarm_shape, params file, /softarm remaps; tf to softarm_base."""
+def test_xml_launch_starts_the_node_in_its_namespace_with_a_static_transform():
+    """Node shape_node as softarm_shape in /softarm, params file, sim time; tf."""
     args, nodes = _xml_launch()
     assert args['params_file'] == '$(find-pkg-share softarm_model)/config/softarm.yaml'
-    assert args['topic_prefix'] == PREFIX and args['parent_frame'] == 'world'
+    assert args['namespace'] == PREFIX and args['parent_frame'] == 'world'
+    assert args['use_sim_time'] == 'false'
     shape, tf = nodes
-    assert (shape['pkg'], shape['exec'], shape['name']) == \
-        ('softarm_model', 'shape_node', 'softarm_shape')
-    assert shape['params'] == ['$(var params_file)']
-    assert shape['remaps'] == {t: f'$(var topic_prefix)/{t}' for t in TOPICS}
+    assert (shape['pkg'], shape['exec'], shape['name'], shape['namespace']) == \
+        ('softarm_model', 'shape_node', 'softarm_shape', '$(var namespace)')
+    assert shape['params'] == ['$(var params_file)', 'use_sim_time=$(var use_sim_time)']
+    assert shape['remaps'] == {}                # every interface in the namespace
     assert (tf['pkg'], tf['exec']) == ('tf2_ros', 'static_transform_publisher')
     assert tf['args'] == ['--frame-id', '$(var parent_frame)', '--child-frame-id',
                           'softarm_base', '--pitch', '1.5708']
@@ -78,15 +78,17 @@ def test_xml_launch_starts_the_node_with_its_params_remaps_and_a_static_transfor
 
 def test_python_launch_matches_the_xml():
     """The Python launch file declares the same arguments and starts the same nodes."""
-    calls, topics, source = _py_launch()
+    calls, source = _py_launch()
     args, nodes = _xml_launch()
     declared = {ast.literal_eval(c.args[0]) for c in calls['DeclareLaunchArgument']}
     assert declared == set(args)
     assert "'config', 'softarm.yaml'" in source and "FindPackageShare('softarm_model')" in source
-    assert tuple(topics) == TOPICS
     py_nodes = [(_keyword(c, 'package'), _keyword(c, 'executable'), _keyword(c, 'name'))
                 for c in calls['Node']]
     assert py_nodes == [(n['pkg'], n['exec'], n['name']) for n in nodes]
+    assert _keyword(calls['Node'][0], 'namespace') == 'namespace'
+    assert _keyword(calls['Node'][0], 'parameters') == "[params_file, {'use_sim_time': sim_time}]"
+    assert not any(k.arg == 'remappings' for k in calls['Node'][0].keywords)
     tf_args = _keyword(calls['Node'][1], 'arguments')
     assert tf_args.replace("'", '').replace('[', '').replace(']', '').split(', ') == \
         ['--frame-id', 'parent', '--child-frame-id', 'softarm_base', '--pitch', '1.5708']

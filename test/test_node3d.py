@@ -27,7 +27,7 @@ NAMES = ('tendon_1', 'tendon_2', 'tendon_3')
 
 def any_namespace(path, tmp_path):
     """Return a copy of a params file keyed ``/**/softarm_shape`` (the harness namespaces)."""
-    text, count = re.subn(r'(?m)^softarm_shape:', '/**/softarm_shape:',
+    text, count = re.subn(r'(?m)^(/\*\*/)?softarm_shape:', '/**/softarm_shape:',
                           open(path, encoding='utf-8').read())
     assert count == 1
     out = tmp_path / os.path.basename(path)

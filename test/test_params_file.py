@@ -82,7 +82,7 @@ def test_mutated_files_fail_only_with_one_line_value_errors(tmp_path):
 
     for case in range(300):
         doc = copy.deepcopy(rng.choice(bases))
-        tree = doc['softarm_shape']['ros__parameters']
+        tree = doc['/**/softarm_shape']['ros__parameters']
         for _ in range(rng.randint(1, 3)):
             path = rng.choice(list(keys(tree)))
             node = tree

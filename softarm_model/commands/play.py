@@ -7,7 +7,7 @@ import numpy as np
 from softarm_model.bag import cdr, read_bag
 from softarm_model.bag.recording_io import TENDONS, TENSIONS
 from softarm_model.commands.common import CommandError, finite_float, stage
-from softarm_model.names import topic_name_problem
+from softarm_model.names import NAMESPACE, NODE_TENSIONS, topic_name_problem
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 WAIT_S = 10.0           # default wait for a subscriber before playing
@@ -36,6 +36,9 @@ def add_arguments(parser):
                         help='play only the first N tension messages')
     parser.add_argument('--wait', type=finite_float, default=WAIT_S, metavar='S',
                         help='wait up to S seconds for a subscriber before playing')
+    parser.add_argument('--clock', action='store_true',
+                        help='also publish /clock (rosgraph_msgs/Clock) at the stamp of each '
+                             'message, for a node started with use_sim_time:=true')
 
 
 def _tension_topic(bag):
@@ -87,6 +90,24 @@ def _select(args, topic):
     return times, payloads
 
 
+def _listeners(node, topic):
+    """Return the other JointState topics that have subscribers (where a node listens)."""
+    return sorted(name for name, types in node.get_topic_names_and_types()
+                  if JOINT_STATE in types and name != topic and node.count_subscribers(name))
+
+
+def _nobody_listens(node, publisher, wait):
+    """Say that nothing subscribes to the played topic, and where a node does listen."""
+    others = _listeners(node, publisher.topic_name)
+    hint = (f'JointState is subscribed on {", ".join(others)}: play there with --topic '
+            f'{others[0]}' if others else
+            f'a plain `ros2 run softarm_model shape_node` listens on /{NODE_TENSIONS}: play '
+            f'there with --topic /{NODE_TENSIONS}, or start the node in {NAMESPACE} '
+            f'(ros2 launch softarm_model shape.launch.xml)')
+    print(f'softarm play: no subscriber on {publisher.topic_name} after {wait:g} s; {hint}; '
+          f'playing anyway', file=sys.stderr)
+
+
 def _wait_until(clock, target_ns):
     """Sleep until the clock reaches ``target_ns``; return the clock then [ns]."""
     while True:
@@ -132,7 +153,9 @@ def run(args):
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from softarm_model.ros.convert import stamp_from_ns
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -143,12 +166,12 @@ def run(args):
         publisher = node.create_publisher(
             JointState, out_topic,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        clock_pub = node.create_publisher(Clock, '/clock', 10) if args.clock else None
         deadline = time.monotonic() + args.wait
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.01)
         if publisher.get_subscription_count() == 0:
-            print(f'softarm play: no subscriber on {publisher.topic_name} after '
-                  f'{args.wait:g} s; playing anyway', file=sys.stderr)
+            _nobody_listens(node, publisher, args.wait)
         while not interrupted:
             start = clock.now().nanoseconds
             try:
@@ -158,6 +181,9 @@ def run(args):
                         raw = cdr.with_header_stamp(raw, now)
                     elif passes:
                         raw = cdr.with_header_stamp(raw, stamps[i] + passes * shift_per_pass)
+                    if clock_pub is not None:   # sim time: the clock reads this stamp
+                        stamp = now if args.restamp else stamps[i] + passes * shift_per_pass
+                        clock_pub.publish(Clock(clock=stamp_from_ns(int(stamp))))
                     publisher.publish(raw)
                     sent += 1
                     stage(f'pass {passes + 1}, {i + 1}/{len(payloads)} messages, '

@@ -557,6 +557,6 @@ def save_params(params, path, extra=None, header=''):
         for part in parents:
             node = node.setdefault(part, {})
         node[leaf] = value
-    doc = {NODE_NAME: {'ros__parameters': tree}}
+    doc = {f'/**/{NODE_NAME}': {'ros__parameters': tree}}     # any namespace
     write_atomic(path, header + MARKER_LINE +
                  yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))

@@ -25,6 +25,7 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -125,6 +126,7 @@ class ShapeNode(Node):
         self._params = from_ros_parameters(self._values)
         self._settings = settings = Settings.for_params(self._values, self._params)
         self._throttled = Throttle(self.get_logger(), LOG_THROTTLE_S)
+        self._said_no_clock = False
         self._guard = CallbackGuard(self._throttled, alive=self.context.ok)
         guard = self._guard.wrap
         if not kwargs.get('start_parameter_services', False):
@@ -186,9 +188,12 @@ class ShapeNode(Node):
                                                   self._validate_parameters, _refusal))
         self.add_post_set_parameters_callback(guard('the parameter update',
                                                     self._apply_parameters))
+        # On the steady clock: with use_sim_time and no /clock yet, ROS time stands still,
+        # and the diagnostics must still say so.
         self._diag_timer = self.create_timer(settings.diagnostics_period,
                                              guard('the diagnostics timer',
-                                                   self._publish_diagnostics))
+                                                   self._publish_diagnostics),
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         source = ', '.join(sub.topic_name for sub in self._inputs)
         self.get_logger().info(f'solving the shape from {source}; publishing '
                                f'{self._shape_pub.topic_name}, {self._tip_pub.topic_name} and '
@@ -337,6 +342,16 @@ class ShapeNode(Node):
                             f'{peer} cannot talk to {topic}: {reason}')
         statuses = self._diagnostics.statuses(now.nanoseconds, self._settings, self._params,
                                               problems)
+        if now.nanoseconds == 0 and self.get_parameter('use_sim_time').value:
+            if not self._said_no_clock:     # once: the diagnostics keep saying it
+                self._said_no_clock = True
+                self.get_logger().warning(
+                    'use_sim_time is true and no /clock has arrived: input stamps are not '
+                    'checked against the clock (play with `softarm play --clock` or `ros2 bag '
+                    'play --clock`)')
+            statuses = [s._replace(level=ros_diagnostics.WARN,
+                                   message='use_sim_time: no /clock yet (softarm play --clock)')
+                        if s.section == 'input' else s for s in statuses]
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
         msg.status = [_status_message(s, name) for s in statuses] + self._goals.statuses()
@@ -385,6 +400,10 @@ def params_file_problem(args):
             if 'section' in str(err) and _namespaced_section(path, name, namespace):
                 continue                    # /ns/softarm_shape: rclpy matches it
             return str(err).splitlines()[0]
+        if namespace.strip('/') and _root_only(path, name):
+            return (f'params file {path}: its "{name}:" section applies to /{name} only, not '
+                    f'to {namespace.rstrip("/")}/{name}: key it "/**/{name}:" (any '
+                    f'namespace)')
         empty = [key for key, value in values.items() if value is None]
         if empty:
             return f'params file {path}: {empty[0]} has no value'
@@ -397,6 +416,12 @@ def params_file_problem(args):
         if problem:
             return f'params file {path}: {problem}'
     return ''
+
+
+def _root_only(path, name):
+    # rcl applies "name:" and "/name:" to the node in the root namespace only.
+    doc = read_yaml(path, f'params file {path}') or {}
+    return not any(key in ('/**', f'/**/{name}') for key in doc)
 
 
 def _namespaced_section(path, name, namespace):
