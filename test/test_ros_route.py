@@ -17,7 +17,7 @@ import xml.etree.ElementTree as ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from node_helpers import DOMAIN_ID, qos, ROOT, ros_env, unique_namespace
+from node_helpers import DOMAIN_ID, joint_state, qos, ROOT, ros_env, unique_namespace
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -136,3 +136,31 @@ def test_play_where_nobody_listens_names_the_topic_a_node_listens_on(probe):
                    f'{namespace}/nobody_here')
     assert played.returncode == 0 and 'Traceback' not in played.stderr
     assert f'--topic {namespace}/elsewhere/tendon_tensions' in played.stderr
+
+
+def test_a_first_start_says_it_is_warming_up_and_answers_what_came_meanwhile(probe, tmp_path):
+    # An empty numba cache: the node compiles its kernels, as on a fresh install.
+    node, executor = probe
+    namespace = unique_namespace()
+    diagnostics, tips = [], []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    node.create_subscription(PoseStamped, f'{namespace}/tip_pose', tips.append,
+                             qos(True, 100))
+    pub = node.create_publisher(JointState, f'{namespace}/tendon_tensions', qos(True, 10))
+    env = dict(ros_env(), NUMBA_CACHE_DIR=str(tmp_path / 'numba'))
+    proc = subprocess.Popen([find_executable('shape_node'), '--ros-args', '-r',
+                             f'__ns:={namespace}', '-p', 'diagnostics_period:=0.2'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        solver = f'{namespace}/softarm_shape: solver'
+        _spin_until(executor, lambda: any(s.name == solver for d in diagnostics
+                                          for s in d.status), proc)
+        first = next(s for d in diagnostics for s in d.status if s.name == solver)
+        assert first.level == b'\x01' and first.message.startswith('warming up')
+        _spin_until(executor, lambda: pub.get_subscription_count() > 0, proc)
+        stamp = node.get_clock().now().nanoseconds
+        pub.publish(joint_state((4.0, 0.0), stamp))      # during the warm-up: held
+        _spin_until(executor, lambda: tips, proc, timeout=300)
+        assert tips[0].header.stamp.sec * 10 ** 9 + tips[0].header.stamp.nanosec == stamp
+    finally:
+        _stop(proc)

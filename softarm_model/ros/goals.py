@@ -136,16 +136,20 @@ class GoalServer:
             self._newest = Newest(lambda goal: self._answer(*goal))
             self._newest.trigger = node.create_guard_condition(
                 node._guard.wrap('the goal queue', self._newest.on_guard)).trigger
-        # Compile the sensitivity kernels (numba, cached on disk) before the first input.
-        warm = jacobian(node._params, np.ones(len(node._settings.tendon_names)))
+
+    def warm_up(self):
+        """Compile the sensitivity kernels (numba, cached on disk) before the first input."""
+        if self.jacobian_pub is None:
+            return
+        params = self._node._params
+        warm = jacobian(params, np.ones(len(self._node._settings.tendon_names)))
         if self.goal_sub is not None and warm.ok:
             # With the goals' bounds, so that a 3-D arm's restart table is solved here too.
             try:
-                bounds = self._bounds(node._params)
+                bounds = self._bounds(params)
             except ValueError:
                 bounds = None           # refused again, and counted, at the first goal
-            inverse(node._params, warm.tip[:3] if node._params.spatial else warm.tip[:2],
-                    bounds=bounds)
+            inverse(params, warm.tip[:3] if params.spatial else warm.tip[:2], bounds=bounds)
 
     def _bounds(self, params):
         """Return the goals' TensionBounds from the live parameters (ValueError if bad)."""

@@ -13,6 +13,8 @@ input while the node is busy, so a burst never becomes a backlog.
 import os
 import signal
 import sys
+import threading
+import time
 
 if __name__ == '__main__' or os.path.basename(sys.argv[0]) == 'shape_node':
     # The shape_node program: SIGTERM during the slow imports below is a clean stop too.
@@ -100,6 +102,10 @@ def _short(policy):
     return policy.name.lower()
 
 
+def _raise(err):
+    raise err
+
+
 def _refusal(err, parameters):
     """Refuse a parameter change whose check failed unexpectedly, naming why."""
     return SetParametersResult(successful=False, reason=f'internal error: '
@@ -180,7 +186,6 @@ class ShapeNode(Node):
             self._inputs = [self.create_subscription(
                 JointState, NODE_TENSIONS, guard('the tension callback', self._on_joint_state),
                 in_qos, event_callbacks=events)]
-        self._publisher.warm_up()
         self.add_pre_set_parameters_callback(guard('the parameter coercion',
                                                    self._coerce_parameters,
                                                    lambda err, parameters: parameters))
@@ -194,6 +199,7 @@ class ShapeNode(Node):
                                              guard('the diagnostics timer',
                                                    self._publish_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._start_warm_up()
         source = ', '.join(sub.topic_name for sub in self._inputs)
         self.get_logger().info(f'solving the shape from {source}; publishing '
                                f'{self._shape_pub.topic_name}, {self._tip_pub.topic_name} and '
@@ -302,6 +308,39 @@ class ShapeNode(Node):
         if changed:
             self.get_logger().info(f'parameters updated: {changed}')
 
+    # --- warm-up --------------------------------------------------------------------------
+
+    def _start_warm_up(self):
+        """Compile (or load) the solver in a thread; diagnostics say so while it runs."""
+        self._warm = threading.Event()
+        self._warm_started = time.monotonic()
+        self._held = None               # the newest input that came while warming up
+        self._ready = self.create_guard_condition(
+            self._guard.wrap('the warm-up end', self._answer_held))
+        threading.Thread(target=self._warm_up, name='softarm warm-up', daemon=True).start()
+
+    def _warm_up(self):
+        self.get_logger().info('warming up: compiling the solver (numba; about 40 s the first '
+                               'time after an install, a few seconds once cached)')
+        try:
+            self._publisher.warm_up()
+            self._goals.warm_up()
+        except Exception as err:        # noqa: B902 -- the solver compiles on first use instead
+            self._guard.wrap('the warm-up', _raise)(err)
+        finally:
+            self._warm.set()
+        self.get_logger().info(f'ready: solver warm after '
+                               f'{time.monotonic() - self._warm_started:.1f} s')
+        try:
+            self._ready.trigger()
+        except Exception:               # noqa: B902 -- the node was destroyed meanwhile
+            pass
+
+    def _answer_held(self):
+        held, self._held = self._held, None
+        if held is not None:
+            self._publisher.solve_and_publish(*held)
+
     # --- input ----------------------------------------------------------------------------
 
     def _on_joint_state(self, msg):
@@ -326,7 +365,11 @@ class ShapeNode(Node):
         # The direction tracker sees every accepted input, answered or superseded.
         publisher = self._publisher
         item = (tensions, publisher.directions(tensions), stamp)
-        if self._newest is None:
+        if not self._warm.is_set():     # answered when the warm-up ends (_answer_held)
+            if self._held is not None:
+                publisher.counts['superseded'] += 1
+            self._held = item
+        elif self._newest is None:
             publisher.solve_and_publish(*item)
         elif self._newest.offer(item):
             publisher.counts['superseded'] += 1
@@ -342,6 +385,11 @@ class ShapeNode(Node):
                             f'{peer} cannot talk to {topic}: {reason}')
         statuses = self._diagnostics.statuses(now.nanoseconds, self._settings, self._params,
                                               problems)
+        if not self._warm.is_set():
+            waited = time.monotonic() - self._warm_started
+            statuses = [s._replace(level=ros_diagnostics.WARN, message=f'warming up: compiling '
+                                   f'the solver ({waited:.0f} s so far)')
+                        if s.section == 'solver' else s for s in statuses]
         if now.nanoseconds == 0 and self.get_parameter('use_sim_time').value:
             if not self._said_no_clock:     # once: the diagnostics keep saying it
                 self._said_no_clock = True
