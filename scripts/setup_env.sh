@@ -23,4 +23,7 @@ if ! cmp -s "$repo/requirements.txt" "$stamp" 2>/dev/null; then
   cp "$repo/requirements.txt" "$stamp"
 fi
 "$venv/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "$repo"
+# Compile the numba kernels now (about 40 s once; a second when cached), so that the first
+# shape_node or softarm after set-up starts in seconds.
+"$venv/bin/python" -m softarm_model.warm
 export PATH="$venv/bin:$PATH"
