@@ -38,7 +38,8 @@ def first_output_seconds(repeats):
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(env)
     rclpy.init(domain_id=DOMAIN_ID)
     probe = rclpy.create_node('bench_startup_probe')
@@ -73,8 +74,8 @@ def main():
     parser.add_argument('--repeats', type=int, default=5)
     repeats = parser.parse_args().repeats
     softarm = os.path.join(BIN, 'softarm')
-    rows = [('python -c pass (baseline)', command_seconds([sys.executable, '-c', 'pass'],
-                                                         repeats), '-'),
+    baseline = command_seconds([sys.executable, '-c', 'pass'], repeats)
+    rows = [('python -c pass (baseline)', baseline, '-'),
             ('softarm --help', command_seconds([softarm, '--help'], repeats), '0.5'),
             ('softarm solve --t1 7.43', command_seconds([softarm, 'solve', '--t1', '7.43'],
                                                         repeats), '1.5'),
