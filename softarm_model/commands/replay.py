@@ -146,8 +146,9 @@ def _fmt(value, scale=1.0, digits=2):
     return '-' if value is None else f'{value * scale:.{digits}f}'
 
 
-def print_report(report, stream=sys.stdout):
-    """Print the summary and the hold table (the paper's Table I layout)."""
+def print_report(report, stream=None):
+    """Print the summary and the hold table (the paper's Table I layout); stdout by default."""
+    stream = sys.stdout if stream is None else stream
     label = 'SYNTHETIC data' if report['synthetic'] else 'measured data'
     msgs = report['messages']
     rejected = ', '.join(f'{k}={v}' for k, v in msgs['rejected'].items()) or 'none'
