@@ -103,7 +103,8 @@ class Diagnostics:
                   'output time max [ms]': output_w.max * 1e3,
                   'solved': counts['solved'], 'failed': counts['failed'],
                   'published': counts['published'],
-                  'superseded (newer input waiting)': counts['superseded']}
+                  'superseded (newer input waiting)': counts['superseded'],
+                  'not answered (lifecycle inactive)': counts['inactive']}
         if pub.last_result is None:
             return Status(OK, 'solver', 'no input yet', values)
         status, iterations, residual, tensions, directions = pub.last_result

@@ -107,8 +107,8 @@ class GoalServer:
         self.jacobian_pub = self.goal_sub = self.setpoint_pub = None
         self._previous = None           # last InverseResult (warm start), for _params
         self._params_seen = None
-        self.counts = dict.fromkeys(('goals', 'reached', 'nearest', 'failed', 'superseded'),
-                                    0)
+        self.counts = dict.fromkeys(('goals', 'reached', 'nearest', 'failed', 'superseded',
+                                     'inactive'), 0)
         self.rejected = dict.fromkeys(GOAL_REJECT_REASONS, 0)
         self._window = {'nearest': 0, 'max_distance': 0.0, 'time_max': 0.0}
         self._last = None               # (status, distance, tensions)
@@ -177,6 +177,9 @@ class GoalServer:
     def on_goal(self, msg):
         """Check and count a goal; the newest valid one of a burst is answered (gate.Newest)."""
         self._newest.take()
+        if not self._node._active:      # a lifecycle node not active: counted, not answered
+            self.counts['inactive'] += 1
+            return
         checked = self._check(msg)
         if checked is not None and self._newest.offer(checked):
             self.counts['superseded'] += 1

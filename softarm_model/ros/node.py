@@ -56,6 +56,7 @@ from softarm_model.ros.parameters import (coerce, declarations,  # noqa: F401
 from softarm_model.ros.publisher import Outputs, ShapePublisher
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
+LIFECYCLE_FLAG = '--lifecycle'   # shape_node --lifecycle: a managed node (ros/lifecycle.py)
 LOG_THROTTLE_S = 5.0        # at most one log line per rejection reason (or failure) per period
 _TYPES = {'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
           'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
@@ -112,17 +113,23 @@ def _refusal(err, parameters):
                                                         f'{type(err).__name__}: {err}')
 
 
-class ShapeNode(Node):
-    """Subscribe tendon tensions, solve the shape, publish shape, tip pose and markers."""
+class ShapeServer:
+    """
+    The shape node's work, for a plain ``Node`` (``ShapeNode``) or a lifecycle one.
 
-    def __init__(self, **kwargs):
+    ``_setup`` declares the parameters, builds the model and creates the interfaces;
+    inputs are answered while ``_active`` (always for the plain node; between activate and
+    deactivate for ``ros.lifecycle.ShapeLifecycleNode``).
+    """
+
+    _active = True
+
+    def _setup(self, own_parameter_services=True):
         """
         Declare parameters, build the model, create the interfaces, warm the solver up.
 
-        ``kwargs`` go to ``rclpy.node.Node`` (namespace, parameter_overrides, context, ...).
         Raises ValueError (or an rclpy ParameterException) for an invalid configuration.
         """
-        super().__init__(NODE_NAME, **{'start_parameter_services': False, **kwargs})
         spatial = self._declare_spatial()
         self._values = self._declare_parameters(spatial.get('tendons.names'))
         self._values.update(spatial)
@@ -135,7 +142,7 @@ class ShapeNode(Node):
         self._said_no_clock = False
         self._guard = CallbackGuard(self._throttled, alive=self.context.ok)
         guard = self._guard.wrap
-        if not kwargs.get('start_parameter_services', False):
+        if own_parameter_services:
             ParameterServices(self, self._guard)
         self._gate = InputGate(settings, self._throttled)
 
@@ -186,13 +193,14 @@ class ShapeNode(Node):
             self._inputs = [self.create_subscription(
                 JointState, NODE_TENSIONS, guard('the tension callback', self._on_joint_state),
                 in_qos, event_callbacks=events)]
-        self.add_pre_set_parameters_callback(guard('the parameter coercion',
-                                                   self._coerce_parameters,
-                                                   lambda err, parameters: parameters))
-        self.add_on_set_parameters_callback(guard('the parameter check',
-                                                  self._validate_parameters, _refusal))
-        self.add_post_set_parameters_callback(guard('the parameter update',
-                                                    self._apply_parameters))
+        self._parameter_callbacks = (
+            guard('the parameter coercion', self._coerce_parameters,
+                  lambda err, parameters: parameters),
+            guard('the parameter check', self._validate_parameters, _refusal),
+            guard('the parameter update', self._apply_parameters))
+        self.add_pre_set_parameters_callback(self._parameter_callbacks[0])
+        self.add_on_set_parameters_callback(self._parameter_callbacks[1])
+        self.add_post_set_parameters_callback(self._parameter_callbacks[2])
         # On the steady clock: with use_sim_time and no /clock yet, ROS time stands still,
         # and the diagnostics must still say so.
         self._diag_timer = self.create_timer(settings.diagnostics_period,
@@ -364,6 +372,9 @@ class ShapeNode(Node):
     def _answer(self, tensions, stamp):
         # The direction tracker sees every accepted input, answered or superseded.
         publisher = self._publisher
+        if not self._active:            # a lifecycle node not active: counted, not answered
+            publisher.counts['inactive'] += 1
+            return
         item = (tensions, publisher.directions(tensions), stamp)
         if not self._warm.is_set():     # answered when the warm-up ends (_answer_held)
             if self._held is not None:
@@ -425,6 +436,20 @@ class ShapeNode(Node):
                     (_short(sub.reliability), _short(sub.durability)))
                 if reason:
                     yield ours.topic_name, peer, reason
+
+
+class ShapeNode(ShapeServer, Node):
+    """Subscribe tendon tensions, solve the shape, publish shape, tip pose and markers."""
+
+    def __init__(self, **kwargs):
+        """
+        Declare parameters, build the model, create the interfaces, warm the solver up.
+
+        ``kwargs`` go to ``rclpy.node.Node`` (namespace, parameter_overrides, context, ...).
+        Raises ValueError (or an rclpy ParameterException) for an invalid configuration.
+        """
+        super().__init__(NODE_NAME, **{'start_parameter_services': False, **kwargs})
+        self._setup(own_parameter_services=not kwargs.get('start_parameter_services'))
 
 
 def params_file_problem(args):
@@ -497,15 +522,23 @@ def _run(args):
     if wants_help(sys.argv if args is None else args):
         print(help_text(NODE_PARAMETERS, MODEL_PARAMETER_NAMES))
         return 0
-    problem = params_file_problem(sys.argv if args is None else args)
+    argv = list(sys.argv if args is None else args)
+    problem = params_file_problem(argv)
     if problem:
         print(f'[ERROR] [{NODE_NAME}]: invalid configuration: {problem}', file=sys.stderr)
         return 1
-    rclpy.init(args=args)
+    managed = LIFECYCLE_FLAG in argv[:argv.index('--ros-args') if '--ros-args' in argv else None]
+    if managed:
+        argv.remove(LIFECYCLE_FLAG)
+    rclpy.init(args=argv)
     node = None
     try:
         try:
-            node = ShapeNode()
+            if managed:     # configured, activated, ... by a lifecycle manager
+                from softarm_model.ros.lifecycle import ShapeLifecycleNode
+                node = ShapeLifecycleNode()
+            else:
+                node = ShapeNode()
         except (ValueError, ParameterException) as err:
             get_logger(NODE_NAME).error(f'invalid configuration: {err}')
             return 1

@@ -44,7 +44,7 @@ class ShapePublisher:
         self._log = log
         self.tracker = DirectionTracker(params.direction_threshold, len(params.arm_tendons))
         self.previous = None            # last OK SolveResult (warm start)
-        self.counts = dict.fromkeys(('solved', 'failed', 'published', 'superseded',
+        self.counts = dict.fromkeys(('solved', 'failed', 'published', 'superseded', 'inactive',
                                      'out_of_range'), 0)
         self.window = {'solve': Window(), 'output': Window()}
         self.window_failures = {}

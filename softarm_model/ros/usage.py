@@ -35,14 +35,18 @@ def _params_file():
 def help_text(node_parameters, model_names):
     """Return the usage text from the node's parameter table and the model's names."""
     lines = [
-        'usage: shape_node [-h] [--ros-args --params-file FILE [-p NAME:=VALUE] '
-        '[-r FROM:=TO] ...]',
+        'usage: shape_node [-h] [--lifecycle] [--ros-args --params-file FILE '
+        '[-p NAME:=VALUE] [-r FROM:=TO] ...]',
+        '',
+        '--lifecycle: a managed node (configure, activate, deactivate, cleanup, shutdown',
+        '  through the lifecycle services, e.g. ros2 lifecycle set); answers only while',
+        '  active.',
         '',
         'The softarm_shape node: the predicted shape of a tendon-driven soft arm, live,',
         'from its tendon tensions. Outputs carry the stamp of the input they answer.',
         'Ctrl-C stops it (exit 0); a bad configuration stops it at startup (exit 1).',
         '',
-        'params file (keyed softarm_shape:, or /**/softarm_shape: under a namespace):',
+        'params file (keyed /**/softarm_shape:, any namespace; softarm_shape: in the root one):',
         '  --ros-args --params-file FILE, for example the shipped one:',
         f'    {_params_file()}',
         '',
