@@ -30,6 +30,8 @@
       enabled: true
       max_rate: 30.0                          # Hz (0: with every output)
       line_width: 0.004                       # m
+    tf:
+      enabled: true                           # softarm_base -> softarm_tip on /tf
     diagnostics_period: 1.0                   # s
     input_timeout: 1.0                        # s without valid input -> diagnostics WARN
     negative_tolerance: 0.15                  # N: tensions in [-tol, 0) read as 0 (5 sigma)

@@ -3,6 +3,7 @@ import re
 
 NODE_NAME = 'softarm_shape'
 BASE_FRAME = 'softarm_base'
+TIP_FRAME = 'softarm_tip'                 # TF child of BASE_FRAME, from the tip_pose solve
 TENDON_NAMES = ('tendon_1', 'tendon_2')   # the planar default; a params file names its own
 
 # The node's topics, relative to its namespace.

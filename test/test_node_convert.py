@@ -228,4 +228,5 @@ def test_shipped_params_file_lists_every_node_parameter_at_its_default():
 def test_params_file_schema_knows_every_node_parameter():
     """The CLI's params schema (model.NODE_KEYS) and the node's declarations name the same keys."""
     from softarm_model.model.params import NODE_KEYS
-    assert set(NODE_KEYS) - {'use_sim_time'} == set(NODE_PARAMETERS)
+    assert set(NODE_KEYS) - {'use_sim_time', 'start_type_description_service'} == \
+        set(NODE_PARAMETERS)

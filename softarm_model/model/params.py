@@ -301,6 +301,7 @@ MODEL_PARAMETER_NAMES = tuple(to_ros_parameters(ArmParams()))
 
 # Keys only shape_node reads (docs/node.md); the params file may carry them for every tool.
 NODE_KEYS = ('frame_id', 'tendon_names', 'tendon_topics', 'path_points', 'markers.enabled',
+             'tf.enabled',
              'markers.max_rate', 'markers.line_width', 'diagnostics_period', 'input_timeout',
              'negative_tolerance', 'stamp_reset_count', 'stamp_future_tolerance',
              'stamp_jump', 'jacobian.enabled', 'goals.enabled', 'goals.max_age',

@@ -324,16 +324,25 @@ def path_from_result(result, stamp, frame_id, points=0, serialized=False):
     return build(*curve_points(result, points), stamp, frame_id)
 
 
+def tip_row(result):
+    """Return the tip pose row (x, y, z, qx, qy, qz, qw) of a single-sample SolveResult."""
+    if result.spatial:
+        return pose_rows3(*frames_at(result))[-1]
+    return _pose_rows(result.x[-1], result.y[-1], result.phi[-1])[0]
+
+
+def marker_rows(result, markers):
+    """Return pose rows (k, 7) of a 3-D result's marker points: position, section frame."""
+    _, quaternions = frames_at(result, np.array([m.s for m in markers], dtype=float))
+    return pose_rows3(result.markers, quaternions)
+
+
 def tip_pose_from_result(result, stamp, frame_id, serialized=False):
     """Return the tip ``geometry_msgs/PoseStamped`` of a single-sample SolveResult."""
-    if result.spatial:
-        row = pose_rows3(*frames_at(result))[-1]
-        if serialized:
-            return _pose_row_cdr(row, stamp, frame_id)
-        return _pose_row_message(row, header(stamp, frame_id))
-    x, y, phi = float(result.x[-1]), float(result.y[-1]), float(result.phi[-1])
-    build = pose_stamped_cdr if serialized else pose_stamped_message
-    return build(x, y, phi, stamp, frame_id)
+    row = tip_row(result)
+    if serialized:
+        return _pose_row_cdr(row, stamp, frame_id)
+    return _pose_row_message(row, header(stamp, frame_id))
 
 
 def markers_from_result(result, tendon_offset, stamp, frame_id, points=0, line_width=0.004,

@@ -54,6 +54,7 @@ from softarm_model.ros.parameters import (coerce, declarations,  # noqa: F401
                                           proposal, QOS_CHOICES, same, serving_problem,
                                           Settings, STARTUP_NAMES, tendon_names_problem)
 from softarm_model.ros.publisher import Outputs, ShapePublisher
+from softarm_model.ros.tf import TipFrames
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 LIFECYCLE_FLAG = '--lifecycle'   # shape_node --lifecycle: a managed node (ros/lifecycle.py)
@@ -165,7 +166,8 @@ class ShapeServer:
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
                                                event_callbacks=quiet)
         outputs = Outputs(self._tip_pub, self._shape_pub, self._markers_pub,
-                          always=settings.qos_output_durability == 'transient_local')
+                          always=settings.qos_output_durability == 'transient_local',
+                          frames=TipFrames(self, self._params.markers or ()))
         self._goals = ros_goals.GoalServer(self, out_qos, quiet, always=outputs.always)
         self._publisher = ShapePublisher(self._params, settings, outputs, self._throttled,
                                          self._goals)

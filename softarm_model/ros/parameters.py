@@ -85,6 +85,8 @@ TABLE = (
       f'poses in shape, evenly spaced in arc length (0: one per solver node; at most '
       f'{PATH_POINTS_MAX}, what an answer within {ANSWER_BUDGET_S * 1e3:g} ms affords)'),
     S('markers.enabled', 'bool', True, None, 'publish shape_markers'),
+    S('tf.enabled', 'bool', True, None,
+      'publish softarm_base -> softarm_tip (and softarm_<marker> of a 3-D file) on /tf'),
     S('markers.max_rate', 'double', 30.0, (0.0, 100000.0),
       'shape_markers rate limit [Hz] (0: every output)'),
     S('markers.line_width', 'double', 0.004, (0.0, 1.0),

@@ -22,10 +22,15 @@ from softarm_model.ros.diagnostics import Window
 class Outputs:
     """The node's output publishers, and whether each has a listener right now."""
 
-    def __init__(self, tip, shape, markers, always=False):
-        """Keep the rclpy publishers; ``always``: publish even unheard (transient-local)."""
+    def __init__(self, tip, shape, markers, always=False, frames=None):
+        """
+        Keep the rclpy publishers; ``always``: publish even unheard (transient-local).
+
+        ``frames``: the ``tf.TipFrames`` of /tf (None: no /tf).
+        """
         self.tip, self.shape, self.markers = tip, shape, markers
         self.always = always
+        self.frames = frames
 
     def heard(self, publisher):
         """Return True if a message on ``publisher`` would reach someone."""
@@ -96,6 +101,8 @@ class ShapePublisher:
             self.window_out_of_range += 1
         out, frame = self.outputs, settings.frame_id
         out.tip.publish(ros_convert.tip_pose_from_result(result, stamp, frame, serialized=True))
+        if out.frames is not None and settings.tf_enabled:
+            out.frames.publish(result, stamp, frame)
         if out.heard(out.shape):
             out.shape.publish(ros_convert.path_from_result(
                 result, stamp, frame, settings.path_points, serialized=True))
