@@ -38,8 +38,8 @@ def add_arguments(parser):
                         help='use the readable part of a truncated or corrupt bag')
     parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
     parser.add_argument('--through-node', action='store_true',
-                        help='also play the tensions through a running shape_node and '
-                             'compare its outputs with the offline predictions')
+                        help='also play the tensions through a shape_node that replay starts '
+                             'itself, and compare its outputs with the offline predictions')
     parser.add_argument('--max-tension-gap', type=finite_float, default=stats.MAX_GAP_PERIODS,
                         metavar='PERIODS',
                         help='reject a pose whose tensions are interpolated over a gap longer '
