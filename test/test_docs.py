@@ -5,6 +5,10 @@ A fenced ``bash`` block in README.md or docs/*.md preceded by the line ``<!-- ru
 is run, as one bash script with ``set -e``, in a scratch directory that links the
 repository's bags/, config/ and .venv (so relative paths and ``source .venv/bin/activate``
 work and outputs land in the scratch out/). Mark only commands that finish in seconds.
+
+The commands are the installed ones (installed.py): in a venv the venv's, in a colcon
+workspace those of install/softarm_model/lib/softarm_model/, where a stand-in .venv
+(``bin/activate`` puts them on PATH) replaces the venv the workspace does not have.
 """
 import glob
 import os
@@ -12,6 +16,7 @@ import re
 import subprocess
 import sys
 
+from installed import executable
 from node_helpers import ros_env
 import pytest
 
@@ -41,6 +46,28 @@ def runnable_blocks():
 BLOCKS = runnable_blocks()
 
 
+def scratch_venv(folder):
+    """
+    Give ``folder`` a .venv whose bin/ holds softarm and shape_node; return that bin/.
+
+    The running venv when the executables are its own; else (a colcon workspace, a system
+    Python) a stand-in: bin/ links the installed executables, bin/activate prepends it to
+    PATH. Skips when they are not installed.
+    """
+    exes = {name: executable(name) for name in ('softarm', 'shape_node')}
+    own = os.path.dirname(sys.executable)
+    if os.path.isfile(os.path.join(own, 'activate')) and all(
+            os.path.dirname(path) == own for path in exes.values()):
+        os.symlink(os.path.dirname(own), folder / '.venv')
+        return own
+    bin_dir = folder / '.venv' / 'bin'
+    bin_dir.mkdir(parents=True)
+    for name, path in exes.items():
+        os.symlink(path, bin_dir / name)
+    (bin_dir / 'activate').write_text(f'export PATH="{bin_dir}:$PATH"\n', encoding='utf-8')
+    return str(bin_dir)
+
+
 def test_the_docs_mark_runnable_commands():
     """README and several docs pages have runnable blocks; none runs the slow scripts."""
     docs = {doc for doc, _, _ in BLOCKS}
@@ -55,9 +82,9 @@ def test_runnable_block_runs(doc, line, script, tmp_path):
     """The block exits 0 from a scratch directory laid out like the repository."""
     for name in LINKED:
         os.symlink(os.path.join(ROOT, name), tmp_path / name)
-    os.symlink(os.path.dirname(os.path.dirname(sys.executable)), tmp_path / '.venv')
+    tools = scratch_venv(tmp_path)
     env = ros_env()
-    env['PATH'] = os.path.dirname(sys.executable) + os.pathsep + env.get('PATH', '')
+    env['PATH'] = os.pathsep.join([tools, os.path.dirname(sys.executable), env.get('PATH', '')])
     proc = subprocess.run(['bash', '-c', 'set -eo pipefail\n' + script], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f'{doc}:{line}\n{script}\n{proc.stdout[-2000:]}' \

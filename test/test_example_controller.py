@@ -5,12 +5,13 @@ import signal
 import subprocess
 import sys
 
+from installed import executable
 from node_helpers import CONFIG, ROOT, ros_env, unique_namespace
 import numpy as np
 from softarm_model.model import load_params, solve
 from softarm_model.model.inverse import inverse
 
-EXE = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+EXE = executable('shape_node')
 EXAMPLE = os.path.join(ROOT, 'examples', 'tip_controller.py')
 
 

@@ -9,20 +9,18 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 
+from installed import executable
 from node_helpers import ros_env
 import pytest
 from softarm_model.cli import build_parser, main
 from softarm_model.commands.common import finite_float
 from softarm_model.names import topic_name_problem
-from softarm_model.ros.locate import find_executable
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BIN = os.path.dirname(sys.executable)
-SOFTARM = os.path.join(BIN, 'softarm')
-SHAPE_NODE = find_executable('shape_node')
+SOFTARM = executable('softarm')
+SHAPE_NODE = executable('shape_node')
 BAG = os.path.join(ROOT, 'bags', 'sweep_friction')
 THREE = os.path.join(ROOT, 'config', 'i_support_3t.yaml')
 # Each command's required arguments; its options are checked before they are used.

@@ -7,8 +7,8 @@ from concurrent.futures import ThreadPoolExecutor
 import dataclasses
 import os
 import subprocess
-import sys
 
+from installed import executable
 import numpy as np
 import pytest
 from softarm_model.analysis.simulate import hold_profile, simulate
@@ -18,7 +18,7 @@ from softarm_model.model import ArmParams
 # Words of a Python or numpy internal error, never of a message meant for the user.
 INTERNAL = ('np.str_', 'np.float64', 'NoneType', 'object is not', 'has no attribute',
             'not subscriptable', 'string indices', 'unhashable', 'invalid literal')
-EXE = os.path.join(os.path.dirname(sys.executable), 'softarm')
+EXE = executable('softarm')
 START = 1767225600.0
 
 BAD_PARAMS = {

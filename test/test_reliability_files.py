@@ -12,15 +12,15 @@ import stat
 import subprocess
 import sys
 
+from installed import executable
 import numpy as np
 import pytest
 from softarm_model.analysis.simulate import hold_profile, simulate
 from softarm_model.bag import read_recording, write_bag, write_recording
 from softarm_model.model import ArmParams
-from softarm_model.ros.locate import find_executable
 
-EXE = os.path.join(os.path.dirname(sys.executable), 'softarm')
-NODE = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+EXE = executable('softarm')
+NODE = executable('shape_node')
 HEADER = 'softarm_shape:\n  ros__parameters:\n'
 LEVELS = np.linspace(1.4, 11.0, 10)
 
@@ -92,7 +92,7 @@ def test_node_refuses_the_hostile_file_with_the_cli_line(tmp_path, kind):
     text, words = HOSTILE[kind]
     path = tmp_path / f'{kind}.yaml'
     path.write_text(text, encoding='utf-8')
-    node = find_executable('shape_node') or NODE
+    node = NODE
     done = subprocess.run([node, '--ros-args', '--params-file', str(path)],
                           capture_output=True, text=True, timeout=60)
     lines = done.stderr.strip().splitlines()

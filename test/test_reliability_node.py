@@ -1,8 +1,7 @@
 """Issue 9: the node never dies on rejected input followed by a failed solve (real topics)."""
-import os
 import subprocess
-import sys
 
+from installed import executable
 from node_helpers import assert_tip, CONFIG, expected, Harness, joint_state, ros_env, values
 import pytest
 from softarm_model.ros.node import main as node_main, params_file_problem
@@ -128,7 +127,7 @@ def test_params_file_problem_accepts_what_rclpy_applies(tmp_path):
 def test_installed_node_prints_no_traceback_for_a_bad_params_file(tmp_path):
     path = tmp_path / 'list.yaml'
     path.write_text('- a\n- b\n', encoding='utf-8')
-    exe = os.path.join(os.path.dirname(sys.executable), 'shape_node')
+    exe = executable('shape_node')
     done = subprocess.run([exe, '--ros-args', '--params-file', str(path)], env=ros_env(),
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
