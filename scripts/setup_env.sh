@@ -23,6 +23,10 @@ if ! cmp -s "$repo/requirements.txt" "$stamp" 2>/dev/null; then
   cp "$repo/requirements.txt" "$stamp"
 fi
 "$venv/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "$repo"
+# tf2_msgs (the /tf message) is not on PyPI: build it from its definition with the rosidl
+# generators from PyPI (about 3 s; 0.1 s when built). Exit 3: this machine cannot build it,
+# and the node then runs without /tf.
+"$venv/bin/python" "$repo/scripts/make_tf2_msgs.py" || [ $? = 3 ]
 # Compile the numba kernels now (about 40 s once; a second when cached), so that the first
 # shape_node or softarm after set-up starts in seconds.
 "$venv/bin/python" -m softarm_model.warm

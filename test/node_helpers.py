@@ -213,3 +213,30 @@ class Harness:
 def values(status):
     """Return a DiagnosticStatus's key/values as a dict of str."""
     return {kv.key: kv.value for kv in status.values}
+
+
+class Probe:
+    """A plain node and its executor in this test's domain, in a context of their own."""
+
+    def __init__(self, namespace=None):
+        """Start the context, the node ``probe`` (in ``namespace``) and its executor."""
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        kwargs = {} if namespace is None else {'namespace': namespace}
+        self.node = Node('probe', context=self.context, **kwargs)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate, proc=None, timeout=90.0):
+        """Spin until ``predicate()``; fail if ``proc`` died or after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            assert proc is None or proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, 'timed out waiting'
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

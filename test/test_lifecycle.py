@@ -13,13 +13,10 @@ import time
 from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from node_helpers import (assert_tip, CONFIG, DOMAIN_ID, expected, joint_state, qos, ros_env,
+from node_helpers import (assert_tip, CONFIG, expected, joint_state, Probe, qos, ros_env,
                           unique_namespace)
 import pytest
 from rcl_interfaces.srv import ListParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params
 from softarm_model.ros.locate import find_executable
@@ -31,11 +28,8 @@ class Managed:
     def __init__(self, *ros_args):
         """Start the process in a fresh namespace; create the probe's endpoints."""
         self.namespace = unique_namespace()
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.probe = Node('probe', namespace=self.namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.probe)
+        self._probe = Probe(self.namespace)
+        self.probe, self.executor = self._probe.node, self._probe.executor
         self.tips = []
         self.probe.create_subscription(PoseStamped, 'tip_pose', self.tips.append,
                                        qos(True, 100))
@@ -53,11 +47,7 @@ class Managed:
 
     def spin_until(self, predicate, timeout=90.0):
         """Spin until ``predicate()``; fail if the process died or after ``timeout`` s."""
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            assert self.proc.poll() is None, self.proc.communicate()[1]
-            assert time.monotonic() < deadline, 'timed out waiting'
-            self.executor.spin_once(timeout_sec=0.05)
+        self._probe.spin_until(predicate, self.proc, timeout)
 
     def call(self, client, request):
         """Call a service and return its response."""
@@ -97,9 +87,7 @@ class Managed:
         """Stop the process (SIGTERM); return its stderr."""
         self.proc.terminate()
         _, err = self.proc.communicate(timeout=30)
-        self.executor.shutdown()
-        self.probe.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self._probe.close()
         return err
 
 

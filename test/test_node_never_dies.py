@@ -15,11 +15,10 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from node_helpers import (assert_tip, CONFIG, DOMAIN_ID, expected, Harness, joint_state,
-                          qos, ros_env, unique_namespace, values)
+                          Probe, qos, ros_env, unique_namespace, values)
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params, solve
@@ -71,11 +70,8 @@ def test_far_goals_get_the_nearest_setpoint_and_the_node_serves_on(make, config,
 def test_a_far_goal_leaves_the_node_process_running(tmp_path):
     exe = find_executable('shape_node')
     prefix = unique_namespace()
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    probe = Node('probe', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(probe)
+    made = Probe()
+    probe, executor = made.node, made.executor
     setpoints, tips = [], []
     probe.create_subscription(JointState, f'{prefix}/tension_setpoint', setpoints.append,
                               qos(True, 100))
@@ -105,9 +101,7 @@ def test_a_far_goal_leaves_the_node_process_running(tmp_path):
     finally:
         proc.terminate()
         out, err = proc.communicate(timeout=30)
-        executor.shutdown()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=context)
+        made.close()
     assert proc.returncode == 0 and 'Traceback' not in err, err
 
 

@@ -10,13 +10,10 @@ import subprocess
 import time
 
 from geometry_msgs.msg import PoseStamped
-from node_helpers import DOMAIN_ID, Harness, joint_state, qos, ROOT, ros_env
+from node_helpers import Harness, joint_state, Probe, qos, ROOT, ros_env
 import numpy as np
 import pytest
 from rcl_interfaces.srv import GetParameters, ListParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from sensor_msgs.msg import JointState
 from softarm_model.ros.locate import find_executable
@@ -67,11 +64,8 @@ def _dump(h):
 
 def _tip_of(namespace, tensions, names, proc):
     """Return the tip (x, y, z) the node in ``namespace`` answers ``tensions`` with."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = Node('probe', namespace=namespace, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    probe = Probe(namespace)
+    node, executor = probe.node, probe.executor
     tips = []
     node.create_subscription(PoseStamped, 'tip_pose', tips.append, qos(True, 100))
     pub = node.create_publisher(JointState, 'tendon_tensions', qos(True, 10))
@@ -87,9 +81,7 @@ def _tip_of(namespace, tensions, names, proc):
         p = tips[-1].pose.position
         return np.array([p.x, p.y, p.z])
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        probe.close()
 
 
 @pytest.mark.parametrize('config', [PLANAR, THREE])

@@ -13,12 +13,9 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
-from node_helpers import (assert_path, assert_tip, CONFIG, DOMAIN_ID, expected, joint_state,
-                          qos, ros_env, unique_namespace)
+from node_helpers import (assert_path, assert_tip, CONFIG, expected, joint_state, Probe, qos,
+                          ros_env, unique_namespace)
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params
 from softarm_model.ros import convert as ros_convert
@@ -47,15 +44,9 @@ def _stop(proc):
 @pytest.fixture
 def probe():
     """Yield (node, executor) in this test's domain."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = Node('probe', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    made = Probe()
+    yield made.node, made.executor
+    made.close()
 
 
 def test_entry_point_answers_across_processes_and_stops_cleanly(probe):

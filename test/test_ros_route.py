@@ -17,11 +17,8 @@ import xml.etree.ElementTree as ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from node_helpers import DOMAIN_ID, joint_state, qos, ROOT, ros_env, unique_namespace
+from node_helpers import joint_state, Probe, qos, ROOT, ros_env, unique_namespace
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.bag import cdr, read_bag
 from softarm_model.names import NAMESPACE, NODE_SHAPE, NODE_TENSIONS, NODE_TIP_POSE
@@ -35,15 +32,9 @@ CONTROLLER_TOPICS = ('tendon_tensions', 'tip_goal', 'tension_setpoint', 'tip_jac
 @pytest.fixture
 def probe():
     """Yield (node, executor) in this test's domain."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    node = Node('probe', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    made = Probe()
+    yield made.node, made.executor
+    made.close()
 
 
 def _spin_until(executor, predicate, proc=None, timeout=90.0):

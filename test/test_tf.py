@@ -10,12 +10,9 @@ import subprocess
 import time
 
 from geometry_msgs.msg import PoseStamped
-from node_helpers import (CONFIG, DOMAIN_ID, expected, joint_state, qos, ROOT, ros_env,
+from node_helpers import (CONFIG, expected, joint_state, Probe, qos, ROOT, ros_env,
                           unique_namespace)
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params, solve
 from softarm_model.names import BASE_FRAME, TIP_FRAME
@@ -45,11 +42,8 @@ def test_a_transform_carries_the_tip_pose_row():
 
 def test_the_node_process_publishes_the_tip_frame_or_says_once_why_not():
     namespace = unique_namespace()
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    probe = Node('probe', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(probe)
+    made = Probe()
+    probe, executor = made.node, made.executor
     tips, frames = [], []
     probe.create_subscription(PoseStamped, f'{namespace}/tip_pose', tips.append,
                               qos(True, 100))
@@ -71,9 +65,7 @@ def test_the_node_process_publishes_the_tip_frame_or_says_once_why_not():
     finally:
         proc.terminate()
         _, err = proc.communicate(timeout=30)
-        executor.shutdown()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=context)
+        made.close()
     assert proc.returncode == 0 and 'Traceback' not in err, err
     want = expected(load_params(CONFIG), (4.0, 0.5))
     if not HAVE_TF2_MSGS:
