@@ -21,8 +21,10 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <!-- shape_node --lifecycle: rclpy.lifecycle's messages and services -->
+  <!-- the lifecycle node (shape_node with its lifecycle flag): rclpy.lifecycle's messages -->
   <exec_depend>lifecycle_msgs</exec_depend>
+  <!-- /tf (optional at run time; not on PyPI: scripts/make_tf2_msgs.py builds it) -->
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -32,6 +32,8 @@ DECLARED = {
     'visualization_msgs': ('visualization_msgs', 'ros-jazzy-common-interfaces'),
     'diagnostic_msgs': ('diagnostic_msgs', 'ros-jazzy-common-interfaces'),
     'rosgraph_msgs': ('rosgraph_msgs', 'ros-jazzy-rclpy'),
+    # Optional (ros/tf.py imports it if there), not on PyPI: scripts/make_tf2_msgs.py builds it.
+    'tf2_msgs': ('tf2_msgs', None),
 }
 
 
@@ -104,6 +106,8 @@ def test_declared_in_package_xml_setup_py_and_pinned():
         key, dist = DECLARED[module]
         if key is not None:
             assert key in xml, f'{module} ({used[module]}): exec_depend {key} missing'
+        if dist is None:
+            continue                # no pip distribution: built at set-up
         assert dist.lower() in requires, f'{module}: {dist} missing from install_requires'
         assert re.fullmatch(r'[0-9][0-9a-z.]*', pinned.get(dist.lower(), '')), \
             f'{module}: {dist} not pinned (==) in requirements.txt'

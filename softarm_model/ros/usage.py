@@ -35,8 +35,8 @@ def _params_file():
 def help_text(node_parameters, model_names):
     """Return the usage text from the node's parameter table and the model's names."""
     lines = [
-        'usage: shape_node [-h] [--lifecycle] [--ros-args --params-file FILE '
-        '[-p NAME:=VALUE] [-r FROM:=TO] ...]',
+        'usage: shape_node [-h] [--lifecycle]',
+        '                  [--ros-args --params-file FILE [-p NAME:=VALUE] [-r FROM:=TO] ...]',
         '',
         '--lifecycle: a managed node (configure, activate, deactivate, cleanup, shutdown',
         '  through the lifecycle services, e.g. ros2 lifecycle set); answers only while',
