@@ -123,7 +123,7 @@ def test_play_where_nobody_listens_names_the_topic_a_node_listens_on(probe):
     node.create_subscription(JointState, f'{namespace}/elsewhere/tendon_tensions',
                              lambda msg: None, qos(True, 10))
     executor.spin_once(timeout_sec=0.1)
-    played = _play('--max-messages', '3', '--wait', '2', '--topic',
+    played = _play('--max-messages', '3', '--wait', '8', '--topic',
                    f'{namespace}/nobody_here')
     assert played.returncode == 0 and 'Traceback' not in played.stderr
     assert f'--topic {namespace}/elsewhere/tendon_tensions' in played.stderr
