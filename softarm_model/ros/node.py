@@ -4,7 +4,10 @@ The ``softarm_shape`` node: the arm's predicted shape, live, from tendon tension
 A thin rclpy shell over plain-Python parts: ``parameters`` (the one table of node
 parameters and ``Settings``), ``gate`` (the input checks, counted per reason),
 ``publisher`` (solve and publish ``shape`` (Path), ``tip_pose`` (PoseStamped),
-``shape_markers`` (MarkerArray)) and ``diagnostics`` (``/diagnostics``). A params file with a
+``shape_markers`` (MarkerArray)), ``tf`` (``softarm_tip`` on /tf), ``diagnostics``
+(``/diagnostics``), ``guard`` (the last line behind every callback) and ``param_services``
+(set_parameters applied whole or not at all). ``ShapeServer`` is the work, ``ShapeNode``
+the plain node and ``lifecycle.ShapeLifecycleNode`` the managed one. A params file with a
 ``tendons:`` list (docs/model3d.md) runs the 3-D model: JointState carries one tension per
 listed tendon, and the outputs are 3-D. Each input is taken by the executor, checked, and
 answered in its callback; with the default depth-1 input QoS, DDS keeps only the newest
