@@ -39,7 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from softarm_model.console import exit_0_on_sigterm, quiet_when_stdout_closes
+from softarm_model.console import quiet_when_stdout_closes, stop_on_signals, stopped
 from softarm_model.files import read_yaml
 from softarm_model.model import (from_ros_parameters, MODEL_PARAMETER_NAMES,
                                  read_ros_parameters)
@@ -515,11 +515,12 @@ def _namespaced_section(path, name, namespace):
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM; return the exit code (1 for a bad configuration)."""
-    previous = exit_0_on_sigterm()      # rclpy.init's handler chains to it
+    term, interrupt = stop_on_signals()     # rclpy.init's handler chains to them
     try:
         return quiet_when_stdout_closes(_run, args)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, term)
+        signal.signal(signal.SIGINT, interrupt)
 
 
 def _run(args):
@@ -552,8 +553,9 @@ def _run(args):
         pass
     except Exception:               # noqa: B902
         # SIGINT / SIGTERM shut the context down while a callback was publishing
-        # ("publisher's context is invalid"): that is a normal stop, not a failure.
-        if rclpy.ok():
+        # ("publisher's context is invalid"), or its handler's exception surfaced from
+        # rclpy's C++ as another one: that is a normal stop, not a failure.
+        if rclpy.ok() and not stopped():
             raise
     finally:
         if node is not None:
