@@ -166,20 +166,17 @@ def _pulled_in(named, length):
     it are those nearest its point on that sphere, which the solver meets with sane numbers.
     """
     position = np.array([named.get(k, 0.0) for k in TARGET_ROWS[:3]])
-    scale = float(np.max(np.abs(position)))
+    distance = math.hypot(*position)            # scaled: no overflow up to 1.8e308 m
     radius = FAR_TARGET * length
-    if scale == 0.0 or scale * float(np.linalg.norm(position / scale)) <= radius * 1.001:
+    if distance <= radius * 1.001:
         return None
-    direction = position / scale
-    return direction * (radius / np.linalg.norm(direction))
+    return position * (radius / distance)
 
 
 def _seen_from(answer, named):
     """Re-judge an answer reached for a pulled-in target against the real ``named`` one."""
     pose = answer.tip
-    position = np.array([pose.get(k, 0.0) - named.get(k, 0.0) for k in TARGET_ROWS[:3]])
-    scale = float(np.max(np.abs(position)))
-    distance = scale * float(np.linalg.norm(position / scale)) if scale else 0.0
+    distance = math.hypot(*(pose.get(k, 0.0) - named.get(k, 0.0) for k in TARGET_ROWS[:3]))
     status = answer.status if answer.status == InverseStatus.FAILED else \
         InverseStatus.NEAREST
     return dataclasses.replace(answer, status=status, target=named, distance=distance,

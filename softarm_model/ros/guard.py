@@ -26,12 +26,14 @@ class CallbackGuard:
             try:
                 return callback(*args)
             except Exception as err:            # noqa: B902 -- the last line, by design
-                return self._caught(where, err, fallback, args)
+                self.record(where, err)
+                return None if fallback is None else fallback(err, *args)
 
         guarded.__name__ = getattr(callback, '__name__', where)
         return guarded
 
-    def _caught(self, where, err, fallback, args):
+    def record(self, where, err):
+        """Count and log ``err``, caught in ``where`` (not while shutting down)."""
         if self._alive():
             self.count += 1
             self.last = f'{where}: {type(err).__name__}: {err}'
@@ -40,4 +42,3 @@ class CallbackGuard:
                       f'internal error in {where} ({type(err).__name__}: {err}, at '
                       f'{frame.filename.rsplit("/", 1)[-1]}:{frame.lineno}); the node goes on '
                       f'[{self.count} so far]')
-        return None if fallback is None else fallback(err, *args)

@@ -107,8 +107,10 @@ def _short(policy):
     return policy.name.lower()
 
 
-def _raise(err):
-    raise err
+def _warned(statuses, section, message):
+    """Return ``statuses`` with the one of ``section`` turned WARN with ``message``."""
+    return [s._replace(level=ros_diagnostics.WARN, message=message) if s.section == section
+            else s for s in statuses]
 
 
 def _refusal(err, parameters):
@@ -339,7 +341,7 @@ class ShapeServer:
             self._publisher.warm_up()
             self._goals.warm_up()
         except Exception as err:        # noqa: B902 -- the solver compiles on first use instead
-            self._guard.wrap('the warm-up', _raise)(err)
+            self._guard.record('the warm-up', err)
         finally:
             self._warm.set()
         self.get_logger().info(f'ready: solver warm after '
@@ -403,9 +405,8 @@ class ShapeServer:
                                               problems)
         if not self._warm.is_set():
             waited = time.monotonic() - self._warm_started
-            statuses = [s._replace(level=ros_diagnostics.WARN, message=f'warming up: compiling '
-                                   f'the solver ({waited:.0f} s so far)')
-                        if s.section == 'solver' else s for s in statuses]
+            statuses = _warned(statuses, 'solver', f'warming up: compiling the solver '
+                                                   f'({waited:.0f} s so far)')
         if now.nanoseconds == 0 and self.get_parameter('use_sim_time').value:
             if not self._said_no_clock:     # once: the diagnostics keep saying it
                 self._said_no_clock = True
@@ -413,9 +414,8 @@ class ShapeServer:
                     'use_sim_time is true and no /clock has arrived: input stamps are not '
                     'checked against the clock (play with `softarm play --clock` or `ros2 bag '
                     'play --clock`)')
-            statuses = [s._replace(level=ros_diagnostics.WARN,
-                                   message='use_sim_time: no /clock yet (softarm play --clock)')
-                        if s.section == 'input' else s for s in statuses]
+            statuses = _warned(statuses, 'input',
+                               'use_sim_time: no /clock yet (softarm play --clock)')
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
         msg.status = [_status_message(s, name) for s in statuses] + self._goals.statuses()
