@@ -44,16 +44,30 @@ class Managed:
              f'__ns:={self.namespace}', '--params-file', CONFIG, *ros_args],
             env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.spin_until(lambda: self.change.service_is_ready() and self.get.service_is_ready())
+        # A ready service may not yet have matched its response to us: one answered
+        # (idempotent) round trip first, so that the transitions are never resent.
+        self.call(self.get, GetState.Request(), idempotent=True)
 
     def spin_until(self, predicate, timeout=90.0):
         """Spin until ``predicate()``; fail if the process died or after ``timeout`` s."""
         self._probe.spin_until(predicate, self.proc, timeout)
 
-    def call(self, client, request):
-        """Call a service and return its response."""
-        future = client.call_async(request)
-        self.spin_until(future.done)
-        return future.result()
+    def call(self, client, request, idempotent=False):
+        """Call a service and return its response; ``idempotent``: resend every 5 s."""
+        if not idempotent:
+            future = client.call_async(request)
+            self.spin_until(future.done)
+            return future.result()
+        deadline = time.monotonic() + 90.0
+        while True:
+            resend = time.monotonic() + 5.0
+            future = client.call_async(request)
+            self._probe.spin_until(lambda: future.done() or time.monotonic() > resend,
+                                   self.proc, 10.0)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            assert time.monotonic() < deadline, 'no answer from the service'
 
     def transition(self, transition_id):
         """Ask for a transition; return whether it succeeded."""
@@ -63,7 +77,7 @@ class Managed:
 
     def state(self):
         """Return the node's lifecycle state id."""
-        return self.call(self.get, GetState.Request()).current_state.id
+        return self.call(self.get, GetState.Request(), idempotent=True).current_state.id
 
     def answers(self, tensions, wait=2.0):
         """Send tensions; return the tip answering them, or None if none came in ``wait`` s."""
@@ -81,7 +95,8 @@ class Managed:
     def parameters(self):
         """Return the names the node lists now."""
         self.spin_until(self.list.service_is_ready)
-        return set(self.call(self.list, ListParameters.Request()).result.names)
+        return set(self.call(self.list, ListParameters.Request(), idempotent=True)
+                   .result.names)
 
     def close(self):
         """Stop the process (SIGTERM); return its stderr."""
