@@ -289,8 +289,8 @@ def test_every_effect_is_neutral_at_null_and_acts_otherwise(name):
     lo, hi = effect.bounds
     on = effect.apply(PAPER, hi)
     assert effect.value(on) == hi and lo <= effect.null < hi
-    if effect.kind == 'clock':
-        return  # acts on stamps only (analysis.recording.predict)
+    if effect.kind in ('clock', 'history'):
+        return  # acts on stamps or the tension series only (analysis.recording.predict)
     a, b = solve(PAPER, [6.0, 0.0]), solve(on, [6.0, 0.0])
     assert np.linalg.norm(a.sensor - b.sensor) > 1e-4
 

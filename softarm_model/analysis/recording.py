@@ -68,13 +68,19 @@ class Recording:
                          None if self.tip_quaternion is None else self.tip_quaternion[mask])
 
 
-def tensions_at(recording, stamps):
-    """Tensions linearly interpolated at ``stamps``; also the mask of stamps inside coverage."""
+def tensions_at(recording, stamps, series=None):
+    """
+    Tensions linearly interpolated at ``stamps``; also the mask of stamps inside coverage.
+
+    ``series``: a tension series at the recording's tension stamps to interpolate instead
+    of the measured one (the lagged tensions of ``effects.arm_history``).
+    """
     ts = recording.tension_stamps
+    series = recording.tensions if series is None else series
     inside = (stamps >= ts[0]) & (stamps <= ts[-1]) if ts.size else np.zeros(stamps.shape, bool)
-    out = np.empty((stamps.size, recording.tensions.shape[1]))
-    for j in range(recording.tensions.shape[1]):
-        out[:, j] = np.interp(stamps, ts, recording.tensions[:, j]) if ts.size else np.nan
+    out = np.empty((stamps.size, series.shape[1]))
+    for j in range(series.shape[1]):
+        out[:, j] = np.interp(stamps, ts, series[:, j]) if ts.size else np.nan
     return out, inside
 
 
@@ -241,9 +247,11 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     """
     Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
 
-    Applies every effect in ``params`` through the registry (model.effects): the clock and
-    sensor hooks and the registered tension hooks here, the field effects inside ``solve``.
-    ``lag_free``: tendon
+    Applies every effect in ``params`` through the registry (model.effects): the clock,
+    history and sensor hooks and the registered tension hooks here, the field effects inside
+    ``solve``. History effects (``viscoelastic_lag``) act on the recording's tension series
+    before it is interpolated; ``Prediction.tensions`` and the directions stay the measured
+    ones. ``lag_free``: tendon
     directions flip at the turning points (offline analysis), else as the node flips them.
     """
     stamps = recording.tracker_stamps if stamps is None else np.asarray(stamps, dtype=float)
@@ -255,6 +263,9 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     tensions, covered = tensions_at(recording, arm_stamps)
     # A slack tendon reads noise around zero; the arm never sees a push (cf. solve's bias).
     tensions = np.maximum(tensions, 0.0)
+    history = effects.arm_history(params, recording.tension_stamps, recording.tensions)
+    reaching = tensions if history is recording.tensions else \
+        np.maximum(tensions_at(recording, arm_stamps, history)[0], 0.0)
     directions = directions_at(recording, arm_stamps, params.direction_threshold, lag_free)
     sensor = np.full((stamps.size, 3), np.nan)
     phi = np.full(stamps.size, np.nan)
@@ -263,7 +274,7 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     result = None
     if np.any(covered):
         result = solve_batch(arm_params(params),
-                             effects.hooked_tensions(params, tensions[covered]),
+                             effects.hooked_tensions(params, reaching[covered]),
                              directions[covered], initial)
         if result.spatial:
             # Tip plus sensor_offset along the tip tangent, in 3-D, seen through the sensor
