@@ -141,15 +141,15 @@ def test_noise_floor_from_high_frequency_agrees_with_holds():
 def test_robust_rule_errors():
     """Too few usable samples, too many outliers: clear errors; the account adds up."""
     stamps = np.arange(0.0, 4.0, 0.02)
-    tip = np.zeros((stamps.size, 3))
     rng = np.random.default_rng(0)
-    residual = rng.normal(0.0, 5e-4, tip.shape)
-    residual[::4] += 0.02
+    tip = rng.normal(0.0, 5e-4, (stamps.size, 3))
+    tip[::4] += 0.02            # every fourth measured pose is a spike (the rule's input)
+    residual = np.zeros(tip.shape)
     with pytest.raises(robust.TrackerFaultError, match=r'2[56] % of the tracker samples.*'
                                                        r'tracker frame'):
         robust.screen(stamps, tip, np.zeros(stamps.size), residual)
     with pytest.raises(robust.TrackerFaultError, match='only 40 usable tracker samples'):
-        robust.screen(stamps[:40], tip[:40], np.zeros(40), residual[:40] * 0)
+        robust.screen(stamps[:40], tip[:40] * 0, np.zeros(40), residual[:40])
     # Sparse static trials (one pose per point, Table I) are not screened.
     sparse = robust.screen(np.arange(8.0) * 10, tip[:8], np.zeros(8), residual[:8])
     assert not sparse.screened and not sparse.outlier.any()
