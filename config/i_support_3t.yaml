@@ -11,6 +11,7 @@
     mu: 0.0
     payload_mass: 0.0
     base_tilt: 0.0
+    base_tilt_y: 0.0
     ei_scale: 1.0
     sensor_offset: 0.0
     time_offset: 0.0

@@ -262,6 +262,8 @@ def run(args):
         if static_cases.applies(params, recording):
             stage(f'fitting the stiffness on every marker of the {static_cases.unit(recording)}')
             return static_cases.calibrate(args, params)
+        stage('fitting the stiffness on the time series, held out in time')
+        return static_cases.calibrate_series(args, params)
     stage('reading the bags')
     recordings, accounts = read_bags(args.bags, args.salvage)
     hold_options = {'window_s': args.hold_window, 'tolerance_n': args.hold_tolerance,

@@ -54,8 +54,9 @@ def report_dict(result):
     selected = []
     for effect in result.selected_effects:
         entry = dataclasses.asdict(effect)
-        if entry['bound_note'] is None:
-            del entry['bound_note']
+        for optional in ('bound_note', 'tendon'):
+            if entry[optional] is None:
+                del entry[optional]
         selected.append(entry)
     typed = {'baseline': dataclasses.asdict(result.baseline_scores),
              'selected_effects': selected,
@@ -86,7 +87,8 @@ def run(args):
                       f'{static_cases.unit(recording)}')
             return static_cases.discover(args, params, effects)
     set_stage('reading the bag')
-    recording, account = read_recording(args.bag, salvage=args.salvage)
+    recording, account = read_recording(args.bag, salvage=args.salvage,
+                                        tendon_names=arm_params(params).tendon_names)
     set_stage('fitting the effect catalog on held-out blocks')
     result = discover(recording, params, folds=args.folds, max_effects=args.max_effects,
                       tracker_noise=args.tracker_noise, effects=effects)

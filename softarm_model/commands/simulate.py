@@ -4,6 +4,7 @@ import os
 
 import numpy as np
 
+from softarm_model.analysis.drift import Drift
 from softarm_model.analysis.simulate import add_faults, antagonistic_profile, \
     controller_profile, Faults, hold_profile, Noise, simulate, staircase, sweep_levels
 from softarm_model.bag import write_recording
@@ -11,8 +12,9 @@ from softarm_model.commands.common import add_params_argument, params_from
 from softarm_model.commands.common import finite_float
 from softarm_model.commands.outputs import check_output
 from softarm_model.model import EFFECTS
-from softarm_model.model.effects import arm_params
+from softarm_model.model.effects import arm_params, catalog, label, parts_of, TENDON_EFFECTS
 from softarm_model.model.inputs import TENDON_NAMES
+from softarm_model.model.scalars import select
 
 START_TIME = 1767225600.0   # 2026-01-01T00:00:00Z: a fixed epoch keeps output reproducible
 MAX_RATE_HZ = 100000.0      # per stream
@@ -58,24 +60,64 @@ def _check_size(args, stamps):
 
 def _effect(text):
     name, sep, value = text.partition('=')
-    if not sep or name not in EFFECTS:
+    head = name.split('.')[0]
+    if not sep or not (name in EFFECTS or (head in TENDON_EFFECTS and '.' in name)):
         raise argparse.ArgumentTypeError(
-            f'expected NAME=VALUE with NAME one of {", ".join(EFFECTS)}, got {text!r}')
-    parts = EFFECTS[name].components
+            f'expected NAME=VALUE with NAME one of {", ".join(EFFECTS)} or a per-tendon '
+            f'{"/".join(TENDON_EFFECTS)}.TENDON, got {text!r}')
+    parts = EFFECTS[name].components if name in EFFECTS else (None,)
     try:
         values = [float(v) for v in value.split(',')]
     except ValueError:
         raise argparse.ArgumentTypeError(f'{name}: {value!r} is not a number') from None
     # A multi-parameter effect's count depends on the arm (3-D adds parameters): see run.
-    if len(parts) == 1 and len(values) != 1:
-        raise argparse.ArgumentTypeError(f'{name} takes 1 value ({parts[0].parameter}), got '
-                                         f'{value!r}')
-    return name, values[0] if len(parts) == 1 else tuple(values)
+    if len(parts) == 1 and len(values) != 1 and not _grows(name):
+        raise argparse.ArgumentTypeError(f'{name} takes 1 value, got {value!r}')
+    return name, values[0] if len(values) == 1 else tuple(values)
 
 
-def _parts(effect, params):
-    """Return the scalar parameters of ``effect`` for the arm of ``params``."""
-    return effect.parts_of(params) if hasattr(effect, 'parts_of') else effect.components
+def _grows(name):
+    """Return True for an effect a 3-D arm gives more parameters (base_tilt)."""
+    return name in EFFECTS and bool(getattr(EFFECTS[name], 'spatial', ()))
+
+
+def truth_effect(name, params):
+    """Return the catalog entry ``name`` (a per-tendon label too) for the arm of ``params``."""
+    try:
+        found = catalog(params, [name])
+    except ValueError as error:
+        raise ValueError(f'--effect {name}: {error}') from None
+    if len(found) != 1:
+        raise ValueError(f'--effect {name}: name one tendon, e.g. {label(found[0])}')
+    return found[0]
+
+
+def _drift(text):
+    name, sep, values = text.partition('=')
+    start, colon, end = values.partition(':')
+    try:
+        if not sep or not colon or not name.strip():
+            raise ValueError
+        return name.strip(), float(start), float(end)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected NAME=START:END, e.g. ei_scale=1.0:1.15, '
+                                         f'got {text!r}') from None
+
+
+def drifts_from(args, params):
+    """Return the ``analysis.drift.Drift`` list of ``--drift`` (unknown names: ValueError)."""
+    if not args.drift:
+        return []
+    try:
+        chosen = select(params, [name for name, _, _ in args.drift])
+    except ValueError as err:
+        raise ValueError(f'--drift: {err}') from None
+    out = []
+    for parameter, (name, start, end) in zip(chosen, args.drift):
+        if not (np.isfinite(start) and np.isfinite(end)):
+            raise ValueError(f'--drift {name}: START and END must be finite numbers')
+        out.append(Drift(parameter, start, end))
+    return out
 
 
 def _tension(text):
@@ -142,8 +184,16 @@ def add_arguments(parser):
                        help=f'switch on an effect in the true arm ({", ".join(EFFECTS)}); '
                             'a multi-parameter effect takes its values comma-separated, '
                             'e.g. tracker_registration=0.05,0.003,-0.002 (angle_rad, dx_m, '
-                            'dy_m; a 3-D arm adds angle_x_rad, angle_y_rad, dz_m); '
-                            'repeatable')
+                            'dy_m; a 3-D arm adds angle_x_rad, angle_y_rad, dz_m), '
+                            'base_tilt=0.05,0.02 on a 3-D arm (angle_rad, angle_y_rad); '
+                            'per tendon of a 3-D arm: tendon_bias.tendon_1=0.4, '
+                            'tendon_gain.tendon_2=1.2; repeatable')
+    truth.add_argument('--drift', type=_drift, action='append', default=[],
+                       metavar='NAME=START:END',
+                       help='a parameter of the true arm that changes linearly from START to '
+                            'END over the recording, e.g. ei_scale=1.0:1.15 or (3-D) '
+                            'tendon_bias.tendon_1=0:0.3: any scalar of the effect catalog or '
+                            'the stiffness (model.scalars); repeatable')
     noise = Noise()
     truth.add_argument('--tracker-noise', type=finite_float, default=noise.tracker_m,
                        help=f'tracker position noise per axis [m] (default {noise.tracker_m})')
@@ -284,6 +334,10 @@ def describe(args, levels, effects, names=TENDON_NAMES):
         second += '; tracker faults: ' + ', '.join(faults)
     truth = ', '.join(f'{k}=' + ','.join(f'{v:g}' for v in np.atleast_1d(value))
                       for k, value in effects.items()) or 'no effect'
+    drift = getattr(args, 'drift', None) or ()
+    if drift:
+        truth += '; drifting linearly over the recording: ' + ', '.join(
+            f'{name} {start:g}->{end:g}' for name, start, end in drift)
     text = (f'SYNTHETIC (softarm simulate): {shape}, {second}; true arm: {truth}; tracker '
             f'noise {args.tracker_noise * 1e3:g} mm, tension noise {args.tension_noise:g} N, '
             f'seed {args.seed}')
@@ -298,7 +352,8 @@ def run(args):
     effects = dict(args.effect)
     truth = params
     for name, value in effects.items():
-        truth = EFFECTS[name].apply(truth, value)
+        truth = truth_effect(name, params).apply(truth, value)
+    drift = drifts_from(args, truth)
     names = arm_params(params).tendon_names
     (stamps, tensions), levels = profile_from(args, names)
     _check_size(args, stamps)
@@ -310,14 +365,16 @@ def run(args):
     description = describe(args, levels, effects, names)
     recording = simulate(truth, stamps, tensions, noise=noise, seed=args.seed,
                          start_time=args.start_time, description=description,
-                         markers=args.markers)
+                         markers=args.markers, drift=drift)
     if args.outliers or args.dropout or args.duplicates:
         recording = add_faults(recording, Faults(outliers=args.outliers,
                                                  dropout_s=args.dropout,
                                                  duplicates=args.duplicates), seed=args.seed)
     recording.metadata['truth_effects'] = {
-        name: dict(zip((p.parameter for p in _parts(EFFECTS[name], params)),
+        name: dict(zip((p.parameter for p in parts_of(truth_effect(name, params), params)),
                        np.atleast_1d(value).tolist())) for name, value in effects.items()}
+    if drift:
+        recording.metadata['truth_drift'] = {d.parameter.name: [d.start, d.end] for d in drift}
     recording.metadata['profile'] = {'kind': args.profile, 'levels_n': levels.tolist(),
                                      'second': args.second, 't2_n': args.t2,
                                      'pretension_n': args.pretension}

@@ -1,6 +1,8 @@
-"""``softarm calibrate`` and ``softarm discover`` on a static multi-marker 3-D recording."""
+"""``softarm calibrate`` and ``softarm discover`` on 3-D recordings: static cases, time series."""
 import os
 import sys
+
+import numpy as np
 
 from softarm_model.analysis import cases as static
 from softarm_model.commands.common import CommandError, dump_json, json_text, node_extras
@@ -11,11 +13,12 @@ from softarm_model.model.effects import arm_params
 
 def applies(params, recording):
     """
-    Return True for a 3-D arm: its static cases, or a time series' holds, are fitted here.
+    Return True for a 3-D arm's static cases (the metadata lists them): fitted here.
 
-    A planar arm's time series keeps the planar calibrate and discover.
+    Time series, planar or 3-D, with holds or without, go through the time-series
+    calibrate and discover.
     """
-    return bool(arm_params(params).spatial)
+    return bool(arm_params(params).spatial) and not static.from_holds(recording)
 
 
 def unit(recording):
@@ -95,6 +98,70 @@ def calibrate(args, params):
     print(f'marker error mean/RMS [mm], fitted:     {_mm(report["replay_error_m"])}')
     print(f'marker error mean/RMS [mm], held out:   {_mm(report["heldout_error_m"])} '
           f'(leave-one-case-out)')
+    print(f'wrote {args.out} and {path}')
+    return 0
+
+
+def _tip_stats(resid, length):
+    """Return [{name: 'tip', mean, rms, max, mean_percent_length}] of residuals (n, 3)."""
+    from softarm_model.analysis.calibrate import error_stats
+    stats = error_stats(np.linalg.norm(resid, axis=1))
+    return [{'name': static.TIP, **stats, 'mean_percent_length':
+             None if stats['mean'] is None else 100.0 * stats['mean'] / length}]
+
+
+def calibrate_series(args, params):
+    """Calibrate a 3-D arm's stiffness on a time series; write params and calibration.json."""
+    from softarm_model.analysis.calibrate.series import calibrate_series as fit_series
+    from softarm_model.analysis.robust import account_rejections
+    if len(args.bags) != 1:
+        raise CommandError('a 3-D recording is calibrated alone: give one bag')
+    recording, account = read(args.bags[0], params, args.salvage)
+    result = fit_series(recording, params, tracker_noise=args.tracker_sigma)
+    length = arm_params(params).length
+    parameters = {}
+    for j, knob in enumerate(result.knobs):
+        lo, hi = result.ci95[j]
+        parameters[knob.name] = {
+            'value': knob.physical(result.values[j]), 'meaning': knob.meaning,
+            'ci95': None if not np.isfinite([lo, hi]).all() else
+            [knob.physical(lo), knob.physical(hi)]}
+    report = {
+        'kind': 'time_series', 'samples': result.samples, 'holds': result.holds,
+        'folds': result.folds, 'knobs': [k.name for k in result.knobs],
+        'parameters': parameters,
+        'noise_floor_m': result.noise['floor_m'], 'noise': result.noise,
+        'start_error_m': _tip_stats(result.start_resid, length),
+        'fitted_error_m': _tip_stats(result.fitted_resid, length),
+        'heldout_error_m': _tip_stats(result.heldout_resid, length),
+        'heldout_note': f'each of {result.folds} contiguous time blocks predicted by the '
+                        'stiffness fitted without it',
+        'tracker_faults': result.screen.summary(), 'evaluations': result.evaluations}
+    header = (f'# Stiffness calibrated by softarm calibrate (time series, held out in time) '
+              f'from {"SYNTHETIC" if recording.synthetic else "recorded"} data: '
+              f'{args.bags[0]}\n# held-out errors in calibration.json\n')
+    write_params(result.params, args.out, args.params, header)
+    from softarm_model.model import load_params
+    written = load_params(args.out)
+    account = messages(account, recording, account_rejections(result.screen))
+    report['replay_error_m'], report['replay_tip_error_m'] = \
+        replay_errors(written, recording, account)
+    report.update(bag=args.bags[0], params_in=args.params, params_out=args.out,
+                  synthetic=bool(recording.synthetic), messages=account)
+    report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
+    os.makedirs(report_dir, exist_ok=True)
+    path = os.path.join(report_dir, 'calibration.json')
+    write_atomic(path, json_text(report, indent=1))
+    if args.json:
+        dump_json(report, sys.stdout, indent=1)
+        print()
+        return 0
+    values = ', '.join(f'{k} {v["value"]:.4g}' for k, v in parameters.items())
+    print(f'{args.bags[0]}: {result.samples} tracker samples ({result.holds} holds), '
+          f'{result.folds} held-out blocks; fitted {values}')
+    print(f'tip error mean/RMS [mm], start:      {_mm(report["start_error_m"])}')
+    print(f'tip error mean/RMS [mm], held out:   {_mm(report["heldout_error_m"])} '
+          f'(noise floor {report["noise_floor_m"] * 1e3:.2f} mm RMS)')
     print(f'wrote {args.out} and {path}')
     return 0
 

@@ -7,15 +7,19 @@ An entry names the effect, its parameter(s), its kind and the hook that applies 
   the tension stamp it returns);
 - ``tension``: hook(value, measured) -> tensions reaching the arm, with ``record`` its
   inverse for the simulator;
+- ``history``: hook(value, tension_stamps, tensions) -> the tension series (m, tendons) the
+  arm responds to, for effects that need the past (``viscoelastic_lag``): applied to the
+  whole series before it is interpolated at the arm stamps (``arm_history``); the tendon
+  directions keep following the measured tensions;
 - ``sensor``: hook(value, points, phi) -> what the tracker reports of the modelled sensor
   (planar points (n, 2) and tip angles; 3-D points (..., 3) and tip quaternions or None);
 - ``mechanics`` (and entries without a hook): an ArmParams field read where its physics lives
   (``solve``).
 
 Prediction (``analysis.recording.predict``), simulation, calibration and discovery apply the
-hooks through ``arm_stamps``, ``arm_tensions``, ``recorded_tensions`` and ``sensor_pose``
-here, so adding an effect is one ``register`` call with its hook. Values of fields ArmParams
-does not have ride in a ``SensorFrame`` around it. Old spellings (``tension_bias`` for
+hooks through ``arm_stamps``, ``arm_history``, ``arm_tensions``, ``recorded_tensions`` and
+``sensor_pose`` here, so adding an effect is one ``register`` call with its hook. Values of
+fields ArmParams does not have ride in a ``SensorFrame`` around it. Old spellings (``tension_bias`` for
 ``tension_offset``, kinds ``measurement`` and ``registration``) are still read
 (``lookup``, ``KIND_ALIASES``).
 """
@@ -24,6 +28,7 @@ import dataclasses
 from dataclasses import dataclass, field as dataclass_field
 
 import numpy as np
+from softarm_model.model.lag import first_order_lag
 from softarm_model.model.solver import tension_at_arm
 
 # Sensor-side fields (the tracker frame against softarm_base), held by SensorFrame: the
@@ -32,7 +37,7 @@ REGISTRATION_FIELDS = ('registration_angle', 'registration_dx', 'registration_dy
                        'registration_angle_x', 'registration_angle_y', 'registration_dz')
 
 
-KINDS = ('clock', 'tension', 'mechanics', 'sensor')
+KINDS = ('clock', 'tension', 'mechanics', 'sensor', 'history')
 KIND_ALIASES = {'measurement': 'sensor', 'registration': 'sensor'}   # old kind names
 
 
@@ -107,7 +112,7 @@ class Effect:
     field: str           # the field that carries it (ArmParams, else a SensorFrame value)
     null: float          # value at which the effect is off
     bounds: tuple        # physically plausible range searched by discovery
-    kind: str            # 'clock', 'tension', 'mechanics' or 'sensor' (KINDS)
+    kind: str            # 'clock', 'tension', 'mechanics', 'sensor' or 'history' (KINDS)
     meaning: str
     hook: object = dataclass_field(default=None, compare=False)     # see the module doc
     record: object = dataclass_field(default=None, compare=False)   # tension: true -> measured
@@ -169,6 +174,7 @@ class MultiEffect:
     def apply(self, params, values):
         """Return ``params`` with the parameters set to ``values`` (``parts_of`` order)."""
         parts = self.parts_of(params)
+        values = tuple(np.atleast_1d(np.asarray(values, dtype=float)))
         if len(values) != len(parts):
             arm = '3-D' if len(parts) > len(self.parts) else 'planar'
             raise ValueError(f'{self.name} takes {len(parts)} values for a {arm} arm '
@@ -180,6 +186,17 @@ class MultiEffect:
     def value(self, params):
         """Return the current values in ``params`` (``parts_of`` order)."""
         return tuple(p.value(params) for p in self.parts_of(params))
+
+
+def parts_of(effect, params):
+    """Return the scalar parameters of ``effect`` for ``params`` (a 3-D arm's extra parts)."""
+    return effect.parts_of(params) if hasattr(effect, 'parts_of') else effect.components
+
+
+def label(effect):
+    """Return the effect's name in reports, with its tendon or marker: ``tendon_bias.tendon_1``."""
+    item = getattr(effect, 'tendon', None) or getattr(effect, 'marker', None)
+    return f'{effect.name}.{item}' if item else effect.name
 
 
 def _registration_part(parameter, field, bound, meaning):
@@ -255,11 +272,20 @@ EFFECTS = {e.name: e for e in (
            'point mass at the tip'),
     Effect('sensor_offset', 'offset_m', 'sensor_offset', 0.0, (-0.03, 0.03), 'sensor',
            'tracker sensor sits offset_m beyond the backbone tip along the tip tangent'),
-    Effect('base_tilt', 'angle_rad', 'base_tilt', 0.0, (-0.35, 0.35), 'mechanics',
-           'gravity direction rotated about z by angle_rad, toward +y'),
+    MultiEffect('base_tilt', (
+        Effect('base_tilt', 'angle_rad', 'base_tilt', 0.0, (-0.35, 0.35), 'mechanics',
+               'gravity direction rotated about z by angle_rad, toward +y'),), 'mechanics',
+        'gravity direction rotated about z by angle_rad, toward +y; 3-D arms: by the rotation '
+        'vector (0, angle_y_rad, angle_rad)',
+        spatial=(Effect('base_tilt', 'angle_y_rad', 'base_tilt_y', 0.0, (-0.35, 0.35),
+                        'mechanics', 'gravity rotation vector, y component'),)),
     Effect('time_offset', 'offset_s', 'time_offset', 0.0, (-0.5, 0.5), 'clock',
            'tracker pose stamped t shows the arm at tension stamp t - offset_s',
            hook=_shift_clock),
+    Effect('viscoelastic_lag', 'tau_s', 'viscoelastic_tau', 0.0, (0.0, 5.0), 'history',
+           'the arm responds to a first-order lag, time constant tau_s, of the tension that '
+           'reaches it: tau_s dT_arm/dt = T - T_arm per tendon (model.lag)',
+           hook=first_order_lag),
     # Subtracted inside solve (the node and the solver's callers pass measured tensions).
     Effect('tension_offset', 'bias_n', 'tension_bias', 0.0, (-1.5, 1.5), 'tension',
            'measured tension minus the tension that actually reaches the arm',
@@ -330,6 +356,24 @@ def arm_stamps(params, stamps):
     for effect in _hooked('clock'):
         stamps = effect.hook(_value(effect, params), stamps)
     return stamps
+
+
+def arm_history(params, stamps, tensions):
+    """
+    Return the tension series (m, tendons) the arm responds to, from ``tensions`` at ``stamps``.
+
+    The history hooks with a value off their null, in registry order; ``tensions`` itself
+    when none is on, so the per-sample path is exactly today's. The series is not clipped:
+    a slack tendon's noise around zero averages out in a lag, and the caller clips what it
+    interpolates (a tendon cannot push), as without the effect.
+    """
+    hooked = [e for e in _hooked('history') if _value(e, params) != e.null]
+    if not hooked:
+        return tensions
+    series = np.asarray(tensions, dtype=float)
+    for effect in hooked:
+        series = effect.hook(_value(effect, params), stamps, series)
+    return series
 
 
 def clock_reach(params, stamps):
@@ -452,6 +496,7 @@ class TendonEffect(_PerItem):
     bounds: tuple
     kind: str
     meaning: str
+    quantity: str = ''      # the parameter's name inside its report entry (CONTRACT.md)
 
     collection, item_field = 'tendons', 'tendon'
 
@@ -467,12 +512,12 @@ class TendonEffect(_PerItem):
 
 
 TENDON_EFFECTS = {   # name: (on every tendon, or all but the first; the entry's fields)
-    'tendon_gain': (False, {'field': 'gain', 'null': 1.0, 'bounds': (0.6, 1.6),
-                            'kind': 'tension',
+    'tendon_gain': (False, {'field': 'gain', 'quantity': 'gain', 'null': 1.0,
+                            'bounds': (0.6, 1.6), 'kind': 'tension',
                             'meaning': 'tension reaching the arm = gain x measured tension, '
                                        'per tendon (relative to the first tendon)'}),
-    'tendon_bias': (True, {'field': 'bias', 'null': 0.0, 'bounds': (-1.5, 1.5),
-                           'kind': 'tension',
+    'tendon_bias': (True, {'field': 'bias', 'quantity': 'bias_n', 'null': 0.0,
+                           'bounds': (-1.5, 1.5), 'kind': 'tension',
                            'meaning': 'tension lost before the arm on this tendon [N]: '
                                       'max(gain T - bias, 0) reaches it'}),
 }
@@ -492,6 +537,33 @@ def tendon_effects(params, names=None):
             continue
         out += [TendonEffect(name, t.name, **spec) for t in (tendons if every else tendons[1:])]
     return out
+
+
+def catalog(params, names=None):
+    """
+    Return the candidate effects for the arm of ``params``, in registry order.
+
+    The registry's entries, then (3-D arms with a tendon list) the per-tendon effects, one
+    candidate per tendon (``label``: ``tendon_bias.tendon_1``). ``names`` picks some: a
+    catalog name (or an old spelling), a per-tendon effect's name (all its tendons) or one
+    label. Unknown names raise ``ValueError`` listing the valid ones.
+    """
+    per_tendon = tendon_effects(params)
+    if names is None:
+        return list(EFFECTS.values()) + per_tendon
+    valid = list(EFFECTS) + list(dict.fromkeys(e.name for e in per_tendon)) + \
+        [label(e) for e in per_tendon]
+    out, unknown = [], []
+    for name in names:
+        name = ALIASES.get(name, name)
+        chosen = [EFFECTS[name]] if name in EFFECTS else \
+            [e for e in per_tendon if name in (e.name, label(e))]
+        out += chosen
+        if not chosen:
+            unknown.append(name)
+    if unknown:
+        raise ValueError(f'unknown effects {unknown}; the catalog for this arm is {valid}')
+    return list(dict.fromkeys(out))
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,18 @@ class StiffnessLaw:
         return cls((slope, intercept), calibrated_range)
 
     def nonpositive_at(self):
-        """Return a tension in the calibrated range where the law is <= 0, or None."""
+        """
+        Return a tension in the calibrated range where the law is <= 0, or None.
+
+        Worked out once per law (the law is frozen): every ArmParams built around it asks.
+        """
+        cached = self.__dict__.get('_nonpositive_at')
+        if cached is None:
+            cached = (self._find_nonpositive(),)
+            object.__setattr__(self, '_nonpositive_at', cached)
+        return cached[0]
+
+    def _find_nonpositive(self):
         lo, hi = self.calibrated_range
         coeffs = np.trim_zeros(np.asarray(self.coefficients), 'f')
         if coeffs.size == 0:
@@ -94,11 +105,16 @@ PARAMETERS = {
     'payload_mass': ('point mass at the tip [kg] (effect tip_payload)', (0.0, 100.0)),
     'base_tilt': ('gravity rotated about z toward +y [rad] (effect base_tilt)',
                   (-math.pi, math.pi)),
+    'base_tilt_y': ('gravity rotation vector, y component [rad]: with base_tilt the rotation '
+                    'vector (0, base_tilt_y, base_tilt); 3-D model (effect base_tilt)',
+                    (-math.pi, math.pi)),
     'ei_scale': ('bending stiffness factor (effect stiffness_scale)', (0.0, 100.0)),
     'sensor_offset': ('tracker sensor beyond the tip along the tangent [m] '
                       '(effect sensor_offset)', (-1.0, 1.0)),
     'time_offset': ('tracker stamp minus the tension stamp it shows [s] '
                     '(effect time_offset)', (-10.0, 10.0)),
+    'viscoelastic_tau': ('time constant of the first-order lag of the tensions reaching the '
+                         'arm [s] (effect viscoelastic_lag)', (0.0, 100.0)),
     'tension_bias': ('measured minus actual tension [N] (effect tension_offset)',
                      (-100.0, 100.0)),
     'direction_threshold': ('tension reversal [N] that flips a tendon direction (friction '
@@ -119,8 +135,9 @@ INTEGER_PARAMETERS = ('nodes', 'max_iterations')
 
 # Flat ROS parameter names <-> ArmParams. Laws become two parameters each.
 _SCALARS = ('length', 'tendon_offset', 'mass', 'nodes', 'tolerance', 'max_iterations', 'mu',
-            'payload_mass', 'base_tilt', 'ei_scale', 'sensor_offset', 'time_offset',
-            'tension_bias', 'direction_threshold', 'gj_ratio')
+            'payload_mass', 'base_tilt', 'base_tilt_y', 'ei_scale', 'sensor_offset',
+            'time_offset', 'viscoelastic_tau', 'tension_bias', 'direction_threshold',
+            'gj_ratio')
 
 
 def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
@@ -163,9 +180,11 @@ class ArmParams:
     mu: float = 0.0                 # tendon friction coefficient, eq. (1)
     payload_mass: float = 0.0       # point mass at the tip [kg]
     base_tilt: float = 0.0          # gravity rotated about z toward +y [rad]
+    base_tilt_y: float = 0.0        # ... and about y: rotation vector (0, base_tilt_y, base_tilt)
     ei_scale: float = 1.0           # bending stiffness factor
     sensor_offset: float = 0.0      # tracker sensor beyond the tip along the tangent [m]
     time_offset: float = 0.0        # tracker stamp minus the tension stamp it shows [s]
+    viscoelastic_tau: float = 0.0   # the arm lags the tensions by this time constant [s]
     tension_bias: float = 0.0       # measured minus actual tension [N]
     direction_threshold: float = 0.3  # tension reversal [N] that flips a tendon's direction
     gj_ratio: float = 2.0 / 3.0     # GJ / EI for a law-described arm (nu = 0.5)
@@ -222,7 +241,7 @@ class ArmParams:
     def spatial(self):
         """Return True when the arm needs the 3-D model (tendon list, body, markers or gz != 0)."""
         return bool(self.tendons or self.body is not None or self.markers or
-                    (len(self.gravity) == 3 and self.gravity[2] != 0.0))
+                    (len(self.gravity) == 3 and self.gravity[2] != 0.0) or self.base_tilt_y)
 
     @property
     def arm_tendons(self):
@@ -251,10 +270,25 @@ class ArmParams:
 
     @property
     def gravity_vector3(self):
-        """Gravity (gx, gy, gz) in softarm_base after the base tilt."""
-        c, s = math.cos(self.base_tilt), math.sin(self.base_tilt)
+        """
+        Gravity (gx, gy, gz) in softarm_base after the base tilt.
+
+        The tilt is the rotation vector (0, base_tilt_y, base_tilt) (Rodrigues); with
+        ``base_tilt_y`` = 0 it is the planar rotation about z.
+        """
         gx, gy = self.gravity[:2]
         gz = self.gravity[2] if len(self.gravity) == 3 else 0.0
+        if self.base_tilt_y:
+            a, b = self.base_tilt, self.base_tilt_y
+            angle = math.hypot(a, b)
+            k = (0.0, b / angle, a / angle)
+            g = (gx, gy, gz)
+            cross = (k[1] * gz - k[2] * gy, k[2] * gx - k[0] * gz, k[0] * gy - k[1] * gx)
+            dot = sum(ki * gi for ki, gi in zip(k, g))
+            c, s = math.cos(angle), math.sin(angle)
+            return tuple(c * gi + s * ci + (1.0 - c) * dot * ki
+                         for gi, ci, ki in zip(g, cross, k))
+        c, s = math.cos(self.base_tilt), math.sin(self.base_tilt)
         return (c * gx - s * gy, s * gx + c * gy, gz)
 
 

@@ -3,7 +3,8 @@ from dataclasses import replace
 import math
 
 from softarm_model.model import StiffnessLaw
-from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, tendon_effects
+from softarm_model.model.effects import arm_params, EFFECTS, marker_effects, parts_of, \
+    tendon_effects
 
 SLOPE_BOUND = 0.2           # |d factor / d tension| of a body law [1/N]
 # Catalog effects that act on a static 3-D arm (time and friction do not).
@@ -95,7 +96,7 @@ def _effect_knob(effect):
 # ``<effect>.<parameter>``: its knobs are screened, claimed and reported together.
 def effect_knobs(effect, params):
     """Return the knobs of one catalog effect: {knob name: knob}."""
-    parts = effect.parts_of(params) if hasattr(effect, 'parts_of') else effect.components
+    parts = parts_of(effect, params)
     if len(parts) == 1:
         return {parts[0].parameter: _effect_knob(parts[0])}
     return {f'{effect.name}.{p.parameter}': _effect_knob(p) for p in parts}

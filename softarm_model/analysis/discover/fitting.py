@@ -11,6 +11,7 @@ from softarm_model.analysis.discover.rules import BIN_S, FIT_SAMPLES, GRID_POINT
     JACKKNIFE_GROUPS, NEAR_BOUND_FRACTION, penalised_sse, STEP_FRACTION, UNIDENTIFIABLE_M
 from softarm_model.analysis.discover.tensions import denoised_tensions
 from softarm_model.model import effects
+from softarm_model.model.effects import label, parts_of
 
 
 @dataclass
@@ -33,7 +34,7 @@ class Fit:
     @property
     def names(self):
         """Return the effect names, each multi-parameter effect once."""
-        return list(dict.fromkeys(e.name for e in self.effects))
+        return list(dict.fromkeys(label(e) for e in self.effects))
 
 
 class Discoverer:
@@ -53,6 +54,8 @@ class Discoverer:
         denoised, self.denoise_info = denoised_tensions(recording.tension_stamps,
                                                         recording.tensions)
         self.denoised = dataclasses.replace(recording, tensions=denoised)
+        # A planar arm is fitted in its plane; a 3-D arm on all three axes.
+        self.axes = 3 if effects.arm_params(params).spatial else 2
         self.set_index(self._analysed_index(recording, params))
 
     def set_index(self, index):
@@ -117,8 +120,8 @@ class Discoverer:
 
     # -- fitting -------------------------------------------------------------------------
     def jacobian(self, effects, values):
-        """Differentiate the prediction by each effect value: (n, 2, k), central differences."""
-        jac = np.empty((self.model.size, 2, len(effects)))
+        """Differentiate the prediction by each effect value: (n, axes, k), central differences."""
+        jac = np.empty((self.model.size, self.axes, len(effects)))
         for j, effect in enumerate(effects):
             lo, hi = effect.bounds
             h = STEP_FRACTION * (hi - lo)
@@ -127,7 +130,7 @@ class Discoverer:
             v_up[j], v_down[j] = up, down
             r_up = self.model.residual(with_effects(self.params, effects, v_up), None, 'jac')
             r_dn = self.model.residual(with_effects(self.params, effects, v_down), None, 'jac')
-            jac[:, :, j] = -(r_up - r_dn)[:, :2] / (up - down)
+            jac[:, :, j] = -(r_up - r_dn)[:, :self.axes] / (up - down)
         return np.nan_to_num(jac)
 
     def scalar_fit(self, base, effect):
@@ -137,20 +140,21 @@ class Discoverer:
         grid = np.unique(np.clip(np.concatenate([np.linspace(lo, hi, GRID_POINTS),
                                                  [effect.null, effect.value(base)]]), lo, hi))
         residuals = [self.model.residual(effect.apply(base, g), rows, 'fit') for g in grid]
-        sse = np.array([penalised_sse(r) for r in residuals])
+        sse = np.array([penalised_sse(r, self.axes) for r in residuals])
         # Sensitivity near the current value: how far the predictions move between the grid
         # points either side of it (a clock shift inside long static holds moves nothing,
         # even if a large shift would reach the ramps between them).
         at = int(np.argmin(np.abs(grid - effect.value(base))))
         near = residuals[min(at + 1, grid.size - 1)] - residuals[max(at - 1, 0)]
-        moved = np.linalg.norm(near[:, :2], axis=1)
+        moved = np.linalg.norm(near[:, :self.axes], axis=1)
         sensitivity = float(np.nanmax(moved)) if np.isfinite(moved).any() else 0.0
         best = int(np.argmin(sse))
         if sensitivity < UNIDENTIFIABLE_M:
             return effect.value(base), sensitivity
         a, b = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
         found = optimize.minimize_scalar(
-            lambda v: penalised_sse(self.model.residual(effect.apply(base, v), rows, 'fit')),
+            lambda v: penalised_sse(self.model.residual(effect.apply(base, v), rows, 'fit'),
+                                    self.axes),
             bounds=(a, b), method='bounded', options={'xatol': 2e-3 * (hi - lo)})
         value = found.x if found.fun <= sse[best] else grid[best]
         return float(value), sensitivity
@@ -166,46 +170,56 @@ class Discoverer:
         rows = self.fit_rows
         values = list(effect.value(base))
         moved = []
-        for j, part in enumerate(effect.components):
+        for j, part in enumerate(parts_of(effect, base)):
             lo, hi = part.bounds
             step = (hi - lo) / (GRID_POINTS - 1)
             up, down = list(values), list(values)
             up[j], down[j] = min(values[j] + step, hi), max(values[j] - step, lo)
             r_up = self.model.residual(effect.apply(base, up), rows, 'fit')
             r_dn = self.model.residual(effect.apply(base, down), rows, 'fit')
-            norm = np.linalg.norm((r_up - r_dn)[:, :2], axis=1)
+            norm = np.linalg.norm((r_up - r_dn)[:, :self.axes], axis=1)
             moved.append(float(np.nanmax(norm)) if np.isfinite(norm).any() else 0.0)
         return values, min(moved)
 
-    def fit(self, effects, start, sensitivity):
+    def fit(self, effects, start, sensitivity, iterations=None):
         """
         Fit ``effects`` from ``start`` and score them.
 
         A Gauss-Newton polish on all (binned) samples, then the fold fits, the held-out
-        predictions and the block jackknife.
+        predictions and the block jackknife. ``iterations``: Gauss-Newton steps at most,
+        each halved while it does not lower the error (calibration from a distant start);
+        by default one step for one effect, two for several, as discovery polishes.
         """
         lower = np.array([e.bounds[0] for e in effects])
         upper = np.array([e.bounds[1] for e in effects])
         values = np.clip(np.array(start, dtype=float), lower, upper)
         k = len(effects)
         full, phi, _ = self.model.run(with_effects(self.params, effects, values))
-        resid = self.binned(full[:, :2])
+        resid = self.binned(full[:, :self.axes])
         sse = float(np.sum(resid ** 2))
         jac = None
-        for _ in range(2 if k > 1 else 1):
+        moved = False
+        for _ in range(iterations or (2 if k > 1 else 1)):
             jac = self.binned(self.jacobian(effects, values))
+            moved = False
             step = box_lstsq(jac.reshape(-1, k), resid.reshape(-1), lower - values,
                              upper - values)
-            trial = np.clip(values + step, lower, upper)
-            full_t, phi_t, _ = self.model.run(with_effects(self.params, effects, trial))
-            r_t = self.binned(full_t[:, :2])
-            sse_t = float(np.sum(r_t ** 2))
+            for _ in range(4 if iterations else 1):
+                trial = np.clip(values + step, lower, upper)
+                full_t, phi_t, _ = self.model.run(with_effects(self.params, effects, trial))
+                r_t = self.binned(full_t[:, :self.axes])
+                sse_t = float(np.sum(r_t ** 2))
+                if sse_t < sse:
+                    break
+                step = step / 2
             if sse_t >= sse:
                 break
             gain, values, resid, sse = sse - sse_t, trial, r_t, sse_t
-            full, phi = full_t, phi_t
+            full, phi, moved = full_t, phi_t, True
             if gain < 1e-6 * sse:
                 break
+        if iterations and moved:
+            jac = self.binned(self.jacobian(effects, values))   # at the fitted values
 
         def refit(keep):
             return np.clip(values + box_lstsq(jac[keep].reshape(-1, k),
@@ -260,8 +274,8 @@ class Discoverer:
                 shifted = values.copy()
                 shifted[j] = moved
                 r = self.model.residual(with_effects(self.params, effects, shifted), None, 'jac')
-                side[..., j] = -(self.binned(r[:, :2]) - self.binned(full[:, :2])) / \
-                    (moved - values[j])
+                side[..., j] = -(self.binned(r[:, :self.axes]) -
+                                 self.binned(full[:, :self.axes])) / (moved - values[j])
             sides[0 if sign > 0 else 1] = side
         deltas = []
         for group in range(g):

@@ -15,8 +15,54 @@ from softarm_model.analysis.discover.rules import BEAM, CLAIM_FLOOR_FRACTION, CL
 from softarm_model.analysis.discover.verdict import indistinguishable, judge, Judgement, \
     orientation_measured, stand_in
 from softarm_model.analysis.holds import find_holds
-from softarm_model.model import ArmParams, EFFECTS
-from softarm_model.model.effects import ALIASES, lookup
+from softarm_model.model import ArmParams
+from softarm_model.model.effects import catalog, label, parts_of
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """Stage 1 of a run: the model as given, on the samples the robust rule keeps."""
+
+    resid: np.ndarray           # (n, 3) measured minus predicted
+    phi: np.ndarray             # (n,) tip-angle residual, None when not measured
+    prediction: object          # analysis.recording.Prediction
+    screen: object              # analysis.robust.Screen of the tracker samples
+    dropped: int                # samples not predicted (no solve, outside the tensions)
+    samples: object             # residuals.Samples: holds, ramps, directions
+    noise: dict                 # residuals.noise_floor
+    phi_measured: bool
+
+
+def score_baseline(job, recording, params, folds, tracker_noise):
+    """
+    Score ``params`` on every usable sample; fix the samples, the floor and the blocks.
+
+    Tracker faults are screened out (analysis.robust) and the samples the model cannot
+    predict are dropped; ``job`` (a ``Discoverer``) then analyses the rest.
+    """
+    base_resid, base_phi, base_pred = job.model.run(params)
+    screen = robust.screen(job.model.stamps, job.model.measured, job.model.phi, base_resid)
+    valid = np.isfinite(base_resid).all(axis=1)
+    dropped = int(np.count_nonzero(~valid & screen.keep))
+    if not np.all(valid & screen.keep):
+        job.set_index(job.index[valid & screen.keep])
+        base_resid, base_phi, base_pred = job.model.run(params)
+    if job.model.size < 3:
+        raise ValueError(f'the recording has {job.model.size} usable tracker poses inside '
+                         'the tension coverage; discovery needs at least 3')
+    position = np.full(recording.tracker_stamps.size, -1)
+    position[job.index] = np.arange(job.index.size)
+    hold_index = [position[h.tracker_index] for h in find_holds(recording)]
+    hold_index = [h[h >= 0] for h in hold_index if np.any(h >= 0)]
+    samples = res.describe_samples(job.model.stamps, base_pred.tensions,
+                                   base_pred.directions, base_pred.phi, base_pred.sensor,
+                                   hold_index)
+    phi_measured = orientation_measured(recording.tip_phi[job.index])
+    base_phi = base_phi if phi_measured else None
+    noise = res.noise_floor(base_resid, samples, base_phi, assumed_m=tracker_noise)
+    job.prepare(samples, folds)
+    return Baseline(base_resid, base_phi, base_pred, screen, dropped, samples, noise,
+                    phi_measured)
 
 
 @dataclass(frozen=True)
@@ -55,11 +101,7 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     """
     started = time.perf_counter()
     params = params or ArmParams()
-    unknown = [name for name in (effects or ()) if ALIASES.get(name, name) not in EFFECTS]
-    if unknown:
-        raise ValueError(f'unknown effects {unknown}; the catalog is {list(EFFECTS)}')
-    catalog = list(dict.fromkeys(lookup(name) for name in effects)) if effects else \
-        list(EFFECTS.values())
+    candidates = catalog(params, effects)
     if isinstance(folds, bool) or not isinstance(folds, int) or folds < 2:
         raise ValueError(f'folds must be an integer >= 2, got {folds!r}')
     if isinstance(max_effects, bool) or not isinstance(max_effects, int) or max_effects < 0:
@@ -67,28 +109,9 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     job = Discoverer(recording, params, tracker_noise)
 
     # 1. Baseline and the samples' context; tracker faults out (analysis.robust).
-    base_resid, base_phi, base_pred = job.model.run(params)
-    screen = robust.screen(job.model.stamps, job.model.measured, job.model.phi, base_resid)
-    valid = np.isfinite(base_resid).all(axis=1)
-    dropped = int(np.count_nonzero(~valid & screen.keep))
-    if not np.all(valid & screen.keep):
-        job.set_index(job.index[valid & screen.keep])
-        base_resid, base_phi, base_pred = job.model.run(params)
-    if job.model.size < 3:
-        raise ValueError(f'the recording has {job.model.size} usable tracker poses inside '
-                         'the tension coverage; discovery needs at least 3')
-    position = np.full(recording.tracker_stamps.size, -1)
-    position[job.index] = np.arange(job.index.size)
-    hold_index = [position[h.tracker_index] for h in find_holds(recording)]
-    hold_index = [h[h >= 0] for h in hold_index if np.any(h >= 0)]
-    samples = res.describe_samples(job.model.stamps, base_pred.tensions,
-                                   base_pred.directions, base_pred.phi, base_pred.sensor,
-                                   hold_index)
-    phi_measured = orientation_measured(recording.tip_phi[job.index])
-    base_phi = base_phi if phi_measured else None
-    noise = res.noise_floor(base_resid, samples, base_phi, assumed_m=tracker_noise)
-    floor = noise['floor_m']
-    job.prepare(samples, folds)
+    first = score_baseline(job, recording, params, folds, tracker_noise)
+    base_resid, base_phi, samples, noise = first.resid, first.phi, first.samples, first.noise
+    phi_measured, floor = first.phi_measured, noise['floor_m']
 
     # 2-4. Candidates, one effect at a time, each stage against the model it extends. When
     # the best of a stage is ambiguous, the next stage also extends its near-equals.
@@ -100,14 +123,15 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
             base = with_effects(params, current.effects, current.values) if current else params
             ref_heldout = current.heldout if current else base_resid
             ref_resid = current.resid if current else base_resid
-            for effect in catalog:
-                model = (current.effects if current else []) + list(effect.components)
-                key = frozenset(e.name for e in model)
-                if (current and effect.name in current.names) or key in seen:
+            for effect in candidates:
+                parts = parts_of(effect, params)
+                model = (current.effects if current else []) + list(parts)
+                key = frozenset(label(e) for e in model)
+                if (current and label(effect) in current.names) or key in seen:
                     continue
                 seen.add(key)
-                if len(effect.components) == 1:
-                    value, sensitivity = job.scalar_fit(base, effect)
+                if len(parts) == 1:
+                    value, sensitivity = job.scalar_fit(base, parts[0])
                     value = [value]
                 else:
                     value, sensitivity = job.multi_start(base, effect)
@@ -168,9 +192,9 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
         recording, params, updated, samples, noise, base_resid, after_resid, after_heldout,
         base_diag, after_diag, stages, chosen, job)
     details['markers'] = marker_figures(job.denoised, params, updated)
-    details['replay'] = replay_figures(job, params, updated, dropped)
-    details['tracker_faults'] = screen.summary()
-    details['rejected'] = robust.account_rejections(screen)
+    details['replay'] = replay_figures(job, params, updated, first.dropped)
+    details['tracker_faults'] = first.screen.summary()
+    details['rejected'] = robust.account_rejections(first.screen)
     details['seconds'] = time.perf_counter() - started
     return Discovery(judgement=judgement, baseline_scores=baseline, after_scores=after,
                      selected_effects=selected, noise_floor_m=floor, details=details,

@@ -7,23 +7,39 @@ from softarm_model.analysis import replay
 from softarm_model.analysis.discover.rules import GRID_POINTS, mse3, rmse
 from softarm_model.analysis.recording import predict, register
 from softarm_model.model import EFFECTS
+from softarm_model.model.effects import catalog, label, parts_of
+
+
+def _quantity(part):
+    """Return a parameter's name inside its entry (a per-tendon effect's quantity)."""
+    return getattr(part, 'quantity', None) or part.parameter
+
+
+def _meaning(part):
+    return EFFECTS[part.name].meaning if part.name in EFFECTS else part.meaning
 
 
 def effect_entries(fit, names=None):
-    """One entry per effect of ``fit`` (or of ``names``), each parameter with its interval."""
+    """One entry per effect of ``fit`` (or of the labels ``names``), each with intervals."""
     out = {}
     for j, part in enumerate(fit.effects):
-        if names is not None and part.name not in names:
+        key = label(part)
+        if names is not None and key not in names:
             continue
-        entry = out.setdefault(part.name, {
-            'name': part.name, 'parameters': {}, 'ci95': {}, 'se': {}, 'bounds': {},
-            'at_bound': False, 'near_bound': [], 'meaning': EFFECTS[part.name].meaning})
-        entry['parameters'][part.parameter] = float(fit.values[j])
-        entry['ci95'][part.parameter] = [float(v) for v in fit.ci[j]]
-        entry['se'][part.parameter] = float(fit.se[j])
-        entry['bounds'][part.parameter] = [float(v) for v in part.bounds]
+        entry = out.get(key)
+        if entry is None:
+            entry = out[key] = {'name': part.name}
+            if getattr(part, 'tendon', None):
+                entry['tendon'] = part.tendon
+            entry.update({'parameters': {}, 'ci95': {}, 'se': {}, 'bounds': {},
+                          'at_bound': False, 'near_bound': [], 'meaning': _meaning(part)})
+        name = _quantity(part)
+        entry['parameters'][name] = float(fit.values[j])
+        entry['ci95'][name] = [float(v) for v in fit.ci[j]]
+        entry['se'][name] = float(fit.se[j])
+        entry['bounds'][name] = [float(v) for v in part.bounds]
         if fit.at_bound[j]:
-            entry['near_bound'].append(part.parameter)
+            entry['near_bound'].append(name)
             entry['at_bound'] = entry['at_bound'] or fit.at_bound[j] == 'at'
     for entry in out.values():
         if entry['near_bound']:
@@ -33,32 +49,37 @@ def effect_entries(fit, names=None):
     return list(out.values())
 
 
-def candidate_entry(entry, base_rmse):
+def candidate_entry(entry, base_rmse, params):
     """Return the report entry of one candidate fit (or of an unidentifiable one)."""
     effect = entry['effect']
-    out = {'name': effect.name, 'identifiable': entry['identifiable'],
-           'sensitivity_m': entry['sensitivity_m']}
+    out = {'name': effect.name}
+    if getattr(effect, 'tendon', None):
+        out['tendon'] = effect.tendon
+    out.update(identifiable=entry['identifiable'], sensitivity_m=entry['sensitivity_m'])
+    parts = parts_of(effect, params)
     if not entry['identifiable']:
-        steps = ', '.join(f'{p.parameter} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
-                          for p in effect.components)
-        out.update(parameters={p.parameter: None for p in effect.components},
+        steps = ', '.join(f'{_quantity(p)} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
+                          for p in parts)
+        out.update(parameters={_quantity(p): None for p in parts},
                    heldout_rmse_m=base_rmse, score=None, claimable=False,
                    note='unidentifiable: for these data the predictions do not move when '
                         f'{steps} either side of its current value, so it is not fitted')
         return out
     fit, ev = entry['fit'], entry['evidence']
-    own, = effect_entries(fit, {effect.name})
+    own, = effect_entries(fit, {label(effect)})
     out.update({'parameters': own['parameters'], 'ci95': own['ci95'],
                 'near_bound': own['near_bound'],
-                'model_parameters': {e['name']: e['parameters'] for e in effect_entries(fit)},
+                'model_parameters': {_entry_label(e): e['parameters']
+                                     for e in effect_entries(fit)},
                 'heldout_rmse_m': rmse(ev['heldout_mse']), 'score': ev['score'],
                 'removed_rms_m': ev['removed_rms_m'], 'needed_rms_m': ev['needed_rms_m'],
                 'folds_improved': ev['folds_improved'], 'folds': ev['folds'],
                 'paired_z': ev['paired_z'], 'delta_bic': ev['delta_bic'],
                 'checks': ev['checks'], 'claimable': ev['claimable'],
                 'at_bound': any(b == 'at' for b in fit.at_bound), 'model': fit.names,
-                'fold_values': {e.parameter: [float(v) for v in fit.fold_values[:, j]]
-                                for j, e in enumerate(fit.effects) if e.name == effect.name}})
+                'fold_values': {_quantity(e): [float(v) for v in fit.fold_values[:, j]]
+                                for j, e in enumerate(fit.effects)
+                                if label(e) == label(effect)}})
     if 'confounded_with' in entry:
         out['confounded_with'] = entry['confounded_with']
     if entry.get('selected'):
@@ -67,6 +88,10 @@ def candidate_entry(entry, base_rmse):
         out['ambiguous_with'] = [{k: v for k, v in a.items() if k != 'entry'}
                                  for a in entry['ambiguous_with']]
     return out
+
+
+def _entry_label(entry):
+    return f"{entry['name']}.{entry['tendon']}" if 'tendon' in entry else entry['name']
 
 
 @dataclass(frozen=True)
@@ -92,6 +117,7 @@ class SelectedEffect:
     near_bound: list
     meaning: str
     bound_note: str = None
+    tendon: str = None           # the tendon of a per-tendon effect
 
 
 def build_report(recording, params, updated, samples, noise, base_resid, after_resid,
@@ -100,7 +126,8 @@ def build_report(recording, params, updated, samples, noise, base_resid, after_r
     base_rmse = rmse(mse3(base_resid))
     final = chosen[-1] if chosen else None
     selected = tuple(SelectedEffect(**e) for e in effect_entries(final)) if final else ()
-    stage_reports = [[candidate_entry(e, base_rmse if i == 0 else None) for e in entries]
+    stage_reports = [[candidate_entry(e, base_rmse if i == 0 else None, params)
+                      for e in entries]
                      for i, entries in enumerate(stages)]
     length = params.length
     after_heldout = rmse(mse3(after_heldout))
@@ -121,12 +148,16 @@ def build_report(recording, params, updated, samples, noise, base_resid, after_r
         'candidates': stage_reports[0] if stage_reports else [],
         'later_stages': stage_reports[1:],
         'diagnostics': {'baseline': base_diag, 'after': after_diag},
-        'params_changed': {c.field: [float(c.value(params)), float(c.value(updated))]
-                           for e in EFFECTS.values() for c in e.components
+        'params_changed': {_changed_key(c): [float(c.value(params)), float(c.value(updated))]
+                           for e in catalog(params) for c in parts_of(e, params)
                            if c.value(params) != c.value(updated)},
         'evaluations': job.evaluations,
     }
     return baseline, after, selected, details
+
+
+def _changed_key(part):
+    return part.parameter if getattr(part, 'tendon', None) else part.field
 
 
 def replay_figures(job, params, updated, dropped):

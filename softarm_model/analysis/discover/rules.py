@@ -27,9 +27,9 @@ BIN_S = 0.1                     # fits use residuals averaged over bins this lon
 NEAR_BOUND_FRACTION = 0.05      # an estimate this close to a search bound is reported so
 
 
-def penalised_sse(residual):
-    """Sum of squared in-plane residuals; failed solves are charged a large residual."""
-    xy = residual[:, :2]
+def penalised_sse(residual, axes=2):
+    """Sum of squared residuals on the fitted axes; failed solves are charged a large one."""
+    xy = residual[:, :axes]
     bad = ~np.isfinite(xy).all(axis=1)
     return float(np.sum(xy[~bad] ** 2) + np.count_nonzero(bad) * FAILED_PENALTY_M ** 2)
 
