@@ -7,6 +7,9 @@ import numpy as np
 
 from softarm_model.analysis import replay as stats, robust
 from softarm_model.analysis.holds import find_holds
+from softarm_model.analysis.online import DEFAULT_SIGMA_M, LEVELS, OnlineEstimator, \
+    track_recording, trackable
+from softarm_model.analysis.residuals import describe_samples, high_frequency_noise
 from softarm_model.analysis.recording import predict
 from softarm_model.bag import cdr, read_recording, recording_topics, Topic, write_bag, \
     write_recording
@@ -45,6 +48,14 @@ def add_arguments(parser):
                         help='reject a pose whose tensions are interpolated over a gap longer '
                              'than this many median tension periods as tension_gap '
                              f'(default {stats.MAX_GAP_PERIODS:g}; 0: never)')
+    parser.add_argument('--online', metavar='NAME[,NAME...]',
+                        help='also run the online estimator (an EKF, analysis/online.py) '
+                             'tracking these parameters, e.g. ei_scale or '
+                             'ei_scale,tendon_bias.tendon_1; replay.json gains '
+                             'online_tip_error_m, open_loop_tip_error_m, online_final')
+    parser.add_argument('--online-settle', type=finite_float, default=10.0, metavar='S',
+                        help='--online: score the samples after this many seconds from the '
+                             'start of the recording (default 10)')
     parser.add_argument('--domain-id', type=int, metavar='ID',
                         help='ROS_DOMAIN_ID for --through-node, 80-99 (default: from the '
                              'process id)')
@@ -142,6 +153,60 @@ def analyse(params, recording, account, max_gap=stats.MAX_GAP_PERIODS):
     return report, arrays
 
 
+def _online_names(args, params):
+    """Return the --online names (checked: an unknown one is a one-line error), or ()."""
+    if getattr(args, 'online', None) is None:
+        return ()
+    names = [n.strip() for n in args.online.split(',') if n.strip()]
+    if not args.online_settle >= 0:
+        raise CommandError(f'--online-settle must be >= 0 s, got {args.online_settle:g}')
+    try:
+        trackable(params, names)
+    except ValueError as err:
+        raise CommandError(f'--online: {err}') from None
+    return tuple(names)
+
+
+def _three(stats_dict):
+    return {k: stats_dict[k] for k in ('mean', 'rms', 'max')}
+
+
+def run_online_replay(args, params, recording, arrays, report):
+    """Run the estimator over the replayed samples; add its keys to ``report``."""
+    prediction, errors = arrays['prediction'], arrays['errors']
+    rows = np.flatnonzero(prediction.valid)
+    residual = recording.tip[rows] - prediction.sensor[rows]
+    noise = high_frequency_noise(residual, describe_samples(
+        recording.tracker_stamps[rows], prediction.tensions[rows],
+        prediction.directions[rows], prediction.phi[rows], prediction.sensor[rows], []))
+    sigma = noise['sigma_m'] if noise else DEFAULT_SIGMA_M
+    estimator = OnlineEstimator(params, args.online_names, sigma_m=sigma)
+    run = track_recording(estimator, recording, prediction)
+    after = run.stamps >= recording.start + args.online_settle
+    online = stats.error_stats(np.linalg.norm(run.residual[after], axis=1))
+    open_loop = stats.error_stats(errors[rows][after])     # the same samples (rows)
+    report['online_tip_error_m'] = _three(online)
+    report['open_loop_tip_error_m'] = _three(open_loop)
+    report['online_final'] = dict(run.final)
+    sigma_used = [float(v) for v in estimator.sigma_m]
+    report['online'] = {
+        'parameters': list(run.names), 'settle_s': args.online_settle,
+        'samples': int(np.count_nonzero(after)),
+        'final_sigma': run.final_sigma(),
+        'noise_sigma_m': sigma_used,
+        'noise_method': noise['method'] if noise else f'assumed {DEFAULT_SIGMA_M:g} m',
+        'floor_m': float(np.linalg.norm(sigma_used)),
+        'counts': run.counts, 'frozen': run.frozen, 'frozen_reason': estimator.frozen_reason,
+        'at_bound': [n for n, b in zip(run.names, run.at_bound) if b],
+        'health': {'final': LEVELS[run.level[-1]] if run.level.size else None,
+                   'final_ratio': float(run.ratio[-1]) if run.ratio.size else None,
+                   'samples': {level: int(np.count_nonzero(run.level == i))
+                               for i, level in enumerate(LEVELS)}},
+        'cpu_per_sample_s': run.cpu_s / max(run.stamps.size, 1),
+        'note': 'online errors are of the prediction made before each sample was seen'}
+    return run
+
+
 def _fmt(value, scale=1.0, digits=2):
     return '-' if value is None else f'{value * scale:.{digits}f}'
 
@@ -165,6 +230,13 @@ def print_report(report, stream=None):
     for marker in report.get('markers_error_m') or ():
         lines.append(f'marker {marker["name"]} error [mm]: mean {_fmt(marker["mean"], 1e3)}, '
                      f'RMS {_fmt(marker["rms"], 1e3)}, max {_fmt(marker["max"], 1e3)}')
+    if report.get('online_tip_error_m'):
+        on, off = report['online_tip_error_m'], report['open_loop_tip_error_m']
+        final = ', '.join(f'{k} {v:.4g}' for k, v in report['online_final'].items())
+        lines.append(f'online ({final}) tip error after {report["online"]["settle_s"]:g} s '
+                     f'[mm]: mean {_fmt(on["mean"], 1e3)}, RMS {_fmt(on["rms"], 1e3)}; open '
+                     f'loop mean {_fmt(off["mean"], 1e3)}, RMS {_fmt(off["rms"], 1e3)}; floor '
+                     f'{_fmt(report["online"]["floor_m"], 1e3)}')
     shape = report['shape']
     if shape:
         err = shape['error_m']
@@ -208,6 +280,7 @@ def run(args):
     tendon_names, tolerance = input_settings(args.params, params)
     if not args.max_tension_gap >= 0:
         raise CommandError(f'--max-tension-gap must be >= 0, got {args.max_tension_gap}')
+    args.online_names = _online_names(args, params)
     with OutputDir(args.out, [args.bag], 'softarm replay') as out:
         report, bag_dir = _run(args, params, out, tendon_names, tolerance)
     print_report(report)
@@ -224,7 +297,8 @@ def run(args):
 
 
 def _run(args, params, out, tendon_names, tolerance):
-    progress = _Progress(4 if args.no_plots else 5)
+    online_names = getattr(args, 'online_names', ())
+    progress = _Progress((4 if args.no_plots else 5) + bool(online_names))
     try:
         progress.stage('reading bag')
         recording, account = read_recording(args.bag, salvage=args.salvage,
@@ -240,6 +314,10 @@ def _run(args, params, out, tendon_names, tolerance):
         if not report['samples']:
             raise ValueError(f'{args.bag}: no tracker pose could be predicted (rejected: '
                              f'{report["messages"]["rejected"]})')
+        if online_names:
+            progress.stage(f'online estimation of {", ".join(args.online_names)}')
+            online_run = run_online_replay(args, params, recording, arrays, report)
+            progress.done()
         progress.stage('writing predictions bag')
         bag_dir = os.path.join(args.out, 'predictions')
         write_recording(recording, out.path('predictions'), compression='zstd',
@@ -258,6 +336,10 @@ def _run(args, params, out, tendon_names, tolerance):
                 paths.append(body_shapes(recording, arrays['prediction'], arrays['markers'],
                                          os.path.join(out.tmp, 'body_shapes.png'),
                                          case_index(recording)))
+            if online_names:
+                from softarm_model.plots.online import online_plot
+                paths.append(online_plot(online_run, os.path.join(out.tmp, 'online.png'),
+                                         recording.start, args.online_settle))
             report['outputs']['plots'] = [out.final(p) for p in paths]
             progress.done()
         if args.through_node:
