@@ -79,6 +79,7 @@ class _Stream:
         self.stamps = np.full(n, np.nan)
         self.values = np.full((n,) + shape, np.nan)
         self.reasons = np.full(n, '', dtype=object)
+        self.names_seen = None      # a tension message's names that were not the params'
         self.groups = groups if groups is not None else \
             cdr.decode_many(topic.msgtype, topic.payloads)
         for group in self.groups:
@@ -141,6 +142,8 @@ def _tensions(topic, tendon_names=TENDON_NAMES, negative_tolerance=NEGATIVE_TOLE
             columns = tendon_columns(group.template['name'], tendon_names, lengths)
         except RejectedInput as err:
             stream.reject(group.index, np.ones(group.index.size, bool), err.reason)
+            if err.reason in ('unknown_name', 'missing_name'):
+                stream.names_seen = list(group.template['name'])
             continue
         effort = group.columns['effort'][:, columns]
         stream.values[group.index] = effort     # kept raw: predict() reads noise < 0 as 0
@@ -315,6 +318,10 @@ def read_recording(path, *, salvage=False, tendon_names=TENDON_NAMES,
         _add_counts(account, {'read': count, 'used': 0, 'rejected': {'unreadable': count}})
     account['rejected'] = dict(sorted(account['rejected'].items()))
     account['damage'] = bag.damage
+    seen = streams[0].names_seen
+    if seen is not None and not account['topics'][streams[0].name]['used']:
+        raise ValueError(f'the bag\'s tensions name the tendons {seen}, the params '
+                         f'{list(tendon_names)}: give the params file of the arm recorded')
 
     tensions, tracker = streams[0], streams[1]
     custom = bag.custom_data

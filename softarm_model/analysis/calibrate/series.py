@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
+from softarm_model.analysis.cases.knobs import default_knobs, KNOBS, LAW_KNOBS, LOG_KNOBS
 from softarm_model.analysis.discover.fitting import Discoverer
 from softarm_model.analysis.discover.pipeline import score_baseline
 from softarm_model.analysis.discover.predictor import with_effects
-from softarm_model.analysis.cases.knobs import default_knobs, KNOBS, LAW_KNOBS, LOG_KNOBS
 from softarm_model.model.effects import arm_params
 
 ITERATIONS = 8          # Gauss-Newton steps at most (each: a Jacobian, a trial)
@@ -53,7 +53,7 @@ class Knob:
         return self.setter(params, value)
 
     def value(self, params):
-        """Return the start value (the fitter starts every knob there)."""
+        """Return the start of the knob, where the fitter begins."""
         return self.null
 
     def physical(self, value):
