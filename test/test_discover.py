@@ -46,6 +46,7 @@ CASES = {
     'sensor_offset': (0.006, 'antagonistic', Noise()),
     'base_tilt': (0.06, 'antagonistic', Noise(tension_n=0.05)),
     'time_offset': (0.1, 'fast', Noise(tracker_rate_hz=100.0)),
+    'viscoelastic_lag': (0.5, 'single', Noise()),
     'tension_offset': (0.8, 'single', Noise(tension_n=0.02)),
     'stiffness_scale': (1.2, 'antagonistic', Noise()),
 }
