@@ -109,7 +109,8 @@ def drifts_from(args, params):
     if not args.drift:
         return []
     try:
-        chosen = select(params, [name for name, _, _ in args.drift])
+        # A history effect (viscoelastic_lag) filters the whole tension series: not drifted.
+        chosen = select(params, [name for name, _, _ in args.drift], exclude_kinds=('history',))
     except ValueError as err:
         raise ValueError(f'--drift: {err}') from None
     out = []
