@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softarm_model.analysis.drift import DriftingTruth
 from softarm_model.analysis.recording import PLATEAU_S, Recording, register, solve_batch, \
     turning_directions
 from softarm_model.model import effects, solve
@@ -74,7 +75,7 @@ def sweep_levels(low, high, steps, cycles=1):
 
 
 def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
-             description='synthetic recording', tip_disturbance=None, markers=0):
+             description='synthetic recording', tip_disturbance=None, markers=0, drift=()):
     """
     Record a SYNTHETIC experiment of the arm ``truth`` driven by true base tensions.
 
@@ -84,6 +85,8 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     true sensor position: a way to put effects outside the catalog into test data.
     ``markers`` > 0 also records that many positions along the arm (flanges); a 3-D arm
     whose params define ``marker_points`` records those instead (docs/replay.md layout).
+    ``drift``: ``analysis.drift.Drift`` parameters of the true arm that change linearly from
+    the first to the last of ``stamps`` (``truth`` holds the other values).
     """
     rng = np.random.default_rng(seed)
     stamps = np.asarray(stamps, dtype=float)
@@ -94,6 +97,7 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                          f'{tensions.shape}')
     count = len(names)
     duration = stamps[-1] - stamps[0]
+    at = DriftingTruth(truth, drift, stamps[0], stamps[-1])
 
     def grid(rate):
         base = np.arange(stamps[0], stamps[0] + duration, 1.0 / rate)
@@ -104,15 +108,17 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
     tension_stamps = grid(noise.tension_rate_hz)
     true_at_sensor = np.stack([np.interp(tension_stamps, stamps, tensions[:, j])
                                for j in range(count)], axis=-1)
-    measured = effects.recorded_tensions(truth, true_at_sensor) + \
+    measured = at.over(tension_stamps, effects.recorded_tensions, true_at_sensor) + \
         rng.normal(0.0, noise.tension_n, true_at_sensor.shape)
 
     # Tracker stream: a pose stamped t shows the arm at tension time t - time_offset.
     tracker_stamps = grid(noise.tracker_rate_hz)
-    arm_time = effects.arm_stamps(truth, tracker_stamps)
+    arm_time = at.over(tracker_stamps, effects.arm_stamps, tracker_stamps)
     inside = (arm_time >= stamps[0]) & (arm_time <= stamps[-1])
     tracker_stamps, arm_time = tracker_stamps[inside], arm_time[inside]
-    arm = np.stack([np.interp(arm_time, stamps, tensions[:, j]) for j in range(count)],
+    # The arm responds to the history effects' series (viscoelastic_lag) of the true tensions.
+    reaching = effects.arm_history(truth, stamps, tensions)
+    arm = np.stack([np.interp(arm_time, stamps, reaching[:, j]) for j in range(count)],
                    axis=-1)
     # The true arm's friction follows the direction of motion: it flips at turning points.
     fine = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0
@@ -120,14 +126,15 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                                    plateau=max(3, int(round(PLATEAU_S / fine))), band=0.0)
     index = np.clip(np.searchsorted(stamps, arm_time, side='right') - 1, 0, stamps.size - 1)
     # Solve the true arm on the tensions that reach it (the bias is a sensor fault only).
-    result = solve_batch(arm_params(effects.at_arm(truth)), arm, true_dirs[index])
+    result = at.over(arm_time, lambda p, t, d: solve_batch(arm_params(effects.at_arm(p)), t, d),
+                    arm, true_dirs[index])
     if not np.all(result.ok):
         raise ValueError(f'simulated arm did not solve: {result.message}')
     metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
     if result.spatial:
         metadata['tendon_names'] = list(names)
         spatial = _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
-                                   tip_disturbance, metadata)
+                                   tip_disturbance, metadata, at)
         return _recording(stamps, start_time, tension_stamps, measured, tracker_stamps,
                           description, metadata, *spatial)
     sensor = result.sensor.copy()
@@ -135,7 +142,7 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
         sensor += tip_disturbance(tracker_stamps, arm, result)
     n = tracker_stamps.size
     tip = np.zeros((n, 3))
-    tip[:, :2], tip_phi = effects.sensor_pose(truth, sensor, result.phi[:, -1])
+    tip[:, :2], tip_phi = at.over(tracker_stamps, effects.sensor_pose, sensor, result.phi[:, -1])
     tip += rng.normal(0.0, noise.tracker_m, tip.shape)
     tip_phi = tip_phi + rng.normal(0.0, noise.tracker_rad, n)
 
@@ -145,7 +152,7 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
         arc = truth.length * np.arange(1, markers + 1) / markers
         marker_stamps = tracker_stamps
         marker_positions = np.zeros((n, markers, 3))
-        marker_positions[..., :2] = register(truth, result.points_at(arc))
+        marker_positions[..., :2] = at.over(tracker_stamps, register, result.points_at(arc))
         marker_positions += rng.normal(0.0, noise.tracker_m, marker_positions.shape)
         # Where the markers sit along the undeformed arm, for replay.
         metadata['marker_arc_positions'] = arc.tolist()
@@ -165,7 +172,7 @@ def _recording(stamps, start_time, tension_stamps, measured, tracker_stamps, des
 
 
 def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
-                     tip_disturbance, metadata):
+                     tip_disturbance, metadata, at=None):
     """
     Tracker streams of a 3-D arm: tip position, full orientation and markers, with noise.
 
@@ -173,14 +180,17 @@ def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
     vector of ``noise.tracker_rad`` per axis in the section frame. Markers: the params'
     ``marker_points`` (all but the last, the tip tracker) or ``markers`` flanges on the axis.
     Positions and orientation are seen through ``tracker_registration``: R(r) p + d, R(r) R(L).
+    ``at``: the drifting truth (analysis.drift.DriftingTruth), default ``truth`` throughout.
     """
+    at = DriftingTruth(truth) if at is None else at
     n = tracker_stamps.size
     sensor = result.sensor.copy()
     if tip_disturbance is not None:
         extra = np.asarray(tip_disturbance(tracker_stamps, arm, result), dtype=float)
         sensor[:, :extra.shape[1]] += extra
     # The tracker sees the sensor through the sensor effects (tracker_registration).
-    sensor, registered = effects.sensor_pose(truth, sensor, result.quaternion[:, -1])
+    sensor, registered = at.over(tracker_stamps, effects.sensor_pose, sensor,
+                                result.quaternion[:, -1])
     tip = sensor + rng.normal(0.0, noise.tracker_m, sensor.shape)
     turn = rng.normal(0.0, noise.tracker_rad, (n, 3))
     wxyz = quaternion_product(registered, rotation_quaternion(turn))
@@ -200,8 +210,8 @@ def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
         metadata['marker_arc_positions'] = arc.tolist()
     if positions is not None:
         marker_stamps = tracker_stamps
-        positions = register(truth, positions) + rng.normal(0.0, noise.tracker_m,
-                                                            positions.shape)
+        positions = at.over(tracker_stamps, register, positions) + \
+            rng.normal(0.0, noise.tracker_m, positions.shape)
     return tip, tip_phi, marker_stamps, positions, quaternion
 
 
