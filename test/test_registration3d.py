@@ -177,58 +177,57 @@ def _antagonistic(tmp_path, name, *extra):
     return out
 
 
-def _floor(bag):
-    """Mean 3-D distance of the hold samples from their hold means: what no model removes."""
-    params = load_params(I_SUPPORT)
-    recording, _ = read_recording(bag, tendon_names=params.tendon_names)
-    cases = static.hold_cases(recording, params)
-    return np.mean(np.concatenate([np.linalg.norm(c.samples[:, 0] - c.mean[0], axis=-1)
-                                   for c in cases]))
-
-
-def test_discover_finds_a_3d_registration_on_the_holds(tmp_path, capsys):
+def test_discover_finds_a_3d_registration_on_a_staircase(tmp_path, capsys):
     """
     Each of the 6 parameters within 30 % and inside its 95 % interval; after ~ the floor.
 
-    (The same run on seeds 10-15: all 36 intervals held the truth.)
+    The staircase goes through the time-series stages: every sample, held out in time.
     """
     bag = _antagonistic(tmp_path, 'turned', '--seed', '2', '--effect',
                         'tracker_registration=' + ','.join(f'{v!r}' for v in VALUES))
-    report = _discover(bag, str(tmp_path / 'discover'))
-    chosen = report['selected_effects']
-    assert [c['effect'] for c in chosen] == ['tracker_registration']
-    found = chosen[0]
+    report = _discover(bag, str(tmp_path / 'discover'), '--no-plots')
+    [found] = report['selected_effects']
+    assert found['name'] == 'tracker_registration' and 'tendon' not in found
     names = ('angle_rad', 'dx_m', 'dy_m', 'angle_x_rad', 'angle_y_rad', 'dz_m')
-    assert tuple(found['parameters']) == names
+    assert tuple(found['parameters']) == names == tuple(found['ci95'])
     for name, want in zip(names, VALUES):
         got, (lo, hi) = found['parameters'][name], found['ci95'][name]
         assert got == pytest.approx(want, rel=0.3), name
         assert lo < want < hi, (name, lo, want, hi)
-    floor = _floor(bag)
-    before, after = report['before_heldout_error_m'][0], report['after_heldout_error_m'][0]
-    assert before['mean'] > 5 * floor
-    assert after['mean'] < 1.3 * floor
+    floor = report['noise_floor_m']
+    # The floor is the tracker noise on three axes (0.5 mm each).
+    assert floor == pytest.approx(np.sqrt(3) * 0.0005, rel=0.1)
+    assert report['baseline']['heldout_rmse_m'] > 5 * floor
+    assert report['after']['heldout_rmse_m'] <= 1.1 * floor
     assert report['explained'] and 'tracker_registration_note' in report
     printed = capsys.readouterr().out
-    assert 'added: tracker_registration: angle_rad = ' in printed and 'dz_m = ' in printed
-    # The tracker frame is not the arm: params_updated.yaml holds the arm (its stiffness
-    # refitted, still the file's), not the registration.
-    path = os.path.join(tmp_path, 'discover', 'params_updated.yaml')
+    assert 'added tracker_registration: angle_rad = ' in printed and 'dz_m = ' in printed
+    # The tracker frame is not the arm: params_updated.yaml holds the arm as given (the
+    # registration changes nothing of it), not the registration.
+    path = report['params_updated']
+    assert path == os.path.join(tmp_path, 'discover', 'params_updated.yaml')
     with open(path, encoding='utf-8') as stream:
         assert not [line for line in stream if 'registration' in line and
                     not line.startswith('#')]
-    np.testing.assert_allclose(load_params(path).ei.coefficients,
-                               load_params(I_SUPPORT).ei.coefficients, rtol=0.01)
+    written, given = load_params(path), load_params(I_SUPPORT)
+    assert not getattr(written, 'registered', False)
+    np.testing.assert_allclose(written.ei.coefficients, given.ei.coefficients, rtol=1e-12)
+    np.testing.assert_allclose(written.ae.coefficients, given.ae.coefficients, rtol=1e-12)
 
 
 def test_clean_3d_bag_claims_no_registration(tmp_path):
     """The honest-science rule: noise alone, the registration is tried and not claimed."""
     report = _discover(_antagonistic(tmp_path, 'clean', '--seed', '3'),
-                       str(tmp_path / 'discover'), '--effects', 'tracker_registration')
-    assert report['selected_effects'] == [] and not report['explained']
-    [trial] = report['rounds'][0]
-    assert trial['effect'] == 'tracker_registration' and not trial['claimed']
-    assert not os.path.exists(os.path.join(tmp_path, 'discover', 'params_updated.yaml'))
+                       str(tmp_path / 'discover'), '--effects', 'tracker_registration',
+                       '--no-plots')
+    assert report['selected_effects'] == [] and report['explained']
+    [trial] = report['candidates']
+    assert trial['name'] == 'tracker_registration' and trial['identifiable']
+    assert not trial['claimable'] and not trial.get('selected')
+    assert len(trial['parameters']) == 6
+    assert report['after'] == report['baseline'] and report['params_changed'] == {}
+    assert report['baseline']['heldout_rmse_m'] <= 1.1 * report['noise_floor_m']
+    assert 'tracker_registration_note' not in report
 
 
 def _static_cases(truth, seed=0, noise=2e-4):

@@ -169,7 +169,7 @@ def _sweep(truth, seed, steps=5):
 
 
 def test_calibrate_recovers_3d_law_coefficients(tmp_path):
-    """i_support_3t with non-default EI and AE laws: calibrate on the holds recovers them."""
+    """i_support_3t with non-default EI and AE laws: the time-series calibration recovers them."""
     params = load_params(I_SUPPORT)
     truth = params.replace(
         ei=StiffnessLaw((0.0018, 0.02), params.ei.calibrated_range),
@@ -180,8 +180,11 @@ def test_calibrate_recovers_3d_law_coefficients(tmp_path):
     assert main(['calibrate', bag, '--params', I_SUPPORT, '--out', out]) == 0
     with open(os.path.join(tmp_path, 'cal', 'calibration.json'), encoding='utf-8') as stream:
         report = json.load(stream)
-    assert report['kind'] == 'holds' and len(report['cases']) == 9
+    # Every sample of the staircase is fitted (holds and ramps), held out in time blocks.
+    assert report['kind'] == 'time_series' and report['synthetic']
+    assert report['holds'] == 9 and report['folds'] >= 5 and report['samples'] > 2000
     fitted = report['parameters']
+    assert set(fitted) == {'ei_coef_1', 'ei_coef_0', 'ae_law_scale'}
     for name, want in (('ei_coef_1', 0.0018), ('ei_coef_0', 0.02), ('ae_law_scale', 0.7)):
         lo, hi = fitted[name]['ci95']
         assert lo < want < hi, (name, fitted[name])
@@ -190,9 +193,19 @@ def test_calibrate_recovers_3d_law_coefficients(tmp_path):
     np.testing.assert_allclose(written.ei.coefficients,
                                [fitted['ei_coef_1']['value'], fitted['ei_coef_0']['value']],
                                rtol=1e-9)
-    # Held out, the tip error is the tracker noise (sqrt(3) 0.5 mm RMS), from ~3 mm before.
-    assert report['heldout_error_m'][0]['rms'] < 1.1 * np.sqrt(3) * 0.0005
+    np.testing.assert_allclose(written.ae.coefficients,
+                               fitted['ae_law_scale']['value'] *
+                               np.asarray(params.ae.coefficients), rtol=1e-9)
+    # Held out, the tip error is the tracker noise (sqrt(3) 0.5 mm RMS), from ~3 mm before;
+    # the data's own floor (high-frequency residual or holds) says the same.
+    noise = np.sqrt(3) * 0.0005
+    [heldout] = report['heldout_error_m']
+    assert heldout['name'] == 'tip' and heldout['rms'] < 1.1 * noise
+    assert heldout['rms'] < 1.1 * report['noise_floor_m']
+    assert 0.9 * noise < report['noise_floor_m'] < 1.1 * noise
     assert report['start_error_m'][0]['mean'] > 2e-3
+    # Replayed with the written file and the tensions as recorded: still about the noise.
+    assert report['replay_error_m'][0]['rms'] < 1.2 * noise
 
 
 def test_discover_names_a_3d_sensor_offset_and_claims_nothing_without(tmp_path):
@@ -204,15 +217,26 @@ def test_discover_names_a_3d_sensor_offset_and_claims_nothing_without(tmp_path):
     reports = {}
     for bag in (found, clean):
         out = bag + '_discover'
-        assert main(['discover', bag, '--params', I_SUPPORT, '--out', out]) == 0
+        assert main(['discover', bag, '--params', I_SUPPORT, '--out', out, '--no-plots']) == 0
         with open(os.path.join(out, 'report.json'), encoding='utf-8') as stream:
             reports[bag] = json.load(stream)
-    chosen = reports[found]['selected_effects']
-    assert [c['effect'] for c in chosen] == ['offset_m']
-    assert chosen[0]['estimate'] == pytest.approx(0.01, abs=2e-4)
-    assert reports[found]['after_heldout_error_m'][0]['mean'] < 1e-3
+    report = reports[found]
+    [chosen] = report['selected_effects']
+    assert chosen['name'] == 'sensor_offset' and 'tendon' not in chosen
+    value = chosen['parameters']['offset_m']
+    assert value == pytest.approx(0.01, abs=2e-4)
+    floor = report['noise_floor_m']
+    assert report['baseline']['heldout_rmse_m'] > 5e-3
+    assert report['after']['heldout_rmse_m'] <= 1.1 * floor
+    assert report['explained']
     assert os.path.exists(os.path.join(found + '_discover', 'params_updated.yaml'))
+    assert load_params(report['params_updated']).sensor_offset == pytest.approx(value, abs=0)
     honest = reports[clean]
-    assert honest['selected_effects'] == [] and not honest['explained']
-    assert not any(t['claimed'] for t in honest['rounds'][0])
-    assert len(honest['rounds'][0]) >= 5       # the catalog was tried, not skipped
+    assert honest['selected_effects'] == [] and honest['explained']
+    assert honest['after'] == honest['baseline']
+    assert honest['baseline']['heldout_rmse_m'] <= 1.1 * honest['noise_floor_m']
+    assert not any(c['claimable'] for c in honest['candidates'])
+    # The catalog was tried, not skipped: every effect, per-tendon ones once per tendon.
+    tried = {(c['name'], c.get('tendon')) for c in honest['candidates']}
+    assert len(tried) == len(honest['candidates']) >= 14
+    assert {('tendon_bias', f'tendon_{j}') for j in (1, 2, 3)} <= tried
