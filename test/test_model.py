@@ -285,6 +285,7 @@ def test_every_effect_is_neutral_at_null_and_acts_otherwise(name):
     effect = EFFECTS[name]
     if len(effect.components) > 1:
         pytest.skip('multi-parameter, sensor-side: test/test_controller_data.py')
+    effect, = effect.components     # a planar arm's one parameter (base_tilt: angle_rad)
     assert effect.value(PAPER) == effect.null
     lo, hi = effect.bounds
     on = effect.apply(PAPER, hi)

@@ -5,7 +5,6 @@ import numpy as np
 
 from softarm_model.analysis import replay
 from softarm_model.analysis.discover.rules import GRID_POINTS, mse3, rmse
-from softarm_model.analysis.recording import predict, register
 from softarm_model.model import EFFECTS
 from softarm_model.model.effects import catalog, label, parts_of
 
@@ -171,19 +170,13 @@ def replay_figures(job, params, updated, dropped):
 
 
 def marker_figures(recording, params, updated):
-    """Shape error at the flange markers (analysis.replay), baseline and after."""
+    """Shape error at the markers (``analysis.replay.predict_markers``), baseline and after."""
     if recording.markers is None or recording.marker_stamps is None or \
             not recording.markers.shape[0]:
         return None
-    arc = replay.marker_arc_positions(params.length, recording.markers.shape[1],
-                                      recording.metadata.get('marker_arc_positions'))
-    out = {'markers': int(arc.size), 'arc_positions_m': arc.tolist()}
+    out = {}
     for name, p in (('baseline', params), ('after', updated)):
-        at = predict(p, recording, stamps=recording.marker_stamps)
-        points = np.full(recording.markers.shape, np.nan)
-        if at.result is not None:
-            points[at.covered] = replay.points_along(at.result, arc)
-            points[at.covered, :, :2] = register(p, points[at.covered, :, :2])
-        points[~at.valid] = np.nan
+        arc, points, _ = replay.predict_markers(p, recording)
+        out.update(markers=int(arc.size), arc_positions_m=arc.tolist())
         out[name] = replay.shape_stats(recording.markers, points, params.length)
     return out
