@@ -16,9 +16,9 @@ of a few seconds and repeated messages. The rule (docs/discover.md, "Tracker fau
   median absolute deviation, per axis, floored at ``SCALE_FLOOR_M``, ``SCALE_FLOOR_RAD`` for
   the angle). A sample more than ``OUTLIER_K`` scales off on any axis of its position (or
   of its measured angle) is an outlier: it is excluded from every fit and score and counted
-  as rejected ``outlier`` in the message account. Outliers found are left out of their
-  neighbours' lines and the rule is applied once more, so a cluster of spikes does not hide
-  itself. Neighbours are never taken across a dropout.
+  as rejected ``outlier`` in the message account. The rule runs ``PASSES`` times, each
+  leaving the outliers found so far out of the lines, so a cluster of 2-3 spikes does not
+  hide itself. Neighbours are never taken across a dropout.
 - **Duplicates**: a tracker message with the same stamp and the same content as the one
   before it is rejected as ``duplicate``.
 - **Dropouts**: gaps in the tracker stream longer than ``DROPOUT_FACTOR`` median intervals
@@ -39,9 +39,8 @@ SCALE_FLOOR_RAD = 1e-3         # floor on the robust scale of the measured angle
 NEIGHBOURS = 5                 # samples on each side for the one-sided lines
 ACROSS = 3                     # samples on each side for the line across a sample
 LEVEL = 3                      # samples on each side whose median bounds a step edge
-STEP_SLACK = 0.25              # a step edge's range widens by this part of the step
 MIN_NEIGHBOURS = 3             # a line or median needs at least this many neighbours
-PASSES = 2                     # the second leaves the first's outliers out of the lines
+PASSES = 3                     # each leaves the outliers found before out of the lines
 CHUNK = 4096                   # samples per block of the vectorised fits (bounds memory)
 MIN_SAMPLES = 50               # usable tracker samples a stream needs
 MAX_OUTLIER_FRACTION = 0.20    # beyond this the tracker frame or setup is wrong
@@ -161,10 +160,8 @@ def time_deviation(stamps, values, segment=None, neighbour=None):
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', RuntimeWarning)
         lo, hi = np.nanmin(bounds, axis=0), np.nanmax(bounds, axis=0)
-        step = np.sqrt(np.nansum((left - right) ** 2, axis=1))[:, None]
     both = np.isfinite(bounds[[0, 2]]).any(axis=0) & np.isfinite(bounds[[1, 3]]).any(axis=0)
-    slack = STEP_SLACK * np.where(np.isfinite(step), step, 0.0)
-    deviation[both & (values >= lo - slack) & (values <= hi + slack)] = 0.0
+    deviation[both & (values >= lo) & (values <= hi)] = 0.0
     return deviation, across
 
 
@@ -182,7 +179,7 @@ def spike_mask(stamps, values, judged=None, floor=SCALE_FLOOR_M):
     Return (outlier (n,), scale (d,)): the samples of ``values`` (n, d) far from neighbours.
 
     Only ``judged`` samples (default: all) can be outliers and set the scale; all finite
-    samples are neighbours, but the outliers of the first pass not in the second.
+    samples are neighbours, except the outliers found by the passes before.
     """
     stamps = np.asarray(stamps, dtype=float)
     values = np.asarray(values, dtype=float)
