@@ -18,14 +18,26 @@ is in them. Sections:
    spikes of 5-30 mm, 2 s dropouts, 1 % duplicates); creep outside the catalog; the time
    of the whole command on one such bag; interval coverage over seeds at the moderate
    magnitude (section ``controller_coverage``, also run alone).
+6. controller3d: section 5 on the 3-tendon arm (config/i_support_3t.yaml), with the tension
+   profiles ``softarm simulate --params config/i_support_3t.yaml --profile
+   antagonistic|controller --pretension 1 --high 8 --steps 5 --duration 120`` builds (the
+   CLI's own ``profile_from``): each candidate of the 3-D catalog (per-tendon effects on
+   tendon_2 (bias) and tendon_3 (gain)) at a small and a moderate magnitude; clean
+   recordings with and without tracker faults; a misplaced tendon_2 angle (0.15 rad) outside
+   the catalog (``creep`` takes two tendons only); the whole command's time on a 2-minute
+   planar and 3-D bag side by side; interval coverage (section ``controller3d_coverage``,
+   ``--coverage-seeds``). Neither is in the default list.
 
 Prints markdown tables (docs/discover.md quotes them). Single process. Run:
 
     .venv/bin/python benchmarks/detection_limits.py [--seeds 5] [--json FILE] [--quick]
-        [--sections detection,clean,coverage,outside,controller,controller_coverage]
+        [--sections detection,clean,coverage,outside,controller,controller_coverage,
+                    controller3d,controller3d_coverage] [--coverage-seeds N]
 """
 import argparse
+import dataclasses
 import json
+import os
 import time
 
 import numpy as np
@@ -36,7 +48,7 @@ from softarm_model.analysis.simulate import (add_faults, antagonistic_profile, c
                                              simulate, sweep_levels, tracker_rotation)
 from softarm_model.commands.common import Progress, stage
 from softarm_model.commands.discover import report_dict
-from softarm_model.model import ArmParams, EFFECTS
+from softarm_model.model import ArmParams, EFFECTS, effects, load_params
 
 PAPER = ArmParams()
 LADDER = {
@@ -311,21 +323,26 @@ def controller_clean(seeds, show=None):
     return rows
 
 
-def controller_command_time():
-    """Section 5c: the whole command (fresh process, with plots) on one faulty bag."""
-    import os
+def controller_command_time(params_file=None):
+    """
+    Section 5c: the whole command (fresh process, with plots) on one faulty bag.
+
+    ``params_file`` (e.g. config/i_support_3t.yaml) is passed to both commands as ``--params``.
+    """
     import subprocess
     import sys
     import tempfile
+    extra = ['--params', params_file] if params_file else []
     with tempfile.TemporaryDirectory() as tmp:
         bag = os.path.join(tmp, 'bag')
         run_cli = [sys.executable, '-m', 'softarm_model.cli']
-        subprocess.run(run_cli + ['simulate', '--profile', 'controller', '--duration', '120',
-                                  '--effect', 'tendon_friction=0.1', '--outliers', '0.01',
-                                  '--dropout', '2', '--duplicates', '0.01', '--out', bag],
+        subprocess.run(run_cli + ['simulate'] + extra +
+                       ['--profile', 'controller', '--duration', '120',
+                        '--effect', 'tendon_friction=0.1', '--outliers', '0.01',
+                        '--dropout', '2', '--duplicates', '0.01', '--out', bag],
                        check=True, capture_output=True)
         started = time.perf_counter()
-        subprocess.run(run_cli + ['discover', bag, '--out', os.path.join(tmp, 'd')],
+        subprocess.run(run_cli + ['discover', bag] + extra + ['--out', os.path.join(tmp, 'd')],
                        check=True, capture_output=True)
         return time.perf_counter() - started
 
@@ -369,6 +386,247 @@ def print_controller_coverage(out, seeds):
                      'magnitude)', '| profile | effect | true value | claimed | truth inside | '
                      'SD of estimates | mean CI half-width / 1.96 | mean bias |')
     out['controller_coverage'] = controller_coverage(seeds, row)
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ARM3D_FILE = os.path.join(ROOT, 'config', 'i_support_3t.yaml')
+ARM3D = load_params(ARM3D_FILE)
+# Per catalog label of the 3-D arm: (small, moderate). From the tip motion each causes on the
+# 2-minute controller profile (noise-free RMS of the tip change): moderate moves the tip by
+# 2-3 mm RMS, small by 0.2-0.6 mm (the floor is ~1.2 mm per sample over ~6000 samples).
+# 1 mm RMS takes: mu 0.12, payload 15 g, sensor offset 1 mm, tilt 0.055 rad per angle, clock
+# 16 ms, lag tau 0.05 s, EI x 1.05, tendon_2 bias 0.1 N, tendon_3 gain 1.022, registration
+# 0.007 rad about z or y (0.045 rad about the arm's axis x), 1 mm shift. A common tension
+# offset hardly bends a symmetric 3-tendon arm (1 N: 0.19 mm RMS), so it gets the largest
+# plausible values instead. base_tilt: (angle_rad, angle_y_rad); tracker_registration:
+# (angle_rad, dx_m, dy_m, angle_x_rad, angle_y_rad, dz_m).
+CONTROLLER3D_LADDER = {
+    'tendon_friction': (0.03, 0.2),
+    'tip_payload': (0.005, 0.04),
+    'sensor_offset': (0.0005, 0.003),
+    'base_tilt': ((0.02, -0.02), (0.08, -0.08)),
+    'time_offset': (0.01, 0.05),
+    'viscoelastic_lag': (0.05, 0.2),
+    'tension_offset': (0.4, 1.0),
+    'stiffness_scale': (1.02, 1.12),
+    'tracker_registration': ((0.003, 0.0005, -0.0005, 0.01, -0.003, 0.0005),
+                             (0.02, 0.002, -0.002, 0.05, -0.02, 0.002)),
+    'tendon_bias.tendon_2': (0.05, 0.3),
+    'tendon_gain.tendon_3': (1.01, 1.06),
+}
+MISPLACED_ANGLE_RAD = 0.15     # tendon_2 routed this far off its nominal angle (outside)
+PROFILES3D = ['antagonistic', 'controller']   # --profiles picks some (to split a long run)
+
+
+def controller3d_profiles(kind, seed):
+    """Return (stamps, tensions) of a 2-minute 3-tendon recording, built as the CLI does."""
+    from softarm_model.commands import simulate as simulate_command
+    parser = argparse.ArgumentParser()
+    simulate_command.add_arguments(parser)
+    args = parser.parse_args(['--profile', kind, '--pretension', '1', '--high', '8',
+                              '--steps', '5', '--duration', '120', '--seed', str(seed)])
+    profile, _ = simulate_command.profile_from(args, ARM3D.tendon_names)
+    return profile
+
+
+def candidate3d(name):
+    """Return the 3-D catalog candidate labelled ``name``."""
+    found, = effects.catalog(ARM3D, [name])
+    return found
+
+
+def parts3d(effect):
+    """Return [(name in the report entry, null)] of the 3-D arm's parts of ``effect``."""
+    return [(getattr(p, 'quantity', None) or p.parameter, p.null)
+            for p in effects.parts_of(effect, ARM3D)]
+
+
+def misplaced_tendon(params, tendon='tendon_2', by=MISPLACED_ANGLE_RAD):
+    """Return ``params`` with ``tendon`` routed ``by`` rad off its angle (outside the catalog)."""
+    return params.replace(tendons=tuple(
+        dataclasses.replace(t, angle=t.angle + by) if t.name == tendon else t
+        for t in params.tendons))
+
+
+def entry_label(entry):
+    """Return the label of a report entry: ``tendon_bias.tendon_2`` for per-tendon ones."""
+    return f"{entry['name']}.{entry['tendon']}" if entry.get('tendon') else entry['name']
+
+
+def best_candidate(report):
+    """Return the selected model, else the identifiable first-stage candidate fitting best."""
+    if report['selected_effects']:
+        return '+'.join(entry_label(e) for e in report['selected_effects'])
+    fitted = [c for c in report['candidates'] if c.get('identifiable') and
+              c.get('heldout_rmse_m') is not None]
+    if not fitted:
+        return 'none'
+    best = min(fitted, key=lambda c: c['heldout_rmse_m'])
+    return f"{entry_label(best)} ({best['heldout_rmse_m'] * 1e3:.2f} mm)"
+
+
+RUNS3D = []
+
+
+def controller3d_run(truth, kind, seed, faults=None, **options):
+    """Simulate one 2-minute 3-tendon recording and discover on it with the nominal arm."""
+    RUNS3D.append(kind)
+    stage(f'3-D discover run {len(RUNS3D)} ({kind} recording, seed {seed})')
+    rec = simulate(truth, *controller3d_profiles(kind, seed), noise=CONTROLLER_NOISE,
+                   seed=seed)
+    if faults is not None:
+        rec = add_faults(rec, faults, seed=seed)
+    return report_dict(discover(rec, ARM3D, **options))
+
+
+def controller3d_detection(seeds, show=None):
+    """Section 6a: each 3-D candidate at two magnitudes on both profiles."""
+    rows = []
+    for kind in PROFILES3D:
+        for name, ladder in CONTROLLER3D_LADDER.items():
+            effect = candidate3d(name)
+            parts = parts3d(effect)
+            for value in ladder:
+                truth = effect.apply(ARM3D, value)
+                true = dict(zip([p for p, _ in parts], _values(value)))
+                right = within = covered = named = 0
+                ratio, seconds, claims = [], [], []
+                for seed in range(seeds):
+                    report = controller3d_run(truth, kind, 900 + seed)
+                    seconds.append(report['seconds'])
+                    names = [entry_label(e) for e in report['selected_effects']]
+                    claims.append('+'.join(names) or 'none')
+                    ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
+                    alike = report['verdict'].get('indistinguishable') or {}
+                    named += names == [name] or \
+                        [name] in [a['effects'] for a in alike.get('alternatives', [])]
+                    if names != [name]:
+                        continue
+                    right += 1
+                    sel = report['selected_effects'][0]
+                    within += all(abs(sel['parameters'][p] - true[p]) <= 0.3 * abs(true[p] - null)
+                                  for p, null in parts)
+                    covered += all(sel['ci95'][p][0] <= true[p] <= sel['ci95'][p][1]
+                                   for p, _ in parts)
+                rows.append((kind, name, value, right, named, within, covered, seeds,
+                             float(np.max(ratio)), float(np.max(seconds)), claims))
+                if show:
+                    show(rows[-1])
+    return rows
+
+
+def controller3d_clean(seeds, show=None):
+    """Section 6b: clean 3-D recordings with and without tracker faults; a misplaced tendon."""
+    rows = []
+    outside = misplaced_tendon(ARM3D)
+    for kind in PROFILES3D:
+        for label, truth, faults in (
+                ('clean', ARM3D, None), ('clean + tracker faults', ARM3D, CONTROLLER_FAULTS),
+                (f'tendon_2 angle +{MISPLACED_ANGLE_RAD:g} rad (outside)', outside, None),
+                (f'tendon_2 angle +{MISPLACED_ANGLE_RAD:g} rad + tracker faults', outside,
+                 CONTROLLER_FAULTS)):
+            claimed, explained, floors, outliers, best = [], 0, [], [], []
+            for seed in range(seeds):
+                report = controller3d_run(truth, kind, 950 + seed, faults)
+                claimed.append('+'.join(entry_label(e) for e in report['selected_effects'])
+                               or 'none')
+                explained += report['explained']
+                floors.append(report['noise_floor_m'])
+                outliers.append(report['tracker_faults']['outliers'])
+                best.append(best_candidate(report))
+            rows.append((kind, label, seeds, claimed, explained, float(np.mean(floors)),
+                         int(np.sum(outliers)), best))
+            if show:
+                show(rows[-1])
+    return rows
+
+
+def controller3d_coverage(seeds, show=None):
+    """
+    Section 6d: 95 % interval coverage at the moderate magnitude on the 3-D arm, per parameter.
+
+    Only the true effect is fitted, as in section 5d.
+    """
+    rows = []
+    for kind in PROFILES3D:
+        for name, ladder in CONTROLLER3D_LADDER.items():
+            effect = candidate3d(name)
+            value = ladder[1]
+            true = dict(zip([p for p, _ in parts3d(effect)], _values(value)))
+            found, got = 0, {p: [] for p in true}
+            for seed in range(seeds):
+                report = controller3d_run(effect.apply(ARM3D, value), kind, 1100 + seed,
+                                          effects=[name], max_effects=1)
+                chosen = report['selected_effects'] or report['candidates']
+                found += bool(report['selected_effects'])
+                for p in true:
+                    got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
+            for p, t in true.items():
+                est = np.array(got[p])
+                inside = int(np.sum((est[:, 1] <= t) & (t <= est[:, 2])))
+                rows.append((kind, name, p, t, found, inside, seeds,
+                             float(np.std(est[:, 0], ddof=1)) if seeds > 1 else float('nan'),
+                             float(np.mean(est[:, 2] - est[:, 1])) / 2 / 1.96,
+                             float(np.mean(est[:, 0])) - t))
+                if show:
+                    show(rows[-1])
+    return rows
+
+
+def print_command_times(out):
+    """Time the whole command on a 2-minute planar and 3-D bag, one after the other."""
+    stage('the whole command on a 2-minute planar and 3-D bag')
+    planar, spatial = controller_command_time(), controller_command_time(ARM3D_FILE)
+    out['controller3d_command_s'] = {'planar': planar, '3-D': spatial}
+    print_table_head('softarm discover on a 2-minute controller bag with faults (fresh '
+                     'process, with plots; same run)',
+                     '| arm | params | simulate options | discover [s] | target [s] |')
+    options = ('--profile controller --duration 120 --effect tendon_friction=0.1 '
+               '--outliers 0.01 --dropout 2 --duplicates 0.01')
+    print(f'| planar | paper (default) | {options} | {planar:.1f} | 20 |')
+    print(f'| 3-D, 3 tendons | config/i_support_3t.yaml | {options} | {spatial:.1f} | 20 |',
+          flush=True)
+
+
+def print_controller3d(out, seeds, command_time=True):
+    """Run and print section 6 (``command_time``: also time the whole command)."""
+    if command_time:
+        print_command_times(out)
+
+    def clean_row(row):
+        kind, label, n, claimed, explained, floor, outliers, best = row
+        print(f'| {kind} | {label} | {n} | {", ".join(claimed)} | {explained}/{n} | '
+              f'{floor * 1e3:.3f} | {outliers} | {"; ".join(best)} |', flush=True)
+
+    def detection_row(row):
+        kind, name, value, right, named, within, covered, n, ratio, secs, claims = row
+        shown = ', '.join(f'{v:g}' for v in _values(value))
+        print(f'| {kind} | {name} | {shown} | {right}/{n} | {named}/{n} | {within}/{n} | '
+              f'{covered}/{n} | {ratio:.3f} | {secs:.1f} | {", ".join(claims)} |', flush=True)
+
+    print_table_head('3-D controller-like recordings (3 tendons): no effect, tracker faults, '
+                     'outside the catalog', '| profile | recording | n | effects claimed | '
+                     'explained | mean floor [mm] | outliers rejected | best candidate |')
+    out['controller3d_clean'] = controller3d_clean(seeds, clean_row)
+    print_table_head('3-D controller-like recordings: detection (2 minutes, 3 tendons)',
+                     '| profile | effect | magnitude | right effect set | right set or named '
+                     'indistinguishable | each parameter within 30 % | truth in every 95 % '
+                     'CI | worst held-out after / floor | worst analysis [s] | claimed |')
+    out['controller3d_detection'] = controller3d_detection(seeds, detection_row)
+
+
+def print_controller3d_coverage(out, seeds):
+    """Run and print section 6d."""
+    def row(cells):
+        kind, name, parameter, true, found, inside, n, sd, half, bias = cells
+        print(f'| {kind} | {name} | {parameter} = {true:g} | {found}/{n} | {inside}/{n} | '
+              f'{sd:.3g} | {half:.3g} | {bias:+.2g} |', flush=True)
+
+    print_table_head('3-D controller-like recordings: 95 % interval coverage (moderate '
+                     'magnitude, only the true effect fitted)',
+                     '| profile | effect | true value | claimed | truth inside | '
+                     'SD of estimates | mean CI half-width / 1.96 | mean bias |')
+    out['controller3d_coverage'] = controller3d_coverage(seeds, row)
 
 
 def print_detection(out, seeds):
@@ -439,6 +697,12 @@ def main():
     parser.add_argument('--json', metavar='FILE', help='also write the raw rows as JSON')
     parser.add_argument('--sections', default='detection,clean,coverage,outside',
                         help='comma-separated sections to run')
+    parser.add_argument('--coverage-seeds', type=int,
+                        help='seeds per cell of controller3d_coverage (default: --seeds)')
+    parser.add_argument('--profiles', default=','.join(PROFILES3D),
+                        help='controller3d sections: comma-separated profiles to run')
+    parser.add_argument('--no-command-time', action='store_true',
+                        help='controller3d: skip timing the whole command')
     parser.add_argument('--quiet', action='store_true', help='no status line on stderr')
     args = parser.parse_args()
     with Progress('benchmark detection_limits', quiet=args.quiet):
@@ -464,6 +728,11 @@ def _sections(args):
         print_controller(out, seeds)
     if 'controller_coverage' in sections:
         print_controller_coverage(out, seeds)
+    PROFILES3D[:] = args.profiles.split(',')
+    if 'controller3d' in sections:
+        print_controller3d(out, seeds, not args.no_command_time)
+    if 'controller3d_coverage' in sections:
+        print_controller3d_coverage(out, args.coverage_seeds or seeds)
     print(f'\n({time.perf_counter() - started:.0f} s)')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
