@@ -29,6 +29,7 @@ SLOW_FILES = frozenset({
     'test_node_params_roundtrip.py',
     'test_node_process.py',
     'test_node_signals.py',
+    'test_outliers_in_time.py',
     'test_play.py',
     'test_progress.py',
     'test_registration3d.py',

@@ -7,8 +7,9 @@ import numpy as np
 from scipy import optimize, stats
 
 from softarm_model.analysis.discover.predictor import blocks, box_lstsq, Predictor, with_effects
-from softarm_model.analysis.discover.rules import BIN_S, FIT_SAMPLES, GRID_POINTS, \
-    JACKKNIFE_GROUPS, NEAR_BOUND_FRACTION, penalised_sse, STEP_FRACTION, UNIDENTIFIABLE_M
+from softarm_model.analysis.discover.rules import BIN_S, FIT_SAMPLES, FIT_SAMPLES_3D, \
+    GRID_POINTS, JACKKNIFE_GROUPS, NEAR_BOUND_FRACTION, penalised_sse, STEP_FRACTION, \
+    UNIDENTIFIABLE_M
 from softarm_model.analysis.discover.tensions import denoised_tensions
 from softarm_model.model import effects
 from softarm_model.model.effects import label, parts_of
@@ -56,6 +57,7 @@ class Discoverer:
         self.denoised = dataclasses.replace(recording, tensions=denoised)
         # A planar arm is fitted in its plane; a 3-D arm on all three axes.
         self.axes = 3 if effects.arm_params(params).spatial else 2
+        self.jac_rows = None
         self.set_index(self._analysed_index(recording, params))
 
     def set_index(self, index):
@@ -97,7 +99,8 @@ class Discoverer:
         k_folds = n_units if 3 <= n_units <= 2 * folds else folds
         self.blocks = blocks(samples, k_folds)
         self.groups = blocks(samples, min(JACKKNIFE_GROUPS, max(n_units, 3)))
-        stride = max(1, math.ceil(samples.size / FIT_SAMPLES))
+        coarse = FIT_SAMPLES_3D if self.axes == 3 else FIT_SAMPLES
+        stride = max(1, math.ceil(samples.size / coarse))
         self.fit_rows = np.arange(0, samples.size, stride)
         # Bins never straddle a hold/ramp unit, so every bin lies in one block and one group.
         start = samples.stamps[0] if samples.size else 0.0
@@ -107,6 +110,8 @@ class Discoverer:
         self.bins = np.cumsum(new) - 1
         self.bin_count = np.bincount(self.bins).astype(float)
         first = np.flatnonzero(new)
+        # 3-D: the Jacobian at each bin's first sample stands for the bin (rules.py).
+        self.jac_rows = first if self.axes == 3 else None
         self.bin_block, self.bin_group = self.blocks[first], self.groups[first]
 
     def binned(self, values):
@@ -128,9 +133,12 @@ class Discoverer:
             up, down = min(values[j] + h, hi), max(values[j] - h, lo)
             v_up, v_down = list(values), list(values)
             v_up[j], v_down[j] = up, down
-            r_up = self.model.residual(with_effects(self.params, effects, v_up), None, 'jac')
-            r_dn = self.model.residual(with_effects(self.params, effects, v_down), None, 'jac')
-            jac[:, :, j] = -(r_up - r_dn)[:, :self.axes] / (up - down)
+            rows = self.jac_rows
+            key = 'jac' if rows is None else 'jac_bins'
+            r_up = self.model.residual(with_effects(self.params, effects, v_up), rows, key)
+            r_dn = self.model.residual(with_effects(self.params, effects, v_down), rows, key)
+            column = -(r_up - r_dn)[:, :self.axes] / (up - down)
+            jac[:, :, j] = column if rows is None else column[self.bins]
         return np.nan_to_num(jac)
 
     def scalar_fit(self, base, effect):
