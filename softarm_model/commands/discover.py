@@ -123,6 +123,11 @@ def run(args):
     return 0
 
 
+def _named(entry):
+    """Return an effect entry's name, with its tendon for a per-tendon effect."""
+    return f'{entry["name"]} ({entry["tendon"]})' if entry.get('tendon') else entry['name']
+
+
 def _mm(value, digits=2):
     return '-' if value is None else f'{value * 1e3:.{digits}f}'
 
@@ -163,7 +168,7 @@ def print_summary(report, stream=None):
         parts = [f'{name} = {value:.6g} (95% CI {effect["ci95"][name][0]:.6g} .. '
                  f'{effect["ci95"][name][1]:.6g})' for name, value in effect['parameters'].items()]
         bound = ' [at/near a search bound]' if effect.get('near_bound') else ''
-        print(f'added {effect["name"]}: {", ".join(parts)}{bound}', file=stream)
+        print(f'added {_named(effect)}: {", ".join(parts)}{bound}', file=stream)
     if not report['selected_effects']:
         print('no effect claimed', file=stream)
     print(f'after     RMSE {_mm(after["rmse_m"])} mm, held-out {_mm(after["heldout_rmse_m"])} mm',
@@ -227,7 +232,7 @@ def markdown(report):
                 lo, hi = e['ci95'][name]
                 bound = ' (at/near its search bound)' if name in e.get('near_bound', []) \
                     else ''
-                lines.append(f'| {e["name"]} | {name} | {value:.6g}{bound} | '
+                lines.append(f'| {_named(e)} | {name} | {value:.6g}{bound} | '
                              f'{lo:.6g} .. {hi:.6g} |')
         lines.append('')
     else:
@@ -267,7 +272,7 @@ def _evidence(report):
         notes = []
         for c in stage:
             if not c['identifiable']:
-                lines.append(f'| {c["name"]} | - | - | - | - | - | - | - | - | '
+                lines.append(f'| {_named(c)} | - | - | - | - | - | - | - | - | '
                              'unidentifiable |')
                 notes.append(f'- {c["name"]}: {c["note"]}.')
                 continue
@@ -278,7 +283,7 @@ def _evidence(report):
             claim = 'yes' if c['claimable'] else f'no ({checks})'
             if c.get('selected'):
                 claim = '**selected**'
-            lines.append(f'| {c["name"]} | {value} | {interval} | '
+            lines.append(f'| {_named(c)} | {value} | {interval} | '
                          f'{_mm(c["heldout_rmse_m"], 3)} | {_mm(c["removed_rms_m"], 3)} | '
                          f'{_mm(c["needed_rms_m"], 3)} | {c["folds_improved"]}/{c["folds"]} | '
                          f'{_num(c["paired_z"])} | {_num(c["delta_bic"], 4)} | {claim} |')
