@@ -19,6 +19,7 @@ SLOW_FILES = frozenset({
     'test_cli_solve.py',
     'test_controller_data.py',
     'test_discover.py',
+    'test_discover3d_series.py',
     'test_discover_indistinguishable.py',
     'test_docs.py',
     'test_effect_registry.py',
