@@ -164,8 +164,16 @@ def replay_figures(job, params, updated, dropped):
     out = {'note': 'predictions from the raw measured tensions, as softarm replay makes them; '
                    'the analysis above uses denoised tensions (errors in variables)',
            'dropped_samples': dropped}
-    for name, p in (('baseline_rmse_m', params), ('after_rmse_m', updated)):
-        out[name] = rmse(mse3(job.raw.residual(p)))
+    measured = job.recording.tip_quaternion
+    for name, p in (('baseline', params), ('after', updated)):
+        resid, _, prediction = job.raw.run(p)
+        out[f'{name}_rmse_m'] = rmse(mse3(resid))
+        if prediction.quaternion is not None and measured is not None:
+            # A 3-D tracker's orientation, scored (the fits use the positions).
+            angle = replay.rotation_errors(measured[job.index], prediction.quaternion)
+            angle = angle[np.isfinite(angle)]
+            out[f'{name}_orientation_rms_deg'] = \
+                float(np.degrees(np.sqrt(np.mean(angle ** 2)))) if angle.size else None
     return out
 
 
