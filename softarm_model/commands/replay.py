@@ -7,8 +7,8 @@ import numpy as np
 
 from softarm_model.analysis import replay as stats, robust
 from softarm_model.analysis.holds import find_holds
-from softarm_model.analysis.online import DEFAULT_SIGMA_M, LEVELS, OnlineEstimator, \
-    track_recording, trackable
+from softarm_model.analysis.live import feed_recording, LiveFeed
+from softarm_model.analysis.online import DEFAULT_SIGMA_M, LEVELS, trackable
 from softarm_model.analysis.residuals import describe_samples, high_frequency_noise
 from softarm_model.analysis.recording import predict
 from softarm_model.bag import cdr, read_recording, recording_topics, Topic, write_bag, \
@@ -180,11 +180,14 @@ def run_online_replay(args, params, recording, arrays, report):
         recording.tracker_stamps[rows], prediction.tensions[rows],
         prediction.directions[rows], prediction.phi[rows], prediction.sensor[rows], []))
     sigma = noise['sigma_m'] if noise else DEFAULT_SIGMA_M
-    estimator = OnlineEstimator(params, args.online_names, sigma_m=sigma)
-    run = track_recording(estimator, recording, prediction)
+    # The node's input path (analysis.live): the same rules and alignment, message by message.
+    feed = LiveFeed(params, args.online_names, sigma_m=sigma)
+    estimator = feed.estimator
+    run = feed_recording(feed, recording, rows)
     after = run.stamps >= recording.start + args.online_settle
     online = stats.error_stats(np.linalg.norm(run.residual[after], axis=1))
-    open_loop = stats.error_stats(errors[rows][after])     # the same samples (rows)
+    used = rows[np.isin(recording.tracker_stamps[rows], run.stamps[after])]
+    open_loop = stats.error_stats(errors[used])     # the same samples
     report['online_tip_error_m'] = _three(online)
     report['open_loop_tip_error_m'] = _three(open_loop)
     report['online_final'] = dict(run.final)
@@ -196,7 +199,8 @@ def run_online_replay(args, params, recording, arrays, report):
         'noise_sigma_m': sigma_used,
         'noise_method': noise['method'] if noise else f'assumed {DEFAULT_SIGMA_M:g} m',
         'floor_m': float(np.linalg.norm(sigma_used)),
-        'counts': run.counts, 'frozen': run.frozen, 'frozen_reason': estimator.frozen_reason,
+        'counts': run.counts, 'rejected': dict(feed.rejected),
+        'frozen': run.frozen, 'frozen_reason': estimator.frozen_reason,
         'at_bound': [n for n, b in zip(run.names, run.at_bound) if b],
         'health': {'final': LEVELS[run.level[-1]] if run.level.size else None,
                    'final_ratio': float(run.ratio[-1]) if run.ratio.size else None,
