@@ -323,9 +323,10 @@ def describe(args, levels, effects, names=TENDON_NAMES):
         held = dict(args.tension)
         second = ', '.join(f'{n} at {held[n]:g} N' if n in held else f'{n} slack'
                            for n in names if n != driven)
-    if driven != names[0] or len(names) != len(TENDON_NAMES):
+    multi = args.profile in ('antagonistic', 'controller')   # every tendon follows it
+    if not multi and (driven != names[0] or len(names) != len(TENDON_NAMES)):
         shape = f'{driven}: {shape}'
-    if args.profile in ('antagonistic', 'controller'):
+    if multi:
         second = 'both tendons active' if len(names) == len(TENDON_NAMES) else \
             f'all {len(names)} tendons active'
     faults = [f'{label} {value:g}' for label, value in (
