@@ -81,7 +81,12 @@ def test_soromox_is_measured_and_attributed():
     assert recording.markers.shape == (recording.tracker_stamps.size, 3, 3)
     cases = recording.metadata['cases']
     assert [c['case'] for c in cases] == ['m1_u01', 'm1_u015', 'm1_u02', 'm1_u025',
-                                          'm2_u01', 'm2_u015', 'm2_u02', 'm2_u025']
+                                          'm2_u01', 'm2_u015', 'm2_u02', 'm2_u025',
+                                          'm1_u005', 'm1_u012', 'm1_u018',
+                                          'm2_u005', 'm2_u012', 'm2_u018']
+    # Each case names its session: the 8 identification cases, then the 6 later levels.
+    assert [c['session'] for c in cases] == ['session_a'] * 8 + ['session_b'] * 6
+    assert recording.metadata['sessions'] == ['session_a', 'session_b']
     for case in cases:
         t0, t1 = (recording.tension_stamps[0] + case[k] for k in ('start_s', 'end_s'))
         held = (recording.tension_stamps >= t0) & (recording.tension_stamps <= t1)
@@ -91,20 +96,25 @@ def test_soromox_is_measured_and_attributed():
 
 @needs(SOROMOX_DATA)
 def test_soromox_matches_the_data_folder(tmp_path):
-    """Per-case mean marker positions equal identification.csv; regenerates byte for byte."""
+    """Per-case means equal each session's identification.csv; regenerates byte for byte."""
     make_bags = _make_bags()
     recording, _ = read_recording(os.path.join(BAGS, 'soromox'))
-    _, names, table = make_bags._read_csv(os.path.join(SOROMOX_DATA, 'identification.csv'),
-                                          True)
+    rows = []
+    for folder, session in ((SOROMOX_DATA, 'session_a'),
+                            (os.path.join(SOROMOX_DATA, 'session_b'), 'session_b')):
+        _, names, table = make_bags._read_csv(os.path.join(folder, 'identification.csv'), True)
+        rows += [(name, session, row) for name, row in zip(names, table)]
     start = recording.tension_stamps[0]
-    assert [c['case'] for c in recording.metadata['cases']] == names
-    for case, row in zip(recording.metadata['cases'], table):
+    assert [(c['case'], c['session']) for c in recording.metadata['cases']] == \
+        [(name, session) for name, session, _ in rows]
+    for case, (_, _, row) in zip(recording.metadata['cases'], rows):
         inside = (recording.tracker_stamps >= start + case['start_s'] - 1e-6) & \
             (recording.tracker_stamps <= start + case['end_s'] + 1e-6)
         assert inside.sum() == int(row[14])
         np.testing.assert_allclose(recording.tip[inside].mean(axis=0), row[11:14], atol=2e-6)
         np.testing.assert_allclose(recording.markers[inside].mean(axis=0),
                                    row[2:11].reshape(3, 3), atol=2e-6)
+        np.testing.assert_allclose(case['tensions_n'], row[:2], atol=0)
     make_bags.make('soromox', str(tmp_path))
     for name in ('soromox_0.mcap', 'metadata.yaml', 'LICENSE-soromox.txt'):
         with open(os.path.join(BAGS, 'soromox', name), 'rb') as a, \
@@ -112,19 +122,33 @@ def test_soromox_matches_the_data_folder(tmp_path):
             assert a.read() == b.read(), name
 
 
-def _folder(root, cases, data=None):
-    """Write a SoRoMoX-layout folder holding ``cases`` (rows of the shipped index, in order)."""
-    data = data or SOROMOX_DATA
+def _folder(root, cases, data=None, sessions=None):
+    """
+    Write a SoRoMoX-layout folder holding ``cases`` (rows of the shipped indexes, in order).
+
+    A case is looked up in the data folder, then in its session_b/; ``sessions``: a
+    ``session`` column with these values.
+    """
+    folders = [data or SOROMOX_DATA, os.path.join(data or SOROMOX_DATA, 'session_b')]
     os.makedirs(os.path.join(root, 'identification'))
-    with open(os.path.join(data, 'identification.csv'), encoding='utf-8') as stream:
-        lines = stream.read().splitlines()
-    rows = {line.split(',')[0]: line for line in lines[1:]}
+    rows, where = {}, {}
+    for folder in folders:
+        if not os.path.isdir(folder):
+            continue
+        with open(os.path.join(folder, 'identification.csv'), encoding='utf-8') as stream:
+            lines = stream.read().splitlines()
+        for line in lines[1:]:
+            rows.setdefault(line.split(',')[0], line)
+            where.setdefault(line.split(',')[0], folder)
+    head = lines[0] if sessions is None else lines[0] + ',session'
+    body = [rows[c] if sessions is None else f'{rows[c]},{s}' for c, s in
+            zip(cases, sessions or cases)]
     with open(os.path.join(root, 'identification.csv'), 'w', encoding='utf-8') as stream:
-        stream.write('\n'.join([lines[0]] + [rows[c] for c in cases]) + '\n')
+        stream.write('\n'.join([head] + body) + '\n')
     for case in cases:
-        shutil.copyfile(os.path.join(data, 'identification', case + '.csv'),
+        shutil.copyfile(os.path.join(where[case], 'identification', case + '.csv'),
                         os.path.join(root, 'identification', case + '.csv'))
-    shutil.copyfile(os.path.join(data, 'LICENSE-soromox.txt'),
+    shutil.copyfile(os.path.join(folders[0], 'LICENSE-soromox.txt'),
                     os.path.join(root, 'LICENSE-soromox.txt'))
     return str(root)
 
@@ -153,6 +177,39 @@ def test_soromox_converter_takes_any_cases_of_the_arm(tmp_path):
             (shipped.tracker_stamps <= shipped.start + mine['end_s'] + 1e-6)
         np.testing.assert_array_equal(recording.tip[inside], shipped.tip[there])
         np.testing.assert_array_equal(recording.markers[inside], shipped.markers[there])
+        assert case['session'] == 'session_a'       # one folder, one rate: one session
+
+
+@needs(SOROMOX_DATA)
+def test_soromox_converter_refuses_a_folder_mixing_sessions(tmp_path, capsys):
+    """Cases at 50 Hz and 48 Hz in one folder, no session column: one line, no bag."""
+    make_bags = _make_bags()
+    folder = _folder(tmp_path / 'mixed', ['m1_u01', 'm1_u005', 'm2_u01'])
+    with pytest.raises(SystemExit) as stop:
+        make_bags.make('soromox', str(tmp_path / 'out'), folder)
+    message = str(stop.value)
+    assert '\n' not in message and 'mix sessions' in message and 'session column' in message
+    assert '50.00 Hz: m1_u01, m2_u01' in message and '48.08 Hz: m1_u005' in message
+    assert not os.path.exists(os.path.join(str(tmp_path / 'out'), 'soromox', 'metadata.yaml'))
+    # Saying which case is which makes the same folder a two-session bag.
+    named = _folder(tmp_path / 'named', ['m1_u01', 'm1_u005', 'm2_u01'],
+                    sessions=['first', 'second', 'first'])
+    recording, _ = read_recording(make_bags.make('soromox', str(tmp_path / 'ok'), named))
+    assert [c['session'] for c in recording.metadata['cases']] == ['first', 'second', 'first']
+    assert recording.metadata['sessions'] == ['first', 'second']
+
+
+@needs(SOROMOX_DATA)
+def test_soromox_converter_takes_a_session_folder(tmp_path):
+    """A session_<name>/ of the same layout adds its cases, each tagged with that name."""
+    make_bags = _make_bags()
+    folder = _folder(tmp_path / 'two', ['m1_u01', 'm2_u02'])
+    _folder(os.path.join(folder, 'session_later'), ['m2_u012'])
+    recording, account = read_recording(make_bags.make('soromox', str(tmp_path / 'out'),
+                                                       folder))
+    assert account['rejected'] == {}
+    assert [(c['case'], c['session']) for c in recording.metadata['cases']] == \
+        [('m1_u01', 'session_a'), ('m2_u02', 'session_a'), ('m2_u012', 'session_later')]
 
 
 @needs(SOROMOX_DATA)
