@@ -356,6 +356,9 @@ def _tip_angle(residual, samples):
     """Residual along the predicted tip tangent: a constant there is a sensor offset."""
     entry = {'signature': 'constant error along the tip tangent, growing in the tip-angle '
                           'direction: sensor_offset'}
+    if not np.isfinite(samples.angle).any():
+        return {**entry, 'testable': False, 'amplitude_m': None, 'z': None,
+                'note': 'no planar tip angle (a 3-D arm): the fits see the sensor offset'}
     c, s = np.cos(samples.angle), np.sin(samples.angle)
     tangential = residual[:, 0] * c + residual[:, 1] * s
     normal = -residual[:, 0] * s + residual[:, 1] * c

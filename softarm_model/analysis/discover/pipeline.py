@@ -57,7 +57,8 @@ def score_baseline(job, recording, params, folds, tracker_noise):
     samples = res.describe_samples(job.model.stamps, base_pred.tensions,
                                    base_pred.directions, base_pred.phi, base_pred.sensor,
                                    hold_index)
-    phi_measured = orientation_measured(recording.tip_phi[job.index])
+    # The planar tip angle; a 3-D tracker's orientation is scored in the report (replay).
+    phi_measured = job.axes == 2 and orientation_measured(recording.tip_phi[job.index])
     base_phi = base_phi if phi_measured else None
     noise = res.noise_floor(base_resid, samples, base_phi, assumed_m=tracker_noise)
     job.prepare(samples, folds)
