@@ -20,6 +20,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <!-- the lifecycle node (shape_node with its lifecycle flag): rclpy.lifecycle's messages -->
   <exec_depend>lifecycle_msgs</exec_depend>

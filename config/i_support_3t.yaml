@@ -31,3 +31,10 @@
       tendon_2: {angle: 2.0943951023931953, offset: 0.03, anchor: 0.15}   # 120 deg
       tendon_3: {angle: 4.1887902047863905, offset: 0.03, anchor: 0.15}   # 240 deg
     frame_id: softarm_base
+    online:                                   # the live loop (docs/node.md, issue 23)
+      # parameters: [ei_scale]                # tracked from /tracker/tip_pose (unset: off)
+      tracker_noise: 0.0005                   # m per axis: the health's noise floor
+      tension_noise: 0.03                     # N per tendon, into tip_pose_cov
+      freeze_after_s: 5.0                     # s of health ERROR that freeze the estimates
+      max_age_s: 1.0                          # s: older tracker samples are stale
+      save_path: softarm_online_params.yaml   # where ~/save_params writes

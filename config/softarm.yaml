@@ -47,6 +47,13 @@
       use_orientation: false                  # also reach the goal's tip angle
       min_tension: 0.0                        # N, every tendon
       max_tension: 0.0                        # N (0: upper end of the AE calibrated range)
+    online:                                   # the live loop (docs/node.md, issue 23)
+      # parameters: [ei_scale]                # tracked from /tracker/tip_pose (unset: off)
+      tracker_noise: 0.0005                   # m per axis: the health's noise floor
+      tension_noise: 0.03                     # N per tendon, into tip_pose_cov
+      freeze_after_s: 5.0                     # s of health ERROR that freeze the estimates
+      max_age_s: 1.0                          # s: older tracker samples are stale
+      save_path: softarm_online_params.yaml   # where ~/save_params writes
     qos:                                      # read at startup
       input:
         reliability: best_effort

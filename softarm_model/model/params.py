@@ -340,6 +340,8 @@ NODE_KEYS = ('frame_id', 'tendon_names', 'tendon_topics', 'path_points', 'marker
              'negative_tolerance', 'stamp_reset_count', 'stamp_future_tolerance',
              'stamp_jump', 'jacobian.enabled', 'goals.enabled', 'goals.max_age',
              'goals.use_orientation', 'goals.min_tension', 'goals.max_tension',
+             'online.parameters', 'online.tracker_noise', 'online.tension_noise',
+             'online.freeze_after_s', 'online.max_age_s', 'online.save_path',
              'qos.input.reliability',
              'qos.input.history', 'qos.input.depth', 'qos.output.reliability',
              'qos.output.history', 'qos.output.depth', 'qos.output.durability',

@@ -51,11 +51,13 @@ from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.diagnostics import fmt as _fmt
 from softarm_model.ros.gate import InputGate, Newest, REJECT_REASONS, Throttle  # noqa: F401
 from softarm_model.ros.guard import CallbackGuard
+from softarm_model.ros.online import OnlineLoop
 from softarm_model.ros.param_services import ParameterServices
 from softarm_model.ros.parameters import (coerce, declarations,  # noqa: F401
-                                          INPUT_DEPTH_MAX, NODE_PARAMETERS, PARAMETER_NAMES,
-                                          proposal, QOS_CHOICES, same, serving_problem,
-                                          Settings, STARTUP_NAMES, tendon_names_problem)
+                                          INPUT_DEPTH_MAX, NODE_PARAMETERS, online_problem,
+                                          PARAMETER_NAMES, proposal, QOS_CHOICES, same,
+                                          serving_problem, Settings, STARTUP_NAMES,
+                                          tendon_names_problem)
 from softarm_model.ros.publisher import Outputs, ShapePublisher
 from softarm_model.ros.tf import TipFrames
 from std_msgs.msg import Float64
@@ -178,6 +180,9 @@ class ShapeServer:
                                          self._goals)
         self._diagnostics = ros_diagnostics.Diagnostics(self._gate, self._publisher,
                                                         self._guard)
+        # The live loop (ros/online.py): tracker in, health, online estimates, tip_pose_cov.
+        self._online = OnlineLoop(self, self._publisher, self._params, settings, self._guard,
+                                  self._throttled)
         # Depth 1 keep-last (the default): DDS keeps only the newest input while the node
         # is busy, so each is answered in its callback. A deeper history could queue, so
         # there the newest of the inputs waiting together is answered (gate.Newest).
@@ -219,6 +224,13 @@ class ShapeServer:
         self.get_logger().info(f'solving the shape from {source}; publishing '
                                f'{self._shape_pub.topic_name}, {self._tip_pub.topic_name} and '
                                f'{self._markers_pub.topic_name} in {settings.frame_id}')
+
+    def destroy_node(self):
+        """Stop the online estimator's thread, then destroy the node."""
+        online = getattr(self, '_online', None)
+        if online is not None:
+            online.close()
+        return super().destroy_node()
 
     @property
     def _counts(self):
@@ -317,6 +329,9 @@ class ShapeServer:
         self._values, self._params, self._settings = self._proposal(parameters)
         self._gate.settings = self._settings
         self._publisher.retune(self._params, self._settings)
+        if self._online.retune(self._params, self._settings) and self._settings.online_parameters:
+            self.get_logger().info(f'online estimator (re)started for '
+                                   f'{", ".join(self._settings.online_parameters)}')
         changed = ', '.join(f'{name}={_fmt(self._values[name])}' for name in
                             dict.fromkeys(p.name for p in parameters)
                             if name in old and not same(old[name], self._values[name]))
@@ -383,6 +398,7 @@ class ShapeServer:
             publisher.counts['inactive'] += 1
             return
         item = (tensions, publisher.directions(tensions), stamp)
+        self._online.tension(stamp, tensions, item[1])
         if not self._warm.is_set():     # answered when the warm-up ends (_answer_held)
             if self._held is not None:
                 publisher.counts['superseded'] += 1
@@ -418,6 +434,7 @@ class ShapeServer:
                                'use_sim_time: no /clock yet (softarm play --clock)')
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
+        statuses += self._online.statuses()
         msg.status = [_status_message(s, name) for s in statuses] + self._goals.statuses()
         self._diag_pub.publish(msg)
 
@@ -490,7 +507,7 @@ def params_file_problem(args):
         except (ValueError, TypeError) as err:
             return f'params file {path}: {str(err).splitlines()[0]}'
         problem = tendon_names_problem(values.get('tendon_names'), params) or \
-            serving_problem(values)
+            serving_problem(values) or online_problem(values.get('online.parameters'), params)
         if problem:
             return f'params file {path}: {problem}'
     return ''

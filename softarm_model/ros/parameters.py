@@ -134,6 +134,20 @@ TABLE = (
     S('goals.max_tension', 'double', 0.0, (0.0, 1000.0),
       'maximum tension of every tendon in setpoints [N] (0: the upper end of the AE law '
       'calibrated range)'),
+    # the live loop (ros/online.py, issue 23)
+    S('online.parameters', 'string_array', [], None,
+      'scalar parameters the online estimator tracks from /tracker/tip_pose (e.g. ei_scale, '
+      'tendon_bias.tendon_1; empty: off, the residual and health are still watched)'),
+    S('online.tracker_noise', 'double', 0.0005, (0.0, 1.0),
+      'tracker noise per axis [m]: the noise floor of the model health and the estimator'),
+    S('online.tension_noise', 'double', 0.03, (0.0, 100.0),
+      'load-cell noise per tendon [N] carried into tip_pose_cov'),
+    S('online.freeze_after_s', 'double', 5.0, (0.0, 3600.0),
+      'health ERROR for longer than this [s] freezes the estimates'),
+    S('online.max_age_s', 'double', 1.0, (0.0, 3600.0),
+      'tracker samples older than the newest tension by more than this are stale [s]'),
+    S('online.save_path', 'string', 'softarm_online_params.yaml', None,
+      'where ~/save_params writes the params with the online estimates'),
 )
 del S
 SPECS = {spec.name: spec for spec in TABLE}
@@ -214,7 +228,8 @@ def _from_values(cls, values, tendon_count=len(TENDON_NAMES)):
 
 def _for_params(cls, values, params):
     """Build for ``params``: its tendon count, and tendon_names equal to its tendon list."""
-    problem = tendon_names_problem(values.get('tendon_names'), params)
+    problem = tendon_names_problem(values.get('tendon_names'), params) or \
+        online_problem(values.get('online.parameters'), params)
     if problem:
         raise ValueError(problem)
     return cls.from_values(values, len(params.arm_tendons))
@@ -243,6 +258,18 @@ def tendon_names_problem(names, params):
     return (f'tendon_names {list(names)} contradicts tendons.names '
             f'{list(params.tendon_names)}: drop tendon_names or list the same names in the '
             f'same order')
+
+
+def online_problem(names, params):
+    """Return why ``online.parameters`` cannot be tracked for ``params`` ('' if it can)."""
+    if not names:
+        return ''
+    from softarm_model.analysis.online import trackable
+    try:
+        trackable(params, list(names))
+    except ValueError as err:
+        return f'online.parameters: {str(err).splitlines()[0]}'
+    return ''
 
 
 def model_kind(value):
