@@ -44,6 +44,9 @@ class ShapeLifecycleNode(ShapeServer, LifecycleNode):
     def _undo(self):
         """Destroy what configure made, remove its callbacks, undeclare its parameters."""
         entities, parameters = self._before
+        online = getattr(self, '_online', None)
+        if online is not None:          # the estimator thread of this configuration
+            online.close()
         for kind, destroy in _KINDS.items():
             keep = entities[kind]
             for entity in [e for e in getattr(self, kind) if e not in keep]:
