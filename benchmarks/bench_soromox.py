@@ -1,14 +1,21 @@
 """
-Benchmark calibrate + discover on the MEASURED SoRoMoX bag (8 static cases, 4 markers).
+Benchmark calibrate + discover on the MEASURED SoRoMoX bag (14 static cases, 2 sessions).
 
 Prints wall and CPU time of each stage in process (after the numba cache is warm) beside
-one batch solve of the 8 cases measured in the same run, and the held-out figures. Target:
-the whole calibrate + discover run <= 60 s. Then what the model family can reach: each
-case fitted alone with its own stiffness scales. Last, the tentacle's 22 recorded inputs
-(geometry.md) solved cold one at a time with the discovered params, beside the batch. Run:
+one batch solve of the 14 cases measured in the same run, the load average, and the
+held-out figures. Target: the whole calibrate + discover run <= 60 s. Then the table of
+issue 25, per-marker mean Euclidean error [mm]: leave-one-case-out on all 14 cases (the
+marker mounts fitted per session), and cross-session: calibrate + discover on session A,
+judged on session B (target: tip <= 12 mm), and B -> A (B's levels stop at 5.5 N: the
+7.7 N cases of A are an extrapolation). The judged session's mounts are the file's (a user
+who re-mounted the markers); beside them, the mounts fitted on the other session. Then what
+the model family can reach: each case fitted alone with its own stiffness scales. Last, the
+tentacle's 22 recorded inputs (geometry.md) solved cold one at a time with the discovered
+params, beside the batch. Run:
 
-    .venv/bin/python benchmarks/bench_soromox.py
+    .venv/bin/python benchmarks/bench_soromox.py [--skip-cross] [--skip-extra]
 """
+import argparse
 import os
 import time
 
@@ -16,6 +23,7 @@ import numpy as np
 
 from softarm_model.analysis.cases import calibrate_cases, discover_cases, Fitter, \
     predict_cases, static_cases
+from softarm_model.analysis.cases.sessions import cross_session
 from softarm_model.bag import read_recording
 from softarm_model.model import load_params, solve, Status
 
@@ -37,6 +45,17 @@ def _mm(stats):
     return ', '.join(f'{m["name"]} {m["mean"] * 1e3:.1f}' for m in stats)
 
 
+def _row(label, judged, stats):
+    by = {m['name']: m['mean'] * 1e3 for m in stats}
+    return f'| {label} | {judged} | {by["M4"]:.1f} | {by["M1"]:.1f} | {by["M2"]:.1f} | ' \
+        f'{by["M3"]:.1f} |'
+
+
+def _effects(report):
+    return ', '.join(f'{e["effect"]} {e["estimate"]:+.4g}' if 'estimate' in e else e['effect']
+                     for e in report['selected_effects']) or 'none'
+
+
 def each_case_alone(params, cases):
     """Per case: its own two stiffness scales fitted on its markers; the tip error left."""
     out = []
@@ -48,8 +67,13 @@ def each_case_alone(params, cases):
     return out
 
 
-def main():
+def main(argv=None):
     """Run the benchmark and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--skip-cross', action='store_true', help='no cross-session rows')
+    parser.add_argument('--skip-extra', action='store_true',
+                        help='no per-case fits and no cold solves')
+    args = parser.parse_args(argv)
     params = load_params(os.path.join(ROOT, 'config', 'soromox.yaml'))
     recording, _ = read_recording(os.path.join(ROOT, 'bags', 'soromox'),
                                   tendon_names=params.tendon_names)
@@ -59,7 +83,9 @@ def main():
     (fitted, cal), cal_s, cal_cpu = _timed(calibrate_cases, recording, params)
     (updated, disc), disc_s, disc_cpu = _timed(discover_cases, recording, fitted)
     total = cal_s + disc_s
-    print(f'batch solve of the 8 cases (baseline)   {solve_s * 1e3:8.1f} ms')
+    print(f'load average at the end: {", ".join(f"{x:.1f}" for x in os.getloadavg())} '
+          f'({os.cpu_count()} cores)')
+    print(f'batch solve of the {len(tensions)} cases (baseline)  {solve_s * 1e3:8.1f} ms')
     print(f'calibrate ({cal["solves"]} batch solves)          {cal_s:8.1f} s wall '
           f'{cal_cpu:6.1f} s CPU')
     print(f'discover                                {disc_s:8.1f} s wall {disc_cpu:6.1f} s CPU')
@@ -67,7 +93,23 @@ def main():
           f'{"PASS" if total <= TARGET_S else "MISS"}')
     print(f'held-out mean [mm], calibrated: {_mm(cal["heldout_error_m"])}')
     print(f'held-out mean [mm], discovered: {_mm(disc["after_heldout_error_m"])} '
-          f'(added {", ".join(e["effect"] for e in disc["selected_effects"]) or "none"})')
+          f'(added {_effects(disc)})')
+    rows = [_row(f'the {len(tensions)} cases, leave-one-case-out', f'the {len(tensions)}',
+                 disc['after_heldout_error_m'])]
+    if not args.skip_cross:
+        for train, test in (('session_a', 'session_b'), ('session_b', 'session_a')):
+            report, wall, _ = _timed(cross_session, recording, params, train, test)
+            print(f'{train} -> {test} ({wall:.1f} s): added {_effects(report)}; '
+                  f'{train} held out {_mm(report["train_heldout_error_m"])}; with the '
+                  f'mounts fitted on {train}: {_mm(report["carried_mounts_error_m"])}')
+            rows.append(_row(f'{train} ({len(report["train_cases"])} cases)',
+                             f'{test} ({len(report["test_cases"])} cases)',
+                             report['heldout_error_m']))
+    print('| fitted on | judged on | tip (M4) | M1 | M2 | M3 |')
+    print('|---|---|---|---|---|---|')
+    print('\n'.join(rows))
+    if args.skip_extra:
+        return
     alone = each_case_alone(fitted, static_cases(recording, fitted))
     print('tip error [mm] with each case fitted alone (its own AE and EI scales, every '
           'marker): ' + ', '.join(f'{name} {err * 1e3:.1f}' for name, err in alone))

@@ -301,3 +301,122 @@ def test_predict_takes_n_tendons_from_the_params():
     two = Recording(stamps, tensions[:, :2], stamps, np.zeros((5, 3)), np.zeros(5))
     with pytest.raises(ValueError, match='2 tensions per sample, the params 3 tendons'):
         predict(params, two)
+
+
+# Sessions (issue 25): the markers were re-attached between the two recording sessions.
+def test_static_cases_carry_their_session():
+    """The shipped bag: 8 session A cases, then 6 session B; each Case names its session."""
+    recording, _ = read_recording(BAG, tendon_names=load_params(PARAMS).tendon_names)
+    params, cases = _cases(recording)
+    assert [c.session for c in cases] == ['session_a'] * 8 + ['session_b'] * 6
+    table = static.candidate_knobs(params, sessions=['session_a', 'session_b'])
+    mounts = sorted(k for k in table if k.startswith('axial_m.'))
+    assert mounts == [f'axial_m.{m}.{s}' for m in ('M1', 'M2', 'M3')
+                      for s in ('session_a', 'session_b')]
+    # The mechanics stay shared: one tendon bias per tendon, not one per session.
+    assert 'bias.tendon_1' in table and not any(k.startswith('bias.') and 'session' in k
+                                                for k in table)
+    # One session: the knobs keep their names (a one-session bag reports as before).
+    assert 'axial_m.M1' in static.candidate_knobs(params, sessions=['session_a'])
+
+
+def test_a_session_b_mount_leaves_session_a_bit_identical():
+    """A session_b mount moves session B's marker only; every session A point is the same."""
+    recording, _ = read_recording(BAG, tendon_names=load_params(PARAMS).tendon_names)
+    params, cases = _cases(recording)
+    table = static.candidate_knobs(params, effects=['marker_mount'],
+                                   sessions=['session_a', 'session_b'])
+    knobs = ('ei_scale', 'axial_m.M1.session_b')
+    a = np.array([c.session == 'session_a' for c in cases])
+    rows = np.arange(len(cases))
+    # Fresh fitters: no cached batch shared between the two predictions.
+    still = static.Fitter(params, cases, knobs, table).predict([0.0, 0.0], rows)
+    moved = static.Fitter(params, cases, knobs, table).predict([0.0, 0.012], rows)
+    assert np.array_equal(still[a], moved[a])
+    # In session B the M1 mount moves M1 by its 12 mm (along the section axis), nothing else.
+    shift = np.linalg.norm(moved[~a, 0] - still[~a, 0], axis=-1)
+    assert shift == pytest.approx(np.full(shift.size, 0.012), abs=1e-9)
+    assert np.array_equal(still[~a, 1:], moved[~a, 1:])
+    # Fitted on session A's cases alone, the session B knob is not touched.
+    fitter = static.Fitter(params, cases, knobs, table)
+    values, _ = fitter.fit(np.flatnonzero(a), [0.0, 0.005])
+    assert values[1] == 0.005 and values[0] != 0.0
+    # ... and the params of session A do not carry it, those of session B do.
+    assert fitter.params_for(values, 'session_a').markers[0].offset[0] == 0.0
+    assert fitter.params_for(values).markers[0].offset[0] == 0.005
+
+
+def _two_sessions(truth_a, truth_b, seed=0, noise=2e-4):
+    """Return a static recording: the 8 levels in session_a (truth_a), 6 others in session_b."""
+    rng = np.random.default_rng(seed)
+    levels_a = [3.076923, 4.615385, 6.153846, 7.692308]
+    levels_b = [1.538462, 3.692308, 5.538462]
+    plan = [('session_a', truth_a, [(t, 0.0) for t in levels_a] + [(0.0, t) for t in levels_a]),
+            ('session_b', truth_b, [(t, 0.0) for t in levels_b] + [(0.0, t) for t in levels_b])]
+    n, rate = 20, 50.0
+    stamps, values, tip, markers, meta = [], [], [], [], []
+    for session, truth, tensions in plan:
+        for t, p in zip(tensions, static.predict_cases(truth, np.array(tensions))):
+            s = 2.0 * len(meta) + np.arange(n) / rate
+            stamps.append(s)
+            values.append(np.tile(t, (n, 1)))
+            sample = p + rng.normal(0.0, noise, (n,) + p.shape)
+            tip.append(sample[:, -1])
+            markers.append(sample[:, :-1])
+            meta.append({'case': f'c{len(meta)}', 'session': session, 'tensions_n': list(t),
+                         'start_s': float(s[0]), 'end_s': float(s[-1])})
+    stamps = np.concatenate(stamps)
+    return Recording(stamps, np.concatenate(values), stamps, np.concatenate(tip),
+                     np.zeros(stamps.size), stamps, np.concatenate(markers), synthetic=True,
+                     metadata={'cases': meta})
+
+
+def _mounted(params, marker, axial):
+    markers = list(params.markers)
+    markers[marker] = dataclasses.replace(markers[marker],
+                                          offset=(axial,) + tuple(markers[marker].offset[1:]))
+    return params.replace(markers=tuple(markers))
+
+
+def test_cross_session_figures_judge_the_unseen_session():
+    """
+    SYNTHETIC: M1 re-mounted 8 mm between sessions; fitted on A, judged on B.
+
+    B's M1 is judged with the file's mount (right for B) and with A's fitted mount (8 mm
+    off); the shared body carries over.
+    """
+    from softarm_model.analysis.cases.sessions import cross_session, session_names
+    truth = _calibrated()
+    recording = _two_sessions(_mounted(truth, 0, 0.008), truth)
+    assert session_names(recording) == ['session_a', 'session_b']
+    report = cross_session(recording, truth, 'session_a', 'session_b',
+                           effects=['marker_mount'], max_effects=1)
+    assert [e['effect'] for e in report['selected_effects']] == ['axial_m.M1']
+    assert report['selected_effects'][0]['estimate'] == pytest.approx(0.008, abs=5e-4)
+    judged = {m['name']: m['mean'] for m in report['heldout_error_m']}
+    carried = {m['name']: m['mean'] for m in report['carried_mounts_error_m']}
+    assert len(report['test_cases']) == 6
+    assert judged['M4'] < 1e-3 and judged['M1'] < 1e-3          # noise: 0.35 mm in 3-D
+    assert carried['M1'] == pytest.approx(0.008, abs=1e-3)        # A's mount, 8 mm off
+    assert carried['M4'] == judged['M4']                          # the tip has no mount
+    with pytest.raises(ValueError, match="no case of session 'session_c'"):
+        cross_session(recording, truth, 'session_c', 'session_b')
+
+
+def test_discover_fits_a_mount_per_session():
+    """SYNTHETIC: M1 shifted in session B only; discover claims it for session_b, named so."""
+    truth = _calibrated()
+    recording = _two_sessions(truth, _mounted(truth, 0, 0.008))
+    updated, report = static.discover_cases(recording, truth, knobs=('ei_scale',),
+                                            effects=['marker_mount'], max_effects=1)
+    chosen = report['selected_effects']
+    assert [(c['effect'], c['session']) for c in chosen] == \
+        [('axial_m.M1.session_b', 'session_b')]
+    assert chosen[0]['estimate'] == pytest.approx(0.008, abs=5e-4)
+    trial = next(t for t in report['rounds'][0] if t['effect'] == 'axial_m.M1.session_a')
+    assert not trial['claimed'] and trial['session'] == 'session_a'
+    # Judged only on the cases it moves: session B's six.
+    claimed = next(t for t in report['rounds'][0] if t['claimed'])
+    assert claimed['cases_affected'] == 6
+    assert report['params_session'] == 'session_b'
+    assert updated.markers[0].offset[0] == pytest.approx(0.008, abs=5e-4)

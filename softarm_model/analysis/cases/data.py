@@ -23,6 +23,7 @@ class Case:
     mean: np.ndarray        # (markers, 3)
     directions: np.ndarray = None   # (tendons,) of a hold; None: pulling (static cases)
     outliers: int = 0               # tracker samples the robust rule excluded
+    session: str = None             # the recording session (metadata case ``session``)
 
 
 def case_index(recording):
@@ -34,6 +35,17 @@ def case_index(recording):
         if idx.size:
             out.append((str(case.get('name', case.get('case'))), idx))
     return out
+
+
+def case_sessions(recording):
+    """Return {case name: session} of the metadata ``cases`` that name their session."""
+    return {str(c.get('name', c.get('case'))): str(c['session'])
+            for c in recording.metadata.get('cases') or () if c.get('session') is not None}
+
+
+def sessions_of(cases):
+    """Return the sessions of ``cases`` in order of appearance (None: a case without)."""
+    return list(dict.fromkeys(c.session for c in cases))
 
 
 def marker_names(params):
@@ -123,6 +135,7 @@ def static_cases(recording, params):
     if len(found) < 3:
         raise ValueError(f'the recording lists {len(found)} static cases with tracker samples '
                          f'in its metadata (cases); at least 3 are needed')
+    sessions = case_sessions(recording)
     cases = []
     for name, idx in found:
         idx, samples, outliers = _screened_samples(recording, idx, count)
@@ -130,7 +143,8 @@ def static_cases(recording, params):
             continue
         tensions, _ = tensions_at(recording, recording.tracker_stamps[idx[idx.size // 2:][:1]])
         cases.append(Case(name, idx, np.maximum(tensions[0], 0.0), samples,
-                          samples.mean(axis=0), outliers=outliers))
+                          samples.mean(axis=0), outliers=outliers,
+                          session=sessions.get(name)))
     return _usable(cases)
 
 

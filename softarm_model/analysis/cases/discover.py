@@ -5,10 +5,11 @@ import time
 import numpy as np
 
 from softarm_model.analysis.cases.data import from_holds, marker_names, rejected, \
-    static_cases
+    sessions_of, static_cases
 from softarm_model.analysis.cases.fitting import case_errors, ci95_half_widths, Fitter, \
     marker_stats
-from softarm_model.analysis.cases.knobs import candidate_knobs, default_knobs, knob_groups
+from softarm_model.analysis.cases.knobs import candidate_knobs, default_knobs, effect_of, \
+    knob_groups, knob_session
 from softarm_model.model.effects import arm_params, EFFECTS
 
 CLAIM_M = 0.25e-3           # held-out mean marker error an effect must remove [m]
@@ -18,17 +19,23 @@ MIN_AFFECTED = 3            # cases an effect must move to be judged (share and 
 MOVED_M = 1e-6              # a held-out prediction moved by more than this is affected [m]
 
 
+def _session(group, table):
+    """Return {'session': name} for a per-session candidate, {} for a shared one."""
+    session = knob_session(table[group[0]])
+    return {} if session is None else {'session': session}
+
+
 def _claimed(name, group, values, ci, table):
     """Return the selected-effect entry of a candidate: one estimate, or one per parameter."""
     half = list(ci) if ci else [None] * len(group)
     if len(group) == 1:
-        return {'effect': name, 'estimate': float(values[0]), 'meaning': table[name][0]}, \
-            half[0]
-    keys = [k.split('.', 1)[1] for k in group]
+        return {'effect': name, 'estimate': float(values[0]), 'meaning': table[name][0],
+                **_session(group, table)}, half[0]
+    keys = [k.split('.')[1] for k in group]
     ci95 = {k: None if h is None else [float(v - h), float(v + h)]
             for k, v, h in zip(keys, values, half)}
     return {'effect': name, 'parameters': dict(zip(keys, map(float, values))), 'ci95': ci95,
-            'meaning': EFFECTS[name].meaning}, None
+            'meaning': EFFECTS[effect_of(name)].meaning, **_session(group, table)}, None
 
 
 def _paired(before, after, affected):
@@ -49,13 +56,18 @@ def _paired(before, after, affected):
     return float(gain.mean()), float(np.mean(moved > 0)), float(z), int(moved.size)
 
 
-def _screen(fold_params, cases, group, table):
+def _screen(params, fold_fixed, cases, group, table):
     """Held-out markers with only the knobs ``group`` fitted per fold, the stiffness fixed."""
     n = len(cases)
     points = np.full((n,) + cases[0].mean.shape, np.nan)
     for k in range(n):
-        fitter = Fitter(fold_params[k], cases, group, table)
-        values, _ = fitter.fit(np.array([i for i in range(n) if i != k]))
+        fitter = Fitter(params, cases, group, table, fixed=fold_fixed[k])
+        rows = np.array([i for i in range(n) if i != k])
+        exact = fitter.fit_linear(rows) if fitter.linear() else None
+        if exact is not None:           # a marker mount: its exact linear model, 1 + 1 solves
+            points[k] = exact[1][k]
+            continue
+        values, _ = fitter.fit(rows)
         points[k] = fitter.predict(values, [k])[0]
     return points
 
@@ -83,13 +95,18 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
     largest gain is taken); then it is refitted jointly with the knobs, in every fold, for
     the after figures. Greedy: the claimed effect is kept and the others are screened
     again. ``knobs`` default to ``default_knobs``.
+
+    Cases from two or more sessions (metadata case ``session``): the measurement-side
+    effects are candidates per session (``candidate_knobs``), judged on the cases they
+    move; the returned params carry the last session's (``report['params_session']``).
     """
     started = time.perf_counter()
     knobs = default_knobs(params) if knobs is None else tuple(knobs)
     cases = static_cases(recording, params)
     arm = arm_params(params)
     names = marker_names(params)
-    table = candidate_knobs(params, effects, holds=from_holds(recording))
+    sessions = sessions_of(cases)
+    table = candidate_knobs(params, effects, holds=from_holds(recording), sessions=sessions)
     groups = knob_groups(table)
     chosen, ci = [], None
     fitter = Fitter(params, cases, knobs)
@@ -99,14 +116,14 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
     start_case = case_errors(cases, held)
     rounds = []
     while len(chosen) < max_effects:
-        fold_params = [fitter.apply(v) for v in folds]
+        fold_fixed = [dict(zip(fitter.knobs, v)) for v in folds]
         # A held-out case whose solve fails scores the arm's length (it is not improved).
         reference = np.nan_to_num(case_errors(cases, held), nan=arm.length)
         trials = []
         for name, group in groups.items():
             if name in chosen:
                 continue
-            h = _screen(fold_params, cases, group, table)
+            h = _screen(params, fold_fixed, cases, group, table)
             moved = ~(np.max(np.abs(h - held), axis=(1, 2)) <= MOVED_M)   # NaN: moved
             gain, share, z, count = _paired(
                 reference, np.nan_to_num(case_errors(cases, h), nan=arm.length), moved)
@@ -114,7 +131,7 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
             trials.append({'effect': name, 'heldout_gain_m': gain, 'cases_improved': share,
                            'cases_affected': count, 'paired_z': z, 'claimed': claim,
                            'meaning': table[name][0] if len(group) == 1 else
-                           EFFECTS[name].meaning,
+                           EFFECTS[effect_of(name)].meaning, **_session(group, table),
                            'heldout_error_m': marker_stats(names, cases, h, arm.length)})
         if not trials:
             break
@@ -135,7 +152,7 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
                                ci[-len(group):] if ci else None, table)
         best.update({k: v for k, v in entry.items() if k not in ('effect', 'meaning')})
         best['ci95_half_width'] = half
-    updated = fitter.apply(values)
+    updated = fitter.params_for(values)
     inside = fitter.predict(values, np.arange(len(cases)))
     report = {
         'kind': 'holds' if from_holds(recording) else 'static_cases',
@@ -152,6 +169,9 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         'after_heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
                                      for c, row in zip(cases, case_errors(cases, held))},
         'explained': bool(chosen),
+        'sessions': {str(s): [c.name for c in cases if c.session == s] for s in sessions}
+        if len(sessions) > 1 else None,
+        'params_session': fitter.last_session if len(sessions) > 1 else None,
         'rejected': rejected(cases),
         'time_s': time.perf_counter() - started,
     }

@@ -2,29 +2,51 @@
 import math
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, lsq_linear
 
-from softarm_model.analysis.cases.data import predict_cases
-from softarm_model.analysis.cases.knobs import KNOBS, LAW_KNOBS, LOG_KNOBS
+from softarm_model.analysis.cases.data import predict_cases, sessions_of
+from softarm_model.analysis.cases.knobs import knob_session, KNOBS, LAW_KNOBS, LOG_KNOBS
 from softarm_model.analysis.replay import error_stats
-from softarm_model.model.effects import arm_params
+from softarm_model.model.effects import arm_params, MarkerEffect
 
 FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
 TOL = 1e-6                  # least-squares xtol and ftol (the gains are judged at 0.25 mm)
 
 
 class Fitter:
-    """Least squares of every marker over the cases, with a given set of knobs."""
+    """
+    Least squares of every marker over the cases, with a given set of knobs.
 
-    def __init__(self, params, cases, knobs, extra=None):
+    A per-session knob (``knobs.knob_session``) applies to its session's cases only: when
+    the cases come from two or more sessions, each session's cases are solved in their own
+    batch with the shared knobs and that session's, so a knob of one session cannot move
+    another session's prediction by a single bit. ``fixed``: {knob: value} applied before
+    the fitted knobs and not fitted (a fold's calibration under a screened candidate).
+    """
+
+    def __init__(self, params, cases, knobs, extra=None, fixed=None):
         self.params, self.cases = params, cases
         self.table = dict(KNOBS, **LAW_KNOBS, **(extra or {}))
         self.knobs = tuple(knobs)
+        self.fixed = dict(fixed or {})
         self.tensions = np.array([c.tensions for c in cases])
         self.directions = None if any(c.directions is None for c in cases) else \
             np.array([c.directions for c in cases])
         self.means = np.array([c.mean for c in cases])
+        self.sessions = sessions_of(cases)
+        self.rows_of = {s: np.array([i for i, c in enumerate(cases) if c.session == s])
+                        for s in self.sessions}
         self.evaluations = 0
+        self._solved = {}       # session: (knob values it sees, its predicted markers)
+
+    @property
+    def last_session(self):
+        """Return the last session of the cases (the one ``params_for`` defaults to)."""
+        return self.sessions[-1] if self.sessions else None
+
+    def session_of(self, name):
+        """Return the session of knob ``name``, None when it is shared."""
+        return knob_session(self.table[name])
 
     def start(self):
         """Start values: scales at 1 (log 0), slopes and effects at their current values."""
@@ -42,12 +64,27 @@ class Fitter:
                 out.append(self.table[k][1])
         return np.array(out, dtype=float)
 
-    def apply(self, values):
-        """Return the params with the knob values applied (in ``knobs`` order)."""
+    def _sees(self, name, session):
+        """Return True when knob ``name`` applies to the cases of ``session``."""
+        own = self.session_of(name)
+        return own is None or own == session
+
+    def apply(self, values, session=None):
+        """
+        Return the params of ``session`` with the knob values applied (``knobs`` order).
+
+        The fixed knobs first, then the fitted ones; of the per-session knobs only those of
+        ``session`` (None: the shared knobs alone).
+        """
         params = self.params
-        for name, value in zip(self.knobs, values):
-            params = self.table[name][3](params, value)
+        for name, value in list(self.fixed.items()) + list(zip(self.knobs, values)):
+            if self._sees(name, session):
+                params = self.table[name][3](params, value)
         return params
+
+    def params_for(self, values, session=None):
+        """Return the params of ``session`` (default: the last session of the cases)."""
+        return self.apply(values, self.last_session if session is None else session)
 
     def predict(self, values, rows):
         """
@@ -55,27 +92,108 @@ class Fitter:
 
         Every case is solved in one batch (warm starts between neighbours keep one branch),
         whichever rows are asked for: the tensions are inputs, not data, so a held-out
-        case stays held out.
+        case stays held out. Cases of two or more sessions: one batch per session, each
+        with its session's params; a session whose knob values did not change since the
+        last call is not solved again (the same inputs give the same bits).
         """
         self.evaluations += 1
-        return predict_cases(self.apply(values), self.tensions,
-                             self.directions)[np.asarray(rows)]
+        if len(self.sessions) < 2:
+            return predict_cases(self.apply(values, self.last_session), self.tensions,
+                                 self.directions)[np.asarray(rows)]
+        points = np.full(self.means.shape, np.nan)
+        values = np.asarray(values, dtype=float)
+        for session, where in self.rows_of.items():
+            seen = np.array([self._sees(k, session) for k in self.knobs], dtype=bool)
+            key = values[seen].tobytes()
+            cached = self._solved.get(session)
+            if cached is None or cached[0] != key:
+                directions = None if self.directions is None else self.directions[where]
+                cached = (key, predict_cases(self.apply(values, session),
+                                             self.tensions[where], directions))
+                self._solved[session] = cached
+            points[where] = cached[1]
+        return points[np.asarray(rows)]
 
     def residual(self, values, rows):
         diff = self.predict(values, rows) - self.means[rows]
         return np.where(np.isfinite(diff), diff, FAILED_M).ravel()
 
+    def linear(self):
+        """
+        Return True when every knob moves the markers linearly and not the mechanics.
+
+        A marker mount (``MarkerEffect``): a point on a rigid mount is the section's origin
+        plus its frame times the offset, linear in the offset; the solve does not see it.
+        """
+        return bool(self.knobs) and all(
+            isinstance(getattr(self.table[k][3], '__self__', None), MarkerEffect)
+            for k in self.knobs)
+
+    def fit_linear(self, rows, start=None, step=1e-3):
+        """
+        Fit linear knobs (``linear``) exactly; return (values, predicted markers of all cases).
+
+        The markers at the start and with each knob stepped give the exact linear model;
+        its bounded least squares over ``rows`` is solved directly. None when a solve fails
+        (the iterative ``fit`` handles that).
+        """
+        x0 = self.start() if start is None else np.asarray(start, dtype=float)
+        rows = np.asarray(rows)
+        base = self.predict(x0, np.arange(len(self.cases)))
+        if not np.all(np.isfinite(base)):
+            return None
+        columns = []
+        for j in range(len(self.knobs)):
+            x = x0.copy()
+            x[j] += step
+            columns.append(((self.predict(x, np.arange(len(self.cases))) - base) / step))
+        jac = np.stack([c.reshape(len(self.cases), -1) for c in columns], axis=-1)
+        lo = np.array([self.table[k][2][0] for k in self.knobs])
+        hi = np.array([self.table[k][2][1] for k in self.knobs])
+        target = (self.means - base).reshape(len(self.cases), -1)[rows].ravel()
+        a = jac[rows].reshape(-1, len(self.knobs))
+        if not np.any(a):
+            return x0, base
+        delta = lsq_linear(a, target, bounds=(lo - x0, hi - x0)).x
+        values = x0 + delta
+        points = base + (jac @ delta).reshape(base.shape)
+        return values, points
+
+    def active(self, rows):
+        """Return a mask of the knobs the cases ``rows`` see (shared, or of their session)."""
+        seen = {self.cases[i].session for i in np.asarray(rows, dtype=int)}
+        return np.array([self.session_of(k) is None or self.session_of(k) in seen
+                         for k in self.knobs], dtype=bool)
+
     def fit(self, rows, start=None):
-        """Fit the knobs on the cases ``rows``; return (values, least-squares result)."""
+        """
+        Fit the knobs on the cases ``rows``; return (values, least-squares result).
+
+        A per-session knob of a session none of ``rows`` belongs to stays at its start.
+        """
         x0 = self.start() if start is None else np.asarray(start, dtype=float)
         lo = np.array([self.table[k][2][0] for k in self.knobs])
         hi = np.array([self.table[k][2][1] for k in self.knobs])
         x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
-        if not self.knobs:
+        rows = np.asarray(rows)
+        on = self.active(rows) if self.knobs else np.zeros(0, dtype=bool)
+        if not on.any():
             return x0, None
-        fit = least_squares(self.residual, x0, bounds=(lo, hi), args=(np.asarray(rows),),
-                            diff_step=1e-4, x_scale='jac', xtol=TOL, ftol=TOL)
-        return fit.x, fit
+        if on.all():
+            fit = least_squares(self.residual, x0, bounds=(lo, hi), args=(rows,),
+                                diff_step=1e-4, x_scale='jac', xtol=TOL, ftol=TOL)
+            return fit.x, fit
+
+        def part(x):
+            full = x0.copy()
+            full[on] = x
+            return self.residual(full, rows)
+
+        fit = least_squares(part, x0[on], bounds=(lo[on], hi[on]), diff_step=1e-4,
+                            x_scale='jac', xtol=TOL, ftol=TOL)
+        values = x0.copy()
+        values[on] = fit.x
+        return values, fit
 
     def fit_all(self):
         """Fit on every case from a few starts of the slopes; return (values, result)."""

@@ -87,9 +87,28 @@ def default_knobs(params):
     return CALIBRATE_KNOBS if arm_params(params).body is not None else tuple(LAW_KNOBS)
 
 
-def _effect_knob(effect):
+def _effect_knob(effect, session=None):
+    """Return a knob tuple; a per-session knob carries its session fifth."""
     lo, hi = effect.bounds
-    return (effect.meaning, effect.null, (lo, hi), effect.apply)
+    knob = (effect.meaning, effect.null, (lo, hi), effect.apply)
+    return knob if session is None else knob + (session,)
+
+
+def knob_session(knob):
+    """Return the session a knob applies to, None for a shared knob (every case)."""
+    return knob[4] if len(knob) > 4 else None
+
+
+def _per_session(table, sessions):
+    """
+    Return ``table`` with each knob once per session: ``<name>.<session>``, tagged.
+
+    One session (or none named): the table as it is, its knobs shared.
+    """
+    sessions = [s for s in sessions or () if s is not None]
+    if len(sessions) < 2:
+        return table
+    return {f'{name}.{s}': knob + (s,) for name, knob in table.items() for s in sessions}
 
 
 # A multi-parameter effect (tracker_registration) is one scalar knob per parameter, named
@@ -103,28 +122,46 @@ def effect_knobs(effect, params):
 
 
 def knob_groups(table):
-    """Return {candidate: knob names}: one knob each, a multi-parameter effect's together."""
+    """
+    Return {candidate: knob names}: one knob each, a multi-parameter effect's together.
+
+    A per-session multi-parameter effect is one candidate per session,
+    ``<effect>.<session>``.
+    """
     groups = {}
-    for name in table:
+    for name, knob in table.items():
         head = name.split('.')[0]
         multi = head in EFFECTS and len(EFFECTS[head].components) > 1
-        groups.setdefault(head if multi else name, []).append(name)
+        session = knob_session(knob)
+        key = name if not multi else head if session is None else f'{head}.{session}'
+        groups.setdefault(key, []).append(name)
     return {k: tuple(v) for k, v in groups.items()}
 
 
-def candidate_knobs(params, effects=None, holds=False):
+def effect_of(candidate):
+    """Return the catalog effect name of a candidate (``tracker_registration.session_b``)."""
+    return candidate.split('.')[0]
+
+
+def candidate_knobs(params, effects=None, holds=False, sessions=None):
     """
     Effects a static 3-D recording can test: per-tendon ones and the static catalog.
 
     ``holds``: the cases are holds of a time series (``HOLD_EFFECTS``); static cases add
-    ``STATIC_ON_REQUEST`` when ``effects`` names them.
+    ``STATIC_ON_REQUEST`` when ``effects`` names them. ``sessions``: the cases' recording
+    sessions; with two or more, every measurement-side effect (kind ``sensor``: the marker
+    mounts, the tracker registration) is one knob per session, ``<knob>.<session>``, that
+    moves that session's cases only; the mechanics' effects stay shared.
     """
     out = {e.parameter: _effect_knob(e) for e in tendon_effects(params, effects)}
     if effects is None or 'marker_mount' in effects:
-        out.update({e.parameter: _effect_knob(e) for e in marker_effects(params)})
+        out.update(_per_session({e.parameter: _effect_knob(e) for e in marker_effects(params)},
+                                sessions))
     offered = HOLD_EFFECTS if holds else \
         STATIC_EFFECTS + (STATIC_ON_REQUEST if effects is not None else ())
     for name in offered:
         if effects is None or name in effects:
-            out.update(effect_knobs(EFFECTS[name], params))
+            knobs = effect_knobs(EFFECTS[name], params)
+            out.update(_per_session(knobs, sessions) if EFFECTS[name].kind == 'sensor'
+                       else knobs)
     return out
