@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 import pytest
-from softarm_model.analysis.drift import DRIFT_CHUNKS, Drift
+from softarm_model.analysis.drift import Drift, DRIFT_CHUNKS
 from softarm_model.analysis.online import observe, OnlineEstimator, run_online, \
     tip_covariance, track_recording
 from softarm_model.analysis.recording import predict
@@ -50,8 +50,8 @@ def test_linear_gaussian_toy_is_the_kalman_filter():
     params = ArmParams()
     names = ['tracker_registration.dx_m', 'tracker_registration.dy_m']
     prior_sigma, rate = 0.004, 0.001
-    est = OnlineEstimator(params, names, sigma_m=SIGMA, prior_sigma=dict.fromkeys(names,
-                                                                                 prior_sigma),
+    est = OnlineEstimator(params, names, sigma_m=SIGMA,
+                          prior_sigma=dict.fromkeys(names, prior_sigma),
                           drift_rate=dict.fromkeys(names, rate), gate_probability=1 - 1e-12)
     rng = np.random.default_rng(7)
     truth = np.array([0.003, -0.002])

@@ -126,8 +126,9 @@ def simulate(truth, stamps, tensions, noise=Noise(), seed=0, start_time=0.0,
                                    plateau=max(3, int(round(PLATEAU_S / fine))), band=0.0)
     index = np.clip(np.searchsorted(stamps, arm_time, side='right') - 1, 0, stamps.size - 1)
     # Solve the true arm on the tensions that reach it (the bias is a sensor fault only).
-    result = at.over(arm_time, lambda p, t, d: solve_batch(arm_params(effects.at_arm(p)), t, d),
-                    arm, true_dirs[index])
+    result = at.over(arm_time,
+                     lambda p, t, d: solve_batch(arm_params(effects.at_arm(p)), t, d),
+                     arm, true_dirs[index])
     if not np.all(result.ok):
         raise ValueError(f'simulated arm did not solve: {result.message}')
     metadata = {'synthetic': True, 'seed': seed, 'noise': vars(noise).copy()}
@@ -190,7 +191,7 @@ def _spatial_streams(truth, result, tracker_stamps, arm, rng, noise, markers,
         sensor[:, :extra.shape[1]] += extra
     # The tracker sees the sensor through the sensor effects (tracker_registration).
     sensor, registered = at.over(tracker_stamps, effects.sensor_pose, sensor,
-                                result.quaternion[:, -1])
+                                 result.quaternion[:, -1])
     tip = sensor + rng.normal(0.0, noise.tracker_m, sensor.shape)
     turn = rng.normal(0.0, noise.tracker_rad, (n, 3))
     wxyz = quaternion_product(registered, rotation_quaternion(turn))

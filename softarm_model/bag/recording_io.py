@@ -320,7 +320,7 @@ def read_recording(path, *, salvage=False, tendon_names=TENDON_NAMES,
     account['damage'] = bag.damage
     seen = streams[0].names_seen
     if seen is not None and not account['topics'][streams[0].name]['used']:
-        raise ValueError(f'the bag\'s tensions name the tendons {seen}, the params '
+        raise ValueError(f"the bag's tensions name the tendons {seen}, the params "
                          f'{list(tendon_names)}: give the params file of the arm recorded')
 
     tensions, tracker = streams[0], streams[1]

@@ -19,9 +19,9 @@ An entry names the effect, its parameter(s), its kind and the hook that applies 
 Prediction (``analysis.recording.predict``), simulation, calibration and discovery apply the
 hooks through ``arm_stamps``, ``arm_history``, ``arm_tensions``, ``recorded_tensions`` and
 ``sensor_pose`` here, so adding an effect is one ``register`` call with its hook. Values of
-fields ArmParams does not have ride in a ``SensorFrame`` around it. Old spellings (``tension_bias`` for
-``tension_offset``, kinds ``measurement`` and ``registration``) are still read
-(``lookup``, ``KIND_ALIASES``).
+fields ArmParams does not have ride in a ``SensorFrame`` around it. Old spellings
+(``tension_bias`` for ``tension_offset``, kinds ``measurement`` and ``registration``) are
+still read (``lookup``, ``KIND_ALIASES``).
 """
 import contextlib
 import dataclasses
