@@ -588,8 +588,8 @@ def print_command_times(out):
           flush=True)
 
 
-def print_controller3d(out, seeds, command_time=True):
-    """Run and print section 6 (``command_time``: also time the whole command)."""
+def print_controller3d(out, seeds, command_time=True, clean=True):
+    """Run and print section 6 (``command_time``, ``clean``: those parts too)."""
     if command_time:
         print_command_times(out)
 
@@ -604,10 +604,11 @@ def print_controller3d(out, seeds, command_time=True):
         print(f'| {kind} | {name} | {shown} | {right}/{n} | {named}/{n} | {within}/{n} | '
               f'{covered}/{n} | {ratio:.3f} | {secs:.1f} | {", ".join(claims)} |', flush=True)
 
-    print_table_head('3-D controller-like recordings (3 tendons): no effect, tracker faults, '
-                     'outside the catalog', '| profile | recording | n | effects claimed | '
-                     'explained | mean floor [mm] | outliers rejected | best candidate |')
-    out['controller3d_clean'] = controller3d_clean(seeds, clean_row)
+    if clean:
+        print_table_head('3-D controller-like recordings (3 tendons): no effect, tracker faults, '
+                         'outside the catalog', '| profile | recording | n | effects claimed | '
+                         'explained | mean floor [mm] | outliers rejected | best candidate |')
+        out['controller3d_clean'] = controller3d_clean(seeds, clean_row)
     print_table_head('3-D controller-like recordings: detection (2 minutes, 3 tendons)',
                      '| profile | effect | magnitude | right effect set | right set or named '
                      'indistinguishable | each parameter within 30 % | truth in every 95 % '
@@ -703,6 +704,10 @@ def main():
                         help='controller3d sections: comma-separated profiles to run')
     parser.add_argument('--no-command-time', action='store_true',
                         help='controller3d: skip timing the whole command')
+    parser.add_argument('--no-clean', action='store_true',
+                        help='controller3d: skip the clean and outside recordings')
+    parser.add_argument('--effects', help='controller3d sections: comma-separated labels of '
+                        f'{list(CONTROLLER3D_LADDER)} to run (default all)')
     parser.add_argument('--quiet', action='store_true', help='no status line on stderr')
     args = parser.parse_args()
     with Progress('benchmark detection_limits', quiet=args.quiet):
@@ -729,8 +734,13 @@ def _sections(args):
     if 'controller_coverage' in sections:
         print_controller_coverage(out, seeds)
     PROFILES3D[:] = args.profiles.split(',')
+    if args.effects:
+        chosen = args.effects.split(',')
+        for name in list(CONTROLLER3D_LADDER):
+            if name not in chosen:
+                del CONTROLLER3D_LADDER[name]
     if 'controller3d' in sections:
-        print_controller3d(out, seeds, not args.no_command_time)
+        print_controller3d(out, seeds, not args.no_command_time, not args.no_clean)
     if 'controller3d_coverage' in sections:
         print_controller3d_coverage(out, args.coverage_seeds or seeds)
     print(f'\n({time.perf_counter() - started:.0f} s)')
