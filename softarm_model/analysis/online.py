@@ -254,6 +254,33 @@ class OnlineEstimator:
         """Return {name: current estimate}."""
         return {n: float(v) for n, v in zip(self.names, self.x)}
 
+    def served_covariance(self, stamp=None):
+        """
+        Return the estimates' covariance for a prediction at ``stamp`` (k by k).
+
+        ``covariance`` plus the random walk since the last update (the drift rates; none for
+        an estimate frozen at its bound): what the parameters of the shape served at
+        ``stamp`` are uncertain by. ``stamp`` None: no time added.
+        """
+        P = self.P.copy()
+        if stamp is not None and self._last is not None and P.size:
+            dt = max(float(stamp) - self._last, 0.0)
+            P[np.diag_indices_from(P)] += np.where(self.at_bound, 0.0,
+                                                   self.drift_rate ** 2) * dt
+        return P
+
+    def tip_covariance(self, tensions, directions=None, stamp=None, tension_sigma_n=None):
+        """
+        Return the 3x3 covariance of the tip served now from ``tensions`` [m^2].
+
+        ``tip_covariance`` of the current params with ``served_covariance(stamp)`` and the
+        load-cell noise ``tension_sigma_n`` (default the estimator's own). Online this is
+        the covariance to publish beside the shape (``tip_pose_cov``).
+        """
+        sigma_t = self.tension_sigma_n if tension_sigma_n is None else tension_sigma_n
+        return tip_covariance(self._params, tensions, directions, sigma_t, self.names,
+                              self.served_covariance(stamp))
+
     def _apply(self, values):
         params = self.base
         for s, v in zip(self.scalars, values):
@@ -408,31 +435,82 @@ def tension_jacobian(params, tensions, directions=None, markers=None, nominal=No
     return J
 
 
+def tension_covariance(params, tensions, directions=None, tension_sigma_n=0.0, markers=None,
+                       nominal=None, initial=None):
+    """
+    Return the mean-square error matrix of the prediction from the load cells' noise.
+
+    E[(f(T + e) - f(T)) (f(T + e) - f(T))^T] for e ~ N(0, diag(sigma^2)), ``tension_sigma_n``
+    [N] a number or one per tendon, to second order: f is fitted by a quadratic through
+    f(T), f(T +- sigma_j e_j) and f(T + sigma_j e_j + sigma_k e_k) (1 + n (n + 3) / 2
+    solves for n tendons with noise), and the Gaussian moments give
+    J S J^T + (t t^T + 2 sum_jk A_jk A_jk^T) / 4, A_jk = H_jk sigma_j sigma_k, t = sum_j A_jj.
+    The quadratic term matters where the first-order one is thin: a 3-tendon arm's axial
+    direction near straight (the shortening is quadratic in the bending), where J S J^T alone
+    is several times too small and a chi-square test of the served tip fails there. A slack
+    tendon is sampled through the model's clipping at 0 N (the fit is then rough).
+    """
+    tensions = np.asarray(tensions, dtype=float)
+    sigma = np.broadcast_to(np.asarray(tension_sigma_n, dtype=float), tensions.shape)
+    if nominal is None:
+        tip, points, _ = observe(params, tensions, directions, markers, initial)
+        nominal = _vector(tip, points)
+    nominal = np.asarray(nominal, dtype=float)
+    noisy = [j for j in range(tensions.size) if sigma[j] > 0]
+    if not noisy:
+        return np.zeros((nominal.size, nominal.size))
+
+    def at(shift):
+        return _vector(*observe(params, tensions + shift, directions, markers, initial)[:2])
+
+    first, second = {}, {}
+    for j in noisy:
+        e = np.zeros(tensions.size)
+        e[j] = sigma[j]
+        high, low = at(e), at(-e)
+        first[j] = (high - low) / 2.0                       # J_j sigma_j
+        second[j, j] = (high + low - 2.0 * nominal)         # H_jj sigma_j^2
+    for a, j in enumerate(noisy):
+        for k in noisy[a + 1:]:
+            e = np.zeros(tensions.size)
+            e[j], e[k] = sigma[j], sigma[k]
+            # f(T + s_j + s_k) - f = J_j s_j + J_k s_k + (A_jj + A_kk) / 2 + A_jk
+            second[j, k] = at(e) - nominal - first[j] - first[k] - \
+                (second[j, j] + second[k, k]) / 2.0
+    J = np.stack([first[j] for j in noisy], axis=1)
+    trace = sum(second[j, j] for j in noisy)
+    cov = J @ J.T + np.outer(trace, trace) / 4.0
+    for (j, k), A in second.items():
+        cov += (1.0 if j == k else 2.0) * np.outer(A, A) / 2.0
+    return cov
+
+
 def tip_covariance(params, tensions, directions=None, tension_sigma_n=0.0, names=(),
                    parameter_cov=None):
     """
     Return the 3x3 covariance of the predicted tip position [m^2].
 
-    J_T Sigma_T J_T^T + J_p Sigma_p J_p^T: the load cells' noise (``tension_sigma_n`` [N],
-    independent per tendon; a number or one per tendon) and the covariance
+    The load cells' noise (``tension_sigma_n`` [N], independent per tendon; a number or one
+    per tendon) carried to the tip to second order (``tension_covariance``: J_T Sigma_T
+    J_T^T plus the quadratic term), plus J_p Sigma_p J_p^T for the covariance
     ``parameter_cov`` (k, k) of the parameters ``names`` (the estimator's ``covariance``
-    online, a calibration's intervals otherwise), both carried to the tip through the
-    Jacobians of the one prediction path (central differences; linearised, so valid while
-    the tip is close to linear over a few sigma). Left out: model-form error (what no
-    tracked parameter can express: an unmodelled effect, a wrong law), tracker noise
-    (this is the covariance of the prediction, not of a measurement), and a slack tendon's
-    clipping at 0 N (the derivative is one-sided there). Model-form error shows in the
-    estimator's health instead: the residual against the noise floor.
+    online, a calibration's intervals otherwise; linearised, so valid while the tip is close
+    to linear over a few sigma of them). Both through the one prediction path (central
+    differences). The two are independent: the parameters' error was made on other samples.
+    Left out: model-form error (what no tracked parameter can express: an unmodelled
+    effect, a wrong law), tracker noise (this is the covariance of the prediction, not of a
+    measurement) and solver tolerance. Model-form error shows in the estimator's health
+    instead: the residual against the noise floor.
+
+    ``tension_sigma_n`` is the noise of the tensions the prediction is made from: a node
+    serving the latest sample, the load cell's sigma; replay interpolating two samples,
+    between 0.71 and 1 times it (sqrt(w^2 + (1 - w)^2)), so the sigma is conservative there.
     """
     tensions = np.asarray(tensions, dtype=float)
     tip, _, result = observe(params, tensions, directions)
     if not result.ok:
         return np.full((3, 3), np.nan)
-    cov = np.zeros((3, 3))
-    sigma_t = np.broadcast_to(np.asarray(tension_sigma_n, dtype=float), tensions.shape)
-    if np.any(sigma_t):
-        J = tension_jacobian(params, tensions, directions, None, tip, result)
-        cov += (J * sigma_t ** 2) @ J.T
+    cov = tension_covariance(params, tensions, directions, tension_sigma_n, None, tip, result)
     if names:
         scalars = trackable(params, list(names))
         Sigma = np.asarray(parameter_cov, dtype=float)
