@@ -30,6 +30,7 @@ SLOW_FILES = frozenset({
     'test_node_params_roundtrip.py',
     'test_node_process.py',
     'test_node_signals.py',
+    'test_online_targets.py',
     'test_outliers_in_time.py',
     'test_play.py',
     'test_progress.py',
