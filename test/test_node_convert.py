@@ -219,8 +219,8 @@ def test_node_settings_and_qos_validation():
 def test_shipped_params_file_lists_every_node_parameter_at_its_default():
     shipped = read_ros_parameters(CONFIG)
     for name, (default, *_) in NODE_PARAMETERS.items():
-        if name == 'tendon_topics':
-            assert name not in shipped                     # unset: JointState input
+        if name in ('tendon_topics', 'online.parameters'):
+            assert name not in shipped                     # unset: JointState input, off
         else:
             assert shipped[name] == default, name
 

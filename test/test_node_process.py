@@ -86,7 +86,8 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
         names = {s.name for s in diags[-1].status}
         assert names == {'/softarm_shape: solver', '/softarm_shape: input',
                          '/softarm_shape: model', '/softarm_shape: qos',
-                         '/softarm_shape: internal'}
+                         '/softarm_shape: internal', '/softarm_shape: model health',
+                         '/softarm_shape: online', '/softarm_shape: tracker'}
     finally:
         out, err = _stop(proc)
     assert proc.returncode == 0, err

@@ -329,9 +329,12 @@ class ShapeServer:
         self._values, self._params, self._settings = self._proposal(parameters)
         self._gate.settings = self._settings
         self._publisher.retune(self._params, self._settings)
-        if self._online.retune(self._params, self._settings) and self._settings.online_parameters:
-            self.get_logger().info(f'online estimator (re)started for '
-                                   f'{", ".join(self._settings.online_parameters)}')
+        if self._online.retune(self._params, self._settings):
+            if self._settings.online_parameters:
+                self.get_logger().info(f'online estimator (re)started for '
+                                       f'{", ".join(self._settings.online_parameters)}')
+        else:                           # the same model: the estimates stay served
+            self._publisher.params = self._online.served
         changed = ', '.join(f'{name}={_fmt(self._values[name])}' for name in
                             dict.fromkeys(p.name for p in parameters)
                             if name in old and not same(old[name], self._values[name]))

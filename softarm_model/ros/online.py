@@ -19,13 +19,14 @@ The rules and the alignment are the core's (``analysis.live.LiveFeed``, shared w
 node's frame; ``poses[0].position`` = the measured tip minus the tip predicted before the
 sample was seen (the shape served then), ``poses[1:]`` one per marker (measured minus
 predicted); orientations identity. ``tip_pose_cov`` (PoseWithCovarianceStamped, at most
-``COV_RATE_HZ``): the tip pose of the served params at the newest tensions, and the 3x3
-position covariance of the tracked tip point (``analysis.online.tip_covariance``: the
-load-cell noise ``online.tension_noise`` and the estimator's parameter covariance when
-online, through the Jacobians) plus ``COV_FLOOR_M`` squared on the diagonal (a planar
-arm's z is 0 by construction) so that it is positive definite; the orientation is not
-estimated: its variances are ``ORIENTATION_VARIANCE`` (rad^2, "unknown"), no cross terms.
-Model-form error is not in it; the model health (residual against the noise floor) shows it.
+``COV_RATE_HZ``, while something subscribes to it): the tip pose of the served params at
+the newest tensions, and the 3x3 position covariance of the tracked tip point
+(``analysis.online.tip_covariance``: the load-cell noise ``online.tension_noise`` and the
+estimator's parameter covariance when online, through the Jacobians) plus ``COV_FLOOR_M``
+squared on the diagonal (a planar arm's z is 0 by construction) so that it is positive
+definite; the orientation is not estimated: its variances are ``ORIENTATION_VARIANCE``
+(rad^2, "unknown"), no cross terms. Model-form error is not in it; the model health
+(residual against the noise floor) shows it.
 """
 from collections import deque
 import os
@@ -240,7 +241,7 @@ class OnlineLoop:
             names, cov = feed.names, feed.estimator.covariance if feed.names else None
         cov_msg = None
         latest = self._latest
-        if cov_due and latest is not None:
+        if cov_due and latest is not None and self._cov_pub.get_subscription_count() > 0:
             stamp, tensions, directions = latest
             position = tip_covariance(params, tensions, directions,
                                       self.settings.online_tension_noise, names, cov)
