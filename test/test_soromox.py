@@ -420,3 +420,27 @@ def test_discover_fits_a_mount_per_session():
     assert claimed['cases_affected'] == 6
     assert report['params_session'] == 'session_b'
     assert updated.markers[0].offset[0] == pytest.approx(0.008, abs=5e-4)
+
+
+def test_mount_screen_in_closed_form_equals_the_iterative_fit():
+    """A mount is linear in its offset: the closed-form screen is the least-squares optimum."""
+    from softarm_model.analysis.cases import discover as found
+    truth = _calibrated()
+    recording = _two_sessions(truth, _mounted(truth, 0, 0.008))
+    cases = static.static_cases(recording, truth)
+    table = static.candidate_knobs(truth, effects=['marker_mount'],
+                                   sessions=['session_a', 'session_b'])
+    fixed = [{'ei_scale': 0.01}] * len(cases)
+    names = ['axial_m.M1.session_b', 'axial_m.M2.session_a']
+    fast = found._screen_mounts(truth, fixed, cases, names, table)
+    for name in names:
+        for k in (0, 9):                    # a session A case, a session B case held out
+            slow = found._screen(truth, fixed, cases, (name,), table, only=k)[k]
+            assert np.max(np.abs(fast[name][k] - slow)) < 2e-5, (name, k)
+    # Held out in session A, a session B mount leaves the prediction where it was.
+    base = static.Fitter(truth, cases, ('ei_scale',)).predict([0.01], [0, 9])
+    assert np.array_equal(fast['axial_m.M1.session_b'][0], base[0])
+    # ... and in session B it takes M1 from the 8 mm shift to the noise.
+    before = np.linalg.norm(base[1, 0] - cases[9].mean[0])
+    after = np.linalg.norm(fast['axial_m.M1.session_b'][9, 0] - cases[9].mean[0])
+    assert before > 6e-3 and after < 1e-3

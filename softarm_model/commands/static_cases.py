@@ -195,6 +195,10 @@ def discover(args, params, effects):
         header = (f'# softarm discover ({unit(recording)}) added '
                   f'{", ".join(e["effect"] for e in report["selected_effects"]) or "nothing"} '
                   f'on {args.bag}\n')
+        if report.get('params_session'):
+            header += (f'# marker mounts (measurement side) of session '
+                       f'{report["params_session"]}, the bag\'s last; every session\'s are '
+                       f'in report.json\n')
         write_params(updated, path, args.params, header)
         report['params_updated'] = path
     else:
@@ -206,7 +210,7 @@ def discover(args, params, effects):
           f'({report["time_s"]:.1f} s)')
     for trials in report['rounds']:
         for t in trials:
-            print(f'  {t["effect"]:<16} held-out gain {t["heldout_gain_m"] * 1e3:+.2f} mm, '
+            print(f'  {t["effect"]:<24} held-out gain {t["heldout_gain_m"] * 1e3:+.2f} mm, '
                   f'{t["cases_improved"] * 100:.0f} % of cases, z {t["paired_z"]:.2f}'
                   f'{"  CLAIMED" if t["claimed"] else ""}')
     chosen = ', '.join(_chosen(e) for e in report['selected_effects']) or 'none'

@@ -4,7 +4,7 @@ import time
 import numpy as np
 
 from softarm_model.analysis.cases.data import from_holds, marker_names, predict_cases, \
-    rejected, static_cases
+    rejected, sessions_of, static_cases
 from softarm_model.analysis.cases.fitting import case_errors, ci95_half_widths, \
     describe_knobs, Fitter, marker_stats
 from softarm_model.analysis.cases.knobs import default_knobs, LOG_KNOBS
@@ -42,6 +42,8 @@ def calibrate_cases(recording, params, knobs=None):
     report = {
         'kind': 'holds' if from_holds(recording) else 'static_cases',
         'cases': [c.name for c in cases],
+        'sessions': {str(s): [c.name for c in cases if c.session == s]
+                     for s in sessions_of(cases)} if len(sessions_of(cases)) > 1 else None,
         'markers': names,
         'knobs': list(knobs),
         'parameters': describe_knobs(fitter, values, ci95_half_widths(fit)),

@@ -10,7 +10,7 @@ from softarm_model.analysis.cases.fitting import case_errors, ci95_half_widths, 
     marker_stats
 from softarm_model.analysis.cases.knobs import candidate_knobs, default_knobs, effect_of, \
     knob_groups, knob_session
-from softarm_model.model.effects import arm_params, EFFECTS
+from softarm_model.model.effects import arm_params, EFFECTS, MarkerEffect
 
 CLAIM_M = 0.25e-3           # held-out mean marker error an effect must remove [m]
 CLAIM_FOLD_FRACTION = 0.75  # share of held-out cases that must improve (discover.py's rule)
@@ -56,20 +56,66 @@ def _paired(before, after, affected):
     return float(gain.mean()), float(np.mean(moved > 0)), float(z), int(moved.size)
 
 
-def _screen(params, fold_fixed, cases, group, table):
+def _screen(params, fold_fixed, cases, group, table, only=None):
     """Held-out markers with only the knobs ``group`` fitted per fold, the stiffness fixed."""
     n = len(cases)
     points = np.full((n,) + cases[0].mean.shape, np.nan)
-    for k in range(n):
+    for k in range(n) if only is None else (only,):
         fitter = Fitter(params, cases, group, table, fixed=fold_fixed[k])
         rows = np.array([i for i in range(n) if i != k])
-        exact = fitter.fit_linear(rows) if fitter.linear() else None
-        if exact is not None:           # a marker mount: its exact linear model, 1 + 1 solves
-            points[k] = exact[1][k]
-            continue
         values, _ = fitter.fit(rows)
         points[k] = fitter.predict(values, [k])[0]
     return points
+
+
+MOUNT_STEP_M = 1e-3        # the step that gives a marker mount's exact linear column [m]
+
+
+def _mount_item(table, name):
+    """Return the ``MarkerEffect`` behind knob ``name``, or None for any other knob."""
+    effect = getattr(table[name][3], '__self__', None)
+    return effect if isinstance(effect, MarkerEffect) else None
+
+
+def _screen_mounts(params, fold_fixed, cases, names, table):
+    """
+    Held-out markers of every marker-mount candidate ``names`` at once: {name: points}.
+
+    A mount moves its own marker along that section's axis, linearly, and no other point:
+    per fold, one prediction at the start and one with every mount stepped give each
+    candidate's exact column, and its bounded 1-D least squares over the fold's cases is
+    solved in closed form (the iterative fit of ``_screen`` would reach the same optimum
+    with many more solves).
+    """
+    n = len(cases)
+    shape = (n,) + cases[0].mean.shape
+    out = {name: np.full(shape, np.nan) for name in names}
+    markers = [m.name for m in arm_params(params).markers]
+    for k in range(n):
+        fitter = Fitter(params, cases, tuple(names), table, fixed=fold_fixed[k])
+        x0 = fitter.start()
+        every = np.arange(n)
+        base = fitter.predict(x0, every)
+        stepped = fitter.predict(x0 + MOUNT_STEP_M, every)
+        rows = np.array([i for i in range(n) if i != k])
+        for j, name in enumerate(names):
+            column = np.zeros(shape)
+            session = fitter.session_of(name)
+            where = every if session is None else fitter.rows_of[session]
+            at = markers.index(_mount_item(table, name).marker)
+            column[where, at] = (stepped[where, at] - base[where, at]) / MOUNT_STEP_M
+            a = column[rows].ravel()
+            r = (fitter.means - base)[rows].ravel()
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(r))):
+                out[name][k] = _screen(params, [fold_fixed[k]] * n, cases, (name,),
+                                       table, only=k)[k]
+                continue
+            lo, hi = table[name][2]
+            norm = float(a @ a)
+            delta = 0.0 if norm == 0.0 else \
+                float(np.clip((a @ r) / norm, lo - x0[j], hi - x0[j]))
+            out[name][k] = base[k] + column[k] * delta
+    return out
 
 
 def _selected(chosen, groups, values, ci, start, table):
@@ -120,10 +166,14 @@ def discover_cases(recording, params, knobs=None, effects=None, max_effects=2):
         # A held-out case whose solve fails scores the arm's length (it is not improved).
         reference = np.nan_to_num(case_errors(cases, held), nan=arm.length)
         trials = []
+        mounts = [name for name, group in groups.items() if name not in chosen and
+                  len(group) == 1 and _mount_item(table, name) is not None]
+        screened = _screen_mounts(params, fold_fixed, cases, mounts, table) if mounts else {}
         for name, group in groups.items():
             if name in chosen:
                 continue
-            h = _screen(params, fold_fixed, cases, group, table)
+            h = screened[name] if name in screened else \
+                _screen(params, fold_fixed, cases, group, table)
             moved = ~(np.max(np.abs(h - held), axis=(1, 2)) <= MOVED_M)   # NaN: moved
             gain, share, z, count = _paired(
                 reference, np.nan_to_num(case_errors(cases, h), nan=arm.length), moved)

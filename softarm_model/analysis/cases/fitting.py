@@ -2,12 +2,12 @@
 import math
 
 import numpy as np
-from scipy.optimize import least_squares, lsq_linear
+from scipy.optimize import least_squares
 
 from softarm_model.analysis.cases.data import predict_cases, sessions_of
 from softarm_model.analysis.cases.knobs import knob_session, KNOBS, LAW_KNOBS, LOG_KNOBS
 from softarm_model.analysis.replay import error_stats
-from softarm_model.model.effects import arm_params, MarkerEffect
+from softarm_model.model.effects import arm_params
 
 FAILED_M = 0.5              # residual per coordinate of a case whose solve fails [m]
 TOL = 1e-6                  # least-squares xtol and ftol (the gains are judged at 0.25 mm)
@@ -117,47 +117,6 @@ class Fitter:
     def residual(self, values, rows):
         diff = self.predict(values, rows) - self.means[rows]
         return np.where(np.isfinite(diff), diff, FAILED_M).ravel()
-
-    def linear(self):
-        """
-        Return True when every knob moves the markers linearly and not the mechanics.
-
-        A marker mount (``MarkerEffect``): a point on a rigid mount is the section's origin
-        plus its frame times the offset, linear in the offset; the solve does not see it.
-        """
-        return bool(self.knobs) and all(
-            isinstance(getattr(self.table[k][3], '__self__', None), MarkerEffect)
-            for k in self.knobs)
-
-    def fit_linear(self, rows, start=None, step=1e-3):
-        """
-        Fit linear knobs (``linear``) exactly; return (values, predicted markers of all cases).
-
-        The markers at the start and with each knob stepped give the exact linear model;
-        its bounded least squares over ``rows`` is solved directly. None when a solve fails
-        (the iterative ``fit`` handles that).
-        """
-        x0 = self.start() if start is None else np.asarray(start, dtype=float)
-        rows = np.asarray(rows)
-        base = self.predict(x0, np.arange(len(self.cases)))
-        if not np.all(np.isfinite(base)):
-            return None
-        columns = []
-        for j in range(len(self.knobs)):
-            x = x0.copy()
-            x[j] += step
-            columns.append(((self.predict(x, np.arange(len(self.cases))) - base) / step))
-        jac = np.stack([c.reshape(len(self.cases), -1) for c in columns], axis=-1)
-        lo = np.array([self.table[k][2][0] for k in self.knobs])
-        hi = np.array([self.table[k][2][1] for k in self.knobs])
-        target = (self.means - base).reshape(len(self.cases), -1)[rows].ravel()
-        a = jac[rows].reshape(-1, len(self.knobs))
-        if not np.any(a):
-            return x0, base
-        delta = lsq_linear(a, target, bounds=(lo - x0, hi - x0)).x
-        values = x0 + delta
-        points = base + (jac @ delta).reshape(base.shape)
-        return values, points
 
     def active(self, rows):
         """Return a mask of the knobs the cases ``rows`` see (shared, or of their session)."""
