@@ -5,8 +5,9 @@ Two ``shape_node`` processes in the same run, one after the other, on the same p
 ``off`` (``online.parameters`` empty, no tracker publishing) and ``on``
 (``online.parameters: [ei_scale]``, this process publishing ``/tracker/tip_pose`` at
 ``--tracker-rate`` Hz: the node's newest tip pose with 0.5 mm noise, stamped as the input it
-answers). Tensions go in at each rate as in bench_node_latency.py; printed side by side:
-latency p50 / p99, node CPU per tension input and the ratio on / off. Run:
+answers; and subscribing tip_pose_cov). Tensions go in at each rate as in
+bench_node_latency.py; printed side by side: latency p50 / p99, node CPU per tension input
+and the ratio on / off. Run:
 
     .venv/bin/python benchmarks/bench_node_online.py                 # 30 s per rate
     .venv/bin/python benchmarks/bench_node_online.py --duration 20 --rates 1000
@@ -18,7 +19,7 @@ import subprocess
 import sys
 import time
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -42,9 +43,17 @@ class OnlineBench(Bench):
         self.last_tip = None
         self.create_subscription(PoseStamped, f'{prefix}/tip_pose', self.on_tip_msg,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.covs = 0
+        if self.tracker_period is not None:        # heard, so the node computes it
+            self.create_subscription(PoseWithCovarianceStamped, f'{prefix}/tip_pose_cov',
+                                     self.on_cov, 10)
         self.next_tracker = 0.0
         self.sent_tracker = 0
         self.rng = np.random.default_rng(0)
+
+    def on_cov(self, msg):
+        """Count tip_pose_cov messages."""
+        self.covs += 1
 
     def on_tip_msg(self, msg):
         """Keep the newest tip pose."""

@@ -160,6 +160,18 @@ def _play(run, recording, start_ns):
     return start_ns + int(round((recording.tension_stamps[-1] - t0) * 1e9))
 
 
+def _settle(run, quiet_s=3.0):
+    """Spin until no ~/online_params came for ``quiet_s`` (the node worked its inputs off)."""
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        count, end = len(run.params), time.monotonic() + quiet_s
+        while time.monotonic() < end:
+            run.probe.executor.spin_once(timeout_sec=0.05)
+        if len(run.params) == count:
+            return
+        assert time.monotonic() < deadline, 'the estimates never settled'
+
+
 def _estimate(status):
     kv = values(status)
     return float(kv['ei_scale']), float(kv['ei_scale.sigma']), kv['frozen']
@@ -178,7 +190,7 @@ def test_tracks_drift_serves_covariance_saves_resets_and_rejects_bad_poses(
         run.answer(recording.tensions[0], stamp)         # started, matched, warm
         last = _play(run, recording, stamp + int(1e9))
         run.spin_until(lambda: len(run.params) > 100 and len(run.covs) > 5)
-        run.probe.executor.spin_once(timeout_sec=1.0)
+        _settle(run)
         # (a) the estimate moved from 1.0 toward the truth's final value
         truth = 1.15
         value, sigma, frozen = _estimate(run.params[-1])

@@ -9,8 +9,8 @@ from softarm_model.analysis import replay as stats, robust
 from softarm_model.analysis.holds import find_holds
 from softarm_model.analysis.live import feed_recording, LiveFeed
 from softarm_model.analysis.online import DEFAULT_SIGMA_M, LEVELS, trackable
-from softarm_model.analysis.residuals import describe_samples, high_frequency_noise
 from softarm_model.analysis.recording import predict
+from softarm_model.analysis.residuals import describe_samples, high_frequency_noise
 from softarm_model.bag import cdr, read_recording, recording_topics, Topic, write_bag, \
     write_recording
 from softarm_model.bag.recording_io import MARKERS, SHAPE, SYNTHETIC_LABEL, TIP_POSE, \
