@@ -7,8 +7,9 @@ held-out figures. Target: the whole calibrate + discover run <= 60 s. Then the t
 issue 25, per-marker mean Euclidean error [mm]: leave-one-case-out on all 14 cases (the
 marker mounts fitted per session), and cross-session: calibrate + discover on session A,
 judged on session B (target: tip <= 12 mm), and B -> A (B's levels stop at 5.5 N: the
-7.7 N cases of A are an extrapolation). The judged session's mounts are the file's (a user
-who re-mounted the markers); beside them, the mounts fitted on the other session. Then what
+7.7 N cases of A are an extrapolation), each with the params discover returns (the mounts
+fitted on the other session carried over, as the shipped route does); beside them, the
+judged session with the file's mounts. Then what
 the model family can reach: each case fitted alone with its own stiffness scales. Last, the
 tentacle's 22 recorded inputs (geometry.md) solved cold one at a time with the discovered
 params, beside the batch. Run:
@@ -100,8 +101,10 @@ def main(argv=None):
         for train, test in (('session_a', 'session_b'), ('session_b', 'session_a')):
             report, wall, _ = _timed(cross_session, recording, params, train, test)
             print(f'{train} -> {test} ({wall:.1f} s): added {_effects(report)}; '
-                  f'{train} held out {_mm(report["train_heldout_error_m"])}; with the '
-                  f'mounts fitted on {train}: {_mm(report["carried_mounts_error_m"])}')
+                  f'{train} held out {_mm(report["train_heldout_error_m"])}; on {test} '
+                  f'with the file\'s mounts: {_mm(report["file_mounts_error_m"])}; tip per '
+                  f'case: ' + ', '.join(f'{c} {e["M4"] * 1e3:.1f}' for c, e in
+                                        report['heldout_per_case_m'].items()))
             rows.append(_row(f'{train} ({len(report["train_cases"])} cases)',
                              f'{test} ({len(report["test_cases"])} cases)',
                              report['heldout_error_m']))

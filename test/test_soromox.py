@@ -382,8 +382,8 @@ def test_cross_session_figures_judge_the_unseen_session():
     """
     SYNTHETIC: M1 re-mounted 8 mm between sessions; fitted on A, judged on B.
 
-    B's M1 is judged with the file's mount (right for B) and with A's fitted mount (8 mm
-    off); the shared body carries over.
+    The shipped route carries A's fitted mount to B (8 mm off there); with the file's mount
+    (right for B) M1 is at the noise. The shared body carries over: the tip at the noise.
     """
     from softarm_model.analysis.cases.sessions import cross_session, session_names
     truth = _calibrated()
@@ -393,12 +393,12 @@ def test_cross_session_figures_judge_the_unseen_session():
                            effects=['marker_mount'], max_effects=1)
     assert [e['effect'] for e in report['selected_effects']] == ['axial_m.M1']
     assert report['selected_effects'][0]['estimate'] == pytest.approx(0.008, abs=5e-4)
-    judged = {m['name']: m['mean'] for m in report['heldout_error_m']}
-    carried = {m['name']: m['mean'] for m in report['carried_mounts_error_m']}
-    assert len(report['test_cases']) == 6
-    assert judged['M4'] < 1e-3 and judged['M1'] < 1e-3          # noise: 0.35 mm in 3-D
-    assert carried['M1'] == pytest.approx(0.008, abs=1e-3)        # A's mount, 8 mm off
-    assert carried['M4'] == judged['M4']                          # the tip has no mount
+    carried = {m['name']: m['mean'] for m in report['heldout_error_m']}
+    remounted = {m['name']: m['mean'] for m in report['file_mounts_error_m']}
+    assert len(report['test_cases']) == 6 and len(report['heldout_per_case_m']) == 6
+    assert carried['M4'] < 1e-3 and remounted['M1'] < 1e-3     # noise: 0.35 mm in 3-D
+    assert carried['M1'] == pytest.approx(0.008, abs=1e-3)      # A's mount, 8 mm off
+    assert carried['M4'] == remounted['M4']                     # the tip has no mount
     with pytest.raises(ValueError, match="no case of session 'session_c'"):
         cross_session(recording, truth, 'session_c', 'session_b')
 

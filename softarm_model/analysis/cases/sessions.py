@@ -30,11 +30,12 @@ def cross_session(recording, params, train, test, effects=None, max_effects=2):
     """
     Calibrate and discover on the cases of session ``train``; judge those of ``test``.
 
-    The shared parameters (stiffness, tendon effects, base tilt) carry over. The marker
-    mounts of ``test`` are unknown to a fit on ``train``: the figures ``heldout_error_m``
-    use the params' own mounts (what a user who re-mounted the markers has), and
-    ``carried_mounts_error_m`` the mounts fitted on ``train`` (had they not moved). The tip
-    tracker has no mount: its figure is the same in both.
+    The shipped route: ``test`` is predicted by the params discover returns on ``train``
+    (``heldout_error_m``), the shared parameters (stiffness, tendon effects, base tilt) and
+    the mounts fitted on ``train``, which a fit on ``train`` cannot know to have moved.
+    Beside it, ``file_mounts_error_m``: the same with the params' own mounts (a user who
+    discards the fitted mounts after re-mounting the markers). The tip tracker has no
+    mount: its figure is the same in both.
     """
     seen, unseen = only_session(recording, train), only_session(recording, test)
     fitted, calibration = calibrate_cases(seen, params)
@@ -42,10 +43,10 @@ def cross_session(recording, params, train, test, effects=None, max_effects=2):
                                         max_effects=max_effects)
     cases = static_cases(unseen, params)
     tensions = np.array([c.tensions for c in cases])
-    remounted = updated.replace(markers=arm_params(params).markers)
+    remounted = updated.replace(markers=arm_params(params).markers)   # the file's mounts
     names, length = marker_names(params), arm_params(params).length
-    judged = predict_cases(remounted, tensions)
-    carried = predict_cases(updated, tensions)
+    judged = predict_cases(updated, tensions)
+    remounted = predict_cases(remounted, tensions)
     return {
         'train_session': train, 'test_session': test,
         'train_cases': calibration['cases'], 'test_cases': [c.name for c in cases],
@@ -53,7 +54,7 @@ def cross_session(recording, params, train, test, effects=None, max_effects=2):
         'selected_effects': discovery['selected_effects'],
         'train_heldout_error_m': discovery['after_heldout_error_m'],
         'heldout_error_m': marker_stats(names, cases, judged, length),
-        'carried_mounts_error_m': marker_stats(names, cases, carried, length),
+        'file_mounts_error_m': marker_stats(names, cases, remounted, length),
         'heldout_per_case_m': {c.name: dict(zip(names, row.tolist()))
                                for c, row in zip(cases, case_errors(cases, judged))},
     }
