@@ -106,3 +106,22 @@ def test_no_tracker_no_estimator_work(harness):
     assert int(counts['tensions']) >= 5
     assert h.node._online.feed.estimator.counts['updated'] == 0
     assert h.node._publisher.params is h.node._params
+
+
+def test_unexplained_residual_freezes_and_the_node_keeps_serving(harness):
+    """A 3 mm offset ei_scale cannot explain: health ERROR, frozen and said; still serving."""
+    h = harness(**{'online.parameters': ['ei_scale'], 'online.freeze_after_s': 0.3})
+    stamp = h.now_ns()
+    for k in range(60):
+        stamp += int(20e6)
+        h.solve_one((4.0 + 0.02 * k, 1.0), stamp)
+        x, y, z = _tip_of(h, stamp)
+        h.tracker.publish(_pose(stamp, (x + 0.003, y, z)))
+        h.spin_for(0.01)
+    status = h.wait_diagnostics(lambda d: values(d['online']).get('frozen') == 'True', WAIT_S)
+    online = status['online']
+    assert online.level == b'\x01' and online.message.startswith('frozen: health ERROR')
+    assert status['model health'].level >= b'\x01'     # ERROR, or WARN once the poses stop
+    estimate = values(online)['ei_scale']
+    tip, _ = h.solve_one((5.0, 1.0))            # the node serves on, with the frozen estimate
+    assert values(h.wait_diagnostics(lambda d: True, WAIT_S)['online'])['ei_scale'] == estimate
