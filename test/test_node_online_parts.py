@@ -4,9 +4,15 @@ The live loop of the node in one process (issue 23).
 Live checks of online.parameters, a tracker with the wrong marker count, a tracker that
 stops, and nothing done for the estimator while nothing is on the tracker topics.
 """
+import os
+import re
+
 from geometry_msgs.msg import PoseArray, PoseStamped
-from node_helpers import Harness, qos, unique_namespace, values
+from node_helpers import Harness, qos, ROOT, unique_namespace, values
+import numpy as np
 import pytest
+from softarm_model.analysis.online import observe
+from softarm_model.model import load_params
 from softarm_model.ros import convert as ros_convert
 
 WAIT_S = 60.0
@@ -17,10 +23,12 @@ def harness():
     """Yield a factory of harnesses whose tracker topics are in their own namespace."""
     made = []
 
-    def make(**overrides):
+    def make(params_file=None, **overrides):
         ns = unique_namespace()
+        files = [] if params_file is None else ['--params-file', params_file]
         h = Harness(overrides, namespace=ns,
-                    cli_args=['--ros-args', '-r', f'/tracker/tip_pose:={ns}/tracker/tip_pose',
+                    cli_args=['--ros-args', *files,
+                              '-r', f'/tracker/tip_pose:={ns}/tracker/tip_pose',
                               '-r', f'/tracker/markers:={ns}/tracker/markers'])
         h.tracker = h.probe.create_publisher(PoseStamped, 'tracker/tip_pose', qos(True, 10))
         h.markers_pub = h.probe.create_publisher(PoseArray, 'tracker/markers', qos(True, 10))
@@ -125,3 +133,45 @@ def test_unexplained_residual_freezes_and_the_node_keeps_serving(harness):
     estimate = values(online)['ei_scale']
     tip, _ = h.solve_one((5.0, 1.0))            # the node serves on, with the frozen estimate
     assert values(h.wait_diagnostics(lambda d: True, WAIT_S)['online'])['ei_scale'] == estimate
+
+
+def test_markers_of_a_3d_file_are_used_and_their_residuals_published(harness, tmp_path):
+    """config/soromox.yaml's marker points (the last is the tip): one residual pose each."""
+    text = open(os.path.join(ROOT, 'config', 'soromox.yaml'), encoding='utf-8').read()
+    path = tmp_path / 'soromox.yaml'
+    path.write_text(re.sub(r'(?m)^(/\*\*/)?softarm_shape:', '/**/softarm_shape:', text))
+    params = load_params(str(path))
+    h = harness(str(path))
+    residuals = []
+    h.probe.create_subscription(PoseArray, 'softarm_shape/residual', residuals.append,
+                                qos(True, 100))
+    stamp = h.now_ns()
+    for k in range(5):
+        stamp += int(20e6)
+        tensions = (0.5 + 0.2 * k, 0.3)
+        h.solve_one(tensions, stamp)
+        tip, points, _ = observe(params, tensions, np.ones(2), True)
+        markers = PoseArray()
+        markers.header = ros_convert.header(ros_convert.stamp_from_ns(stamp), 'softarm_base')
+        markers.poses = [_pose(stamp, p).pose for p in points]
+        h.markers_pub.publish(markers)
+        h.spin_for(0.05)
+        h.tracker.publish(_pose(stamp, tip))
+    h.spin_until(lambda: len(residuals) >= 3, WAIT_S)
+    for msg in residuals:
+        assert len(msg.poses) == len(params.markers)        # the tip, then M1 ... M3
+        offsets = [(p.position.x, p.position.y, p.position.z) for p in msg.poses]
+        np.testing.assert_allclose(offsets, 0.0, atol=1e-6)
+    assert h.node._online.feed.rejected['marker_count'] == 0
+    stamp += int(20e6)
+    h.solve_one(tensions, stamp)
+    markers.header = ros_convert.header(ros_convert.stamp_from_ns(stamp), 'softarm_base')
+    markers.poses = markers.poses + markers.poses[:1]      # one too many
+    h.markers_pub.publish(markers)
+    h.spin_for(0.05)
+    h.tracker.publish(_pose(stamp, tip))
+    status = h.wait_diagnostics(lambda d: int(values(d['tracker'])['rejected marker_count']) >= 1,
+                                WAIT_S)
+    assert status['tracker'].message.startswith(
+        'the tracker sends 5 markers (the tip + 4 on /tracker/markers), the params define 4 '
+        '(M1, M2, M3, M4)')

@@ -7,8 +7,9 @@ optional markers), either rejects it with a reason, counted in ``rejected``:
 
 - ``frame``: the pose is not in the arm base frame;
 - ``non_finite``: a coordinate is NaN or infinite;
-- ``marker_count``: the markers are not as many as the params' (``marker_problem`` says
-  so in one line); the tip is still used, alone;
+- ``marker_count``: the markers are not as many as the params' (marker_points: all but the
+  last, the tip; planar flange markers: ``marker_arc``); ``marker_problem`` says so in one
+  line; the tip is still used, alone;
 - ``duplicate``: the same stamp and content as the previous sample;
 - ``stale``: older than the oldest tension kept, or more than ``max_age_s`` older than the
   newest tension;
@@ -114,12 +115,21 @@ class ResidualScorer(OnlineEstimator):
         return self._finish(stamp, tip, tip_m - tip, d2, reason, health)
 
 
-def marker_problem(got, want):
-    """Return the one line of a marker count mismatch ('' if the counts agree)."""
+def marker_problem(got, want, defined=()):
+    """
+    Return the one line of a marker count mismatch ('' if the counts agree).
+
+    ``got`` and ``want``: markers on /tracker/markers; ``defined``: the params' marker_points,
+    the last of which is the tip the tracker pose carries (as replay counts them).
+    """
     if got == want:
         return ''
-    return (f'the tracker sends {got} markers, the params have {want} (marker_points): the '
-            f'markers are not used, the tip pose is')
+    if defined:
+        return (f'the tracker sends {got + 1} markers (the tip + {got} on /tracker/markers), '
+                f'the params define {len(defined)} ({", ".join(m.name for m in defined)}): '
+                f'the markers are not used, the tip pose is')
+    return (f'the tracker sends {got} markers, the params have {want} (no marker_points): '
+            f'the markers are not used, the tip pose is')
 
 
 class LiveFeed:
@@ -152,7 +162,9 @@ class LiveFeed:
         self._pending = deque()
         self.pending_max = int(pending_max)
         arm = arm_params(params)
-        self.marker_count = len(arm.markers) if arm.markers else \
+        self._defined = arm.markers
+        # marker_points: the last is the tip (the tracker pose), the others the PoseArray's.
+        self.marker_count = len(arm.markers) - 1 if arm.markers else \
             (0 if marker_arc is None else len(marker_arc))
         self._params = params
         self._previous = None       # (stamp, tip bytes, markers bytes) of the last sample
@@ -214,7 +226,7 @@ class LiveFeed:
             return self._reject('non_finite')
         if markers is not None and markers.shape[0] != self.marker_count:
             self.rejected['marker_count'] += 1
-            self.problem = marker_problem(markers.shape[0], self.marker_count)
+            self.problem = marker_problem(markers.shape[0], self.marker_count, self._defined)
             markers = None
         key = (stamp, tip.tobytes(), None if markers is None else markers.tobytes())
         if self._previous is not None and key == self._previous:
