@@ -21,12 +21,12 @@ sample was seen (the shape served then), ``poses[1:]`` one per marker (measured 
 predicted); orientations identity. ``tip_pose_cov`` (PoseWithCovarianceStamped, at most
 ``COV_RATE_HZ``, while something subscribes to it): the tip pose of the served params at
 the newest tensions, and the 3x3 position covariance of the tracked tip point
-(``analysis.online.tip_covariance``: the load-cell noise ``online.tension_noise`` and the
-estimator's parameter covariance when online, through the Jacobians) plus ``COV_FLOOR_M``
-squared on the diagonal (a planar arm's z is 0 by construction) so that it is positive
-definite; the orientation is not estimated: its variances are ``ORIENTATION_VARIANCE``
-(rad^2, "unknown"), no cross terms. Model-form error is not in it; the model health
-(residual against the noise floor) shows it.
+(``OnlineEstimator.tip_covariance``: the load-cell noise ``online.tension_noise`` to second
+order and, online, the estimator's parameter covariance with the random walk since its last
+update, through the Jacobians) plus ``COV_FLOOR_M`` squared on the diagonal (a planar arm's
+z is 0 by construction) so that it is positive definite; the orientation is not estimated:
+its variances are ``ORIENTATION_VARIANCE`` (rad^2, "unknown"), no cross terms. Model-form
+error is not in it; the model health (residual against the noise floor) shows it.
 """
 from collections import deque
 import os
@@ -38,7 +38,7 @@ from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceSt
 import numpy as np
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from softarm_model.analysis.live import LiveFeed
-from softarm_model.analysis.online import observe, tip_covariance
+from softarm_model.analysis.online import observe
 from softarm_model.model import save_params
 from softarm_model.names import MARKERS, TRACKER
 from softarm_model.ros import convert as ros_convert
@@ -229,7 +229,9 @@ class OnlineLoop:
 
     def _work(self, item, cov_due):
         """Step the estimator on ``item`` (None: none waiting); return the result to post."""
-        step = markers = None
+        step = markers = cov_msg = None
+        latest = self._latest
+        heard = cov_due and latest is not None and self._cov_pub.get_subscription_count() > 0
         with self._lock:
             feed, generation = self.feed, self._generation
             if item is not None and item[0] == generation:
@@ -238,15 +240,14 @@ class OnlineLoop:
                     markers = self._marker_residual(feed, aligned)
                 step = feed.step(aligned)
             params = feed.params
-            names, cov = feed.names, feed.estimator.covariance if feed.names else None
-        cov_msg = None
-        latest = self._latest
-        if cov_due and latest is not None and self._cov_pub.get_subscription_count() > 0:
-            stamp, tensions, directions = latest
-            position = tip_covariance(params, tensions, directions,
-                                      self.settings.online_tension_noise, names, cov)
-            if np.all(np.isfinite(position)):
-                cov_msg = (stamp, tensions, directions, position)
+            if heard:
+                # The served params' tip: the load cells' noise (to second order) and the
+                # estimates' covariance with the random walk since their last update.
+                stamp, tensions, directions = latest
+                position = feed.estimator.tip_covariance(
+                    tensions, directions, _seconds(stamp), self.settings.online_tension_noise)
+                if np.all(np.isfinite(position)):
+                    cov_msg = (stamp, tensions, directions, position)
         if step is None and cov_msg is None:
             return None
         return generation, step, markers, cov_msg, params
