@@ -61,6 +61,19 @@ def write_params(params, path, source, header):
     save_params(arm_params(params), path, extra=node_extras(source), header=header)
 
 
+def _write_calibration(args, report):
+    """Write calibration.json beside ``--out``; return its path (None: printed as --json)."""
+    report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
+    os.makedirs(report_dir, exist_ok=True)
+    path = os.path.join(report_dir, 'calibration.json')
+    write_atomic(path, json_text(report, indent=1))
+    if args.json:
+        dump_json(report, sys.stdout, indent=1)
+        print()
+        return None
+    return path
+
+
 def _mm(stats):
     return ', '.join(f'{m["name"]} {m["mean"] * 1e3:.1f}/{m["rms"] * 1e3:.1f}' for m in stats)
 
@@ -83,13 +96,8 @@ def calibrate(args, params):
     report.update(bag=args.bags[0], params_in=args.params, params_out=args.out,
                   synthetic=bool(recording.synthetic),
                   messages=messages(account, recording, report.pop('rejected')))
-    report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
-    os.makedirs(report_dir, exist_ok=True)
-    path = os.path.join(report_dir, 'calibration.json')
-    write_atomic(path, json_text(report, indent=1))
-    if args.json:
-        dump_json(report, sys.stdout, indent=1)
-        print()
+    path = _write_calibration(args, report)
+    if path is None:
         return 0
     values = ', '.join(f'{k} {v["value"]:.4g}' for k, v in report['parameters'].items())
     print(f'{args.bags[0]}: {len(report["cases"])} {unit(recording)}, markers '
@@ -148,13 +156,8 @@ def calibrate_series(args, params):
         replay_errors(written, recording, account)
     report.update(bag=args.bags[0], params_in=args.params, params_out=args.out,
                   synthetic=bool(recording.synthetic), messages=account)
-    report_dir = args.report_dir or os.path.dirname(os.path.abspath(args.out))
-    os.makedirs(report_dir, exist_ok=True)
-    path = os.path.join(report_dir, 'calibration.json')
-    write_atomic(path, json_text(report, indent=1))
-    if args.json:
-        dump_json(report, sys.stdout, indent=1)
-        print()
+    path = _write_calibration(args, report)
+    if path is None:
         return 0
     values = ', '.join(f'{k} {v["value"]:.4g}' for k, v in parameters.items())
     print(f'{args.bags[0]}: {result.samples} tracker samples ({result.holds} holds), '
