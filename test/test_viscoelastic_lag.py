@@ -168,3 +168,25 @@ def test_simulate_command_planar_and_three_tendons(tmp_path, capsys):
     assert 'viscoelastic_lag=0.7' in recording.description
     residual = predict(arm, recording).sensor - recording.tip
     assert np.sqrt(np.nanmean(np.sum(residual ** 2, axis=1) / 3)) < 1.3 * Noise().tracker_m
+
+
+def test_a_small_delay_and_a_lag_of_the_same_time_are_named_alike():
+    """
+    1 / (1 + i w tau) ~ exp(-i w tau): on a smooth trajectory a 50 ms delay fits as a lag.
+
+    Whichever is selected, the verdict names the other as indistinguishable (the paired
+    z favours the lag, which also smooths the measured tension noise: no physics).
+    """
+    from softarm_model.analysis.simulate import controller_profile
+    stamps, tensions = controller_profile(40.0, low=1.0, high=8.0, seed=4)
+    truth = EFFECTS['time_offset'].apply(ArmParams(), 0.05)
+    recording = simulate(truth, stamps, tensions, seed=4, description='SYNTHETIC delay')
+    result = discover(recording, ArmParams(), effects=['time_offset', 'viscoelastic_lag'],
+                      max_effects=1)
+    selected = [e.name for e in result.selected_effects]
+    assert selected in (['time_offset'], ['viscoelastic_lag'])
+    value = list(result.selected_effects[0].parameters.values())[0]
+    assert value == pytest.approx(0.05, rel=0.15)
+    alike = result.judgement.indistinguishable
+    other = {'time_offset', 'viscoelastic_lag'} - set(selected)
+    assert alike is not None and [a['effects'] for a in alike['alternatives']] == [list(other)]

@@ -5,7 +5,8 @@ import numpy as np
 
 from softarm_model.analysis import residuals as res
 from softarm_model.analysis.discover.rules import AMBIGUOUS_Z, CLAIM_EXCESS_FRACTION, \
-    CLAIM_FLOOR_FRACTION, CLAIM_FOLD_FRACTION, CLAIM_M, CLAIM_Z, CONFOUNDED_COS, penalised_sse
+    CLAIM_FLOOR_FRACTION, CLAIM_FOLD_FRACTION, CLAIM_M, CLAIM_Z, CONFOUNDED_COS, \
+    DELAY_EQUIVALENT_FRACTION, penalised_sse
 
 
 def compare(ref_heldout, ref_resid, fit_heldout, fit_resid, samples, blocks, floor_m,
@@ -69,10 +70,30 @@ def ambiguous(best, claimable, samples, floor_m):
         mean, se = res._cluster_mean((sq - sq_best)[ok], samples.unit[ok])
         z = mean / se if np.isfinite(se) and se > 0 else math.inf
         worse = math.sqrt(max(mean, 0.0))
-        if z < AMBIGUOUS_Z or worse < material:
-            out.append({'name': other['name'], 'model': other['fit'].names,
-                        'paired_z': float(z), 'worse_rms_m': worse, 'entry': other})
+        equivalent = delay_equivalent(best, other)
+        if z < AMBIGUOUS_Z or worse < material or equivalent:
+            entry = {'name': other['name'], 'model': other['fit'].names,
+                     'paired_z': float(z), 'worse_rms_m': worse, 'entry': other}
+            if equivalent:
+                entry['delay_equivalent'] = True
+            out.append(entry)
     return out
+
+
+def delay_equivalent(a, b):
+    """
+    Return True for a lag (``history``) and a delay (``clock``) fitted to the same time.
+
+    A first-order lag of time constant tau is a delay tau to first order in tau times the
+    frequency (1 / (1 + i w tau) ~ exp(-i w tau)): on a recording without content near
+    1 / tau the two explain the data alike. The paired test then credits the lag with a
+    smoothing of the measured tension noise that no physics causes, so its z means little.
+    """
+    kinds = {a['effect'].kind, b['effect'].kind}
+    if kinds != {'history', 'clock'} or len(a['fit'].values) != len(b['fit'].values):
+        return False
+    va, vb = abs(float(a['fit'].values[-1])), abs(float(b['fit'].values[-1]))
+    return max(va, vb) > 0 and abs(va - vb) <= DELAY_EQUIVALENT_FRACTION * max(va, vb)
 
 
 def attach_confounding(entries):

@@ -10,6 +10,7 @@ CLAIM_EXCESS_FRACTION = 0.10    # ... and this share of the reference's excess M
 CLAIM_FOLD_FRACTION = 0.75      # share of held-out folds that must improve
 CLAIM_Z = 1.5                   # paired per-hold z: the gain is not one hold's
 AMBIGUOUS_Z = 2.0               # the best is not significantly better than the runner-up
+DELAY_EQUIVALENT_FRACTION = 0.25  # a lag tau and a delay within this share: alike (evidence)
 UNIDENTIFIABLE_M = 2e-5         # predictions move less than this over the bounds [m]
 CONFOUNDED_COS = 0.95           # two effects move the predictions (almost) alike
 EXPLAINED_M = 0.25e-3           # excess over the floor still called noise [m]

@@ -75,15 +75,23 @@ def indistinguishable(judgement, names, alike):
     Name the claimable models the held-out data cannot tell from the selected one.
 
     ``alike``: the selected entry's ``ambiguous_with``; those not significantly worse
-    (paired z < ``AMBIGUOUS_Z``) are named (misattribution guard).
+    (paired z < ``AMBIGUOUS_Z``), and a lag and a delay fitted to the same time
+    (``evidence.delay_equivalent``), are named (misattribution guard).
     """
-    others = [{'effects': list(a['model']), 'paired_z': float(a['paired_z']),
-               'worse_rms_m': float(a['worse_rms_m'])}
-              for a in alike if a['paired_z'] < AMBIGUOUS_Z]
+    others = []
+    for a in alike:
+        if a['paired_z'] < AMBIGUOUS_Z or a.get('delay_equivalent'):
+            others.append({'effects': list(a['model']), 'paired_z': float(a['paired_z']),
+                           'worse_rms_m': float(a['worse_rms_m'])})
+            if a.get('delay_equivalent'):
+                others[-1]['delay_equivalent'] = True
     if not others:
         return judgement
-    shown = '; '.join(f'{"+".join(o["effects"])} (paired z = {o["paired_z"]:.2f})'
-                      for o in others)
+    shown = '; '.join(f'{"+".join(o["effects"])} (' + (
+        'a lag and a delay of the same time agree to first order; the paired z '
+        f'{o["paired_z"]:.2f} credits the lag with smoothing the tension noise'
+        if o.get('delay_equivalent') else f'paired z = {o["paired_z"]:.2f}') + ')'
+        for o in others)
     note = (f'the held-out data do not tell the selected {"+".join(names)} from {shown}: '
             'either may be the cause (their fits are in candidates); a recording that '
             'separates them is needed to decide')
