@@ -175,7 +175,9 @@ def test_staircase_calibration_predicts_an_unseen_smooth_trajectory(tmp_path):
     # Scaling EI helps the nominal file, not the calibrated one.
     [nominal], [good] = scores['nominal']['candidates'], scores['calibrated']['candidates']
     assert nominal['claimable'] and not good['claimable']
-    assert good['parameters']['ei_scale'] == pytest.approx(1.0, abs=0.01)
+    # On the calibrated file the coarse fit of ei_scale removes next to nothing, so it is
+    # screened out before the held-out blocks (discover's 3-D screen).
+    assert good['screened_rms_m'] < 0.05e-3 and good['parameters']['ei_scale'] is None
 
 
 def test_tension_names_not_the_params_tendons_are_one_line(tmp_path, capsys):

@@ -271,10 +271,10 @@ def _evidence(report):
                   '|---|---|---|---|---|---|---|---|---|---|']
         notes = []
         for c in stage:
-            if not c['identifiable']:
+            if not c['identifiable'] or 'screened_rms_m' in c:
                 lines.append(f'| {_named(c)} | - | - | - | - | - | - | - | - | '
-                             'unidentifiable |')
-                notes.append(f'- {c["name"]}: {c["note"]}.')
+                             f'{"screened out" if c["identifiable"] else "unidentifiable"} |')
+                notes.append(f'- {_named(c)}: {c["note"]}.')
                 continue
             value = '; '.join(f'{k} {v:.4g}' if len(c['parameters']) > 1 else f'{v:.4g}'
                               for k, v in c['parameters'].items())

@@ -10,7 +10,7 @@ from softarm_model.analysis.discover.rules import AMBIGUOUS_Z, CLAIM_EXCESS_FRAC
 
 
 def compare(ref_heldout, ref_resid, fit_heldout, fit_resid, samples, blocks, floor_m,
-            n_new=1):
+            n_new=1, axes=2):
     """Evidence that a model beats a reference on held-out data, and the claim rule."""
     sq_ref = np.sum(ref_heldout ** 2, axis=1)
     sq_fit = np.sum(fit_heldout ** 2, axis=1)
@@ -28,7 +28,7 @@ def compare(ref_heldout, ref_resid, fit_heldout, fit_resid, samples, blocks, flo
     fraction = res._autocorrelation(ref_resid, samples)['effective_fraction'] \
         if samples.size > 12 else 1.0
     n_eff = max(2.0 * np.count_nonzero(ok) * fraction, 2.0)
-    sse_ref, sse_fit = penalised_sse(ref_resid), penalised_sse(fit_resid)
+    sse_ref, sse_fit = penalised_sse(ref_resid, axes), penalised_sse(fit_resid, axes)
     delta_bic = float(n_eff * math.log(max(sse_fit, 1e-300) / max(sse_ref, 1e-300)) +
                       n_new * math.log(n_eff))
     floor2 = (floor_m or 0.0) ** 2

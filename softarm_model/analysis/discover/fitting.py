@@ -167,6 +167,17 @@ class Discoverer:
         value = found.x if found.fun <= sse[best] else grid[best]
         return float(value), sensitivity
 
+    def coarse_gain(self, base, effect, value):
+        """Return the RMS [m] that ``value`` of ``effect`` removes on the coarse-fit rows."""
+        rows = self.fit_rows
+        before = self.model.residual(base, rows, 'fit')[:, :self.axes]
+        after = self.model.residual(effect.apply(base, value), rows, 'fit')[:, :self.axes]
+        ok = np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1)
+        if not ok.any():
+            return 0.0
+        gain = np.mean(np.sum(before[ok] ** 2, axis=1)) - np.mean(np.sum(after[ok] ** 2, axis=1))
+        return math.sqrt(max(float(gain), 0.0))
+
     def multi_start(self, base, effect):
         """
         Start a multi-parameter effect at its current values: (values, sensitivity [m]).

@@ -11,7 +11,7 @@ from softarm_model.analysis.discover.predictor import with_effects
 from softarm_model.analysis.discover.report import build_report, marker_figures, \
     replay_figures, Scores
 from softarm_model.analysis.discover.rules import BEAM, CLAIM_FLOOR_FRACTION, CLAIM_M, mse3, \
-    UNIDENTIFIABLE_M
+    SCREEN_FRACTION, UNIDENTIFIABLE_M
 from softarm_model.analysis.discover.verdict import indistinguishable, judge, Judgement, \
     orientation_measured, stand_in
 from softarm_model.analysis.holds import find_holds
@@ -142,11 +142,19 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
                     entry.update(identifiable=False, fit=None, evidence=None)
                     entries.append(entry)
                     continue
+                if job.axes == 3 and len(parts) == 1:
+                    removed = job.coarse_gain(base, parts[0], value[0])
+                    if removed < SCREEN_FRACTION * max(CLAIM_M, CLAIM_FLOOR_FRACTION *
+                                                       (floor or 0.0)):
+                        entry.update(identifiable=True, fit=None, evidence=None,
+                                     screened_rms_m=removed)
+                        entries.append(entry)
+                        continue
                 start = list(current.values if current else []) + list(value)
                 fit = job.fit(model, start, sensitivity)
                 entry.update(identifiable=True, fit=fit,
                              evidence=compare(ref_heldout, ref_resid, fit.heldout, fit.resid,
-                                              samples, job.blocks, floor))
+                                              samples, job.blocks, floor, axes=job.axes))
                 entries.append(entry)
         stages.append(entries)
         claimable = [e for e in entries if e['evidence'] and e['evidence']['claimable']]

@@ -56,6 +56,13 @@ def candidate_entry(entry, base_rmse, params):
         out['tendon'] = effect.tendon
     out.update(identifiable=entry['identifiable'], sensitivity_m=entry['sensitivity_m'])
     parts = parts_of(effect, params)
+    if 'screened_rms_m' in entry:
+        out.update(parameters={_quantity(p): None for p in parts}, heldout_rmse_m=base_rmse,
+                   score=None, claimable=False, screened_rms_m=entry['screened_rms_m'],
+                   note='screened out: its coarse fit removes '
+                        f'{entry["screened_rms_m"] * 1e3:.3f} mm RMS in sample, less than '
+                        'half of what a claim needs, so it is not fitted on held-out blocks')
+        return out
     if not entry['identifiable']:
         steps = ', '.join(f'{_quantity(p)} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
                           for p in parts)

@@ -20,6 +20,9 @@ FIT_SAMPLES = 2000              # samples for the coarse fit (decimated evenly)
 # and the Gauss-Newton Jacobian is differenced at one sample per residual bin (BIN_S):
 # within 0.1 s it does not change beyond the finite-difference error.
 FIT_SAMPLES_3D = 1000
+# ... and a candidate whose coarse fit removes less than this share of the RMS a claim
+# needs (in sample, which a held-out gain does not exceed) is not fitted on the blocks.
+SCREEN_FRACTION = 0.5
 GRID_POINTS = 9
 STEP_FRACTION = 0.01            # finite-difference step, share of the bounds
 JACKKNIFE_GROUPS = 20
