@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from softarm_model.analysis.online import DEFAULT_SIGMA_M, ERROR_RATIO, GATE_PROBABILITY, \
-    HEALTH_WINDOW_S, LEVELS, observe, OnlineEstimator, SIGMA_FLOOR_M, WARN_RATIO
+    HEALTH_WINDOW_S, LEVELS, observe, online_run, OnlineEstimator, SIGMA_FLOOR_M, WARN_RATIO
 from softarm_model.model import effects
 from softarm_model.model.directions import DirectionTracker
 from softarm_model.model.effects import arm_params
@@ -328,21 +328,7 @@ def health_line(step, floor_m):
 
 def run_from_steps(feed, steps, cpu_s=0.0):
     """Return the ``analysis.online.OnlineRun`` of ``steps`` (``feed.feed``'s answer)."""
-    from softarm_model.analysis.online import OnlineRun
-    estimator, k = feed.estimator, len(feed.names)
-
-    def column(get, width):
-        return np.array([get(s) for s in steps], dtype=float).reshape(len(steps), width)
-
-    return OnlineRun(
-        names=feed.names, stamps=np.array([s.stamp for s in steps], dtype=float),
-        estimates=column(lambda s: s.estimate, k), sigmas=column(lambda s: s.sigma, k),
-        predicted=column(lambda s: s.predicted, 3), residual=column(lambda s: s.residual, 3),
-        accepted=np.array([s.accepted for s in steps], bool),
-        level=np.array([LEVELS.index(s.health.level) for s in steps], int),
-        ratio=np.array([s.health.ratio for s in steps]), counts=dict(estimator.counts),
-        final=estimator.estimates(), frozen=estimator.frozen,
-        at_bound=tuple(bool(b) for b in estimator.at_bound), cpu_s=cpu_s)
+    return online_run(feed.estimator, feed.names, steps, cpu_s)
 
 
 def feed_recording(feed, recording, rows=None, use_markers=True):

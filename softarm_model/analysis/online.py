@@ -565,17 +565,22 @@ def run_online(estimator, stamps, tensions, directions, tip, markers=None):
                             None if markers is None else markers[i])
              for i, t in enumerate(stamps)]
     cpu = time.process_time() - started
-    k = len(estimator.names)
+    return online_run(estimator, estimator.names, steps, cpu)
+
+
+def online_run(estimator, names, steps, cpu_s=0.0):
+    """Return the ``OnlineRun`` of ``estimator``'s ``steps`` for ``names`` (stamp order)."""
+    k = len(names)
 
     def column(get, width):
-        return np.array([get(s) for s in steps]).reshape(len(steps), width)
+        return np.array([get(s) for s in steps], dtype=float).reshape(len(steps), width)
 
     return OnlineRun(
-        names=estimator.names, stamps=np.asarray(stamps, dtype=float),
+        names=names, stamps=np.array([s.stamp for s in steps], dtype=float),
         estimates=column(lambda s: s.estimate, k), sigmas=column(lambda s: s.sigma, k),
         predicted=column(lambda s: s.predicted, 3), residual=column(lambda s: s.residual, 3),
         accepted=np.array([s.accepted for s in steps], bool),
         level=np.array([LEVELS.index(s.health.level) for s in steps], int),
         ratio=np.array([s.health.ratio for s in steps]), counts=dict(estimator.counts),
         final=estimator.estimates(), frozen=estimator.frozen,
-        at_bound=tuple(bool(b) for b in estimator.at_bound), cpu_s=cpu)
+        at_bound=tuple(bool(b) for b in estimator.at_bound), cpu_s=cpu_s)
