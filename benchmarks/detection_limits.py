@@ -115,7 +115,8 @@ def detection(seeds):
                 if names[:1] == [name]:
                     found += 1
                     exact += names == [name]
-                    lo, hi = report['selected_effects'][0]['ci95'][EFFECTS[name].parameter]
+                    part = EFFECTS[name].components[0]
+                    lo, hi = report['selected_effects'][0]['ci95'][part.parameter]
                     covered += lo <= value <= hi
                 floor = report['noise_floor_m']
                 ratio.append(report['after']['heldout_rmse_m'] / floor)
@@ -156,7 +157,7 @@ def coverage(seeds):
             report = run(EFFECTS[name].apply(PAPER, value), 'standard', Noise(), 500 + seed,
                          effects=[name], max_effects=1)
             candidate = report['candidates'][0]
-            parameter = EFFECTS[name].parameter
+            parameter = EFFECTS[name].components[0].parameter
             lo, hi = candidate['ci95'][parameter]
             estimates.append(candidate['parameters'][parameter])
             inside += lo <= value <= hi
@@ -645,7 +646,7 @@ def print_detection(out, seeds):
     print('|---|---|')
     for name, limit in limits.items():
         print(f'| {name} | {"above the ladder" if limit is None else f"{limit:g}"} '
-              f'{EFFECTS[name].parameter} |')
+              f'{EFFECTS[name].components[0].parameter} |')
 
 
 def print_table_head(title, header):

@@ -92,11 +92,11 @@ def test_undeclared_effect_is_found_and_recovered(name):
     value = CASES[name][0]
     assert [e['name'] for e in report['selected_effects']] == [name]
     effect = report['selected_effects'][0]
-    parameter = EFFECTS[name].parameter
-    lo, hi = effect['ci95'][parameter]
+    part, = EFFECTS[name].components      # a planar arm's one parameter
+    lo, hi = effect['ci95'][part.parameter]
     assert lo <= value <= hi, (effect['parameters'], (lo, hi))
     # The interval is informative: narrower than a tenth of the plausible range.
-    assert hi - lo < 0.1 * np.ptp(EFFECTS[name].bounds)
+    assert hi - lo < 0.1 * np.ptp(part.bounds)
     floor = report['noise_floor_m']
     assert report['after']['heldout_rmse_m'] <= 1.08 * floor
     assert report['baseline']['heldout_rmse_m'] > report['after']['heldout_rmse_m'] + 1e-4
