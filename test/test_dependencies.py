@@ -31,6 +31,7 @@ DECLARED = {
     'nav_msgs': ('nav_msgs', 'ros-jazzy-common-interfaces'),
     'visualization_msgs': ('visualization_msgs', 'ros-jazzy-common-interfaces'),
     'diagnostic_msgs': ('diagnostic_msgs', 'ros-jazzy-common-interfaces'),
+    'std_srvs': ('std_srvs', 'ros-jazzy-common-interfaces'),
     'rosgraph_msgs': ('rosgraph_msgs', 'ros-jazzy-rclpy'),
     # Optional (ros/tf.py imports it if there), not on PyPI: scripts/make_tf2_msgs.py builds it.
     'tf2_msgs': ('tf2_msgs', None),
