@@ -85,6 +85,14 @@ def test_all_tensions_rejected_is_a_clear_error(tmp_path, recording, capsys, fau
         'unknown_names': lambda i: _joint(t0 + i * 10 ** 7, ('a', 'b'), [1.0, 0.0]),
     }[fault]
     bag = _bag_with_tension_payloads(tmp_path, recording, [make(i) for i in range(50)])
+    if fault in ('three_names', 'unknown_names'):
+        # Other tendons than the params': one line naming both lists (issue 22).
+        with pytest.raises(ValueError, match=r"the bag's tensions name the tendons \["):
+            read_recording(bag)
+        code, _ = _replay(bag, tmp_path / 'out')
+        assert code == 1
+        _one_line_error(capsys, "the params ['tendon_1', 'tendon_2']")
+        return
     _, account = read_recording(bag)                     # before: IndexError in finish
     assert account['topics'][TENSIONS]['used'] == 0
     assert account['topics'][TENSIONS]['read'] == 50
