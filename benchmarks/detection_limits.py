@@ -253,15 +253,10 @@ def controller_coverage(seeds, show=None):
                 found += bool(report['selected_effects'])
                 for p in true:
                     got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
-            for p, t in true.items():
-                est = np.array(got[p])
-                inside = int(np.sum((est[:, 1] <= t) & (t <= est[:, 2])))
-                rows.append((kind, name, p, t, found, inside, seeds,
-                             float(np.std(est[:, 0], ddof=1)) if seeds > 1 else float('nan'),
-                             float(np.mean(est[:, 2] - est[:, 1])) / 2 / 1.96,
-                             float(np.mean(est[:, 0])) - t))
+            for row in _coverage_rows(kind, name, true, found, got, seeds):
+                rows.append(row)
                 if show:
-                    show(rows[-1])
+                    show(row)
     return rows
 
 
@@ -271,29 +266,18 @@ def controller_detection(seeds, show=None):
     for kind in ('antagonistic', 'controller'):
         for name, ladder in CONTROLLER_LADDER.items():
             effect = EFFECTS[name]
-            parameters = [p.parameter for p in effect.components]
+            parts = list(zip([p.parameter for p in effect.components], _values(effect.null)))
             for value in ladder:
                 truth = effect.apply(PAPER, value)
-                right = within = covered = named = 0
+                true = dict(zip([p for p, _ in parts], _values(value)))
+                hits = np.zeros(4, int)     # right, named, within, covered
                 ratio, seconds = [], []
                 for seed in range(seeds):
                     report = controller_run(truth, kind, 900 + seed)
                     seconds.append(report['seconds'])
-                    names = [e['name'] for e in report['selected_effects']]
                     ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
-                    alike = report['verdict'].get('indistinguishable') or {}
-                    named += names == [name] or \
-                        [name] in [a['effects'] for a in alike.get('alternatives', [])]
-                    if names != [name]:
-                        continue
-                    right += 1
-                    sel = report['selected_effects'][0]
-                    true = dict(zip(parameters, _values(value)))
-                    null = dict(zip(parameters, _values(effect.null)))
-                    within += all(abs(sel['parameters'][p] - true[p]) <=
-                                  0.3 * abs(true[p] - null[p]) for p in parameters)
-                    covered += all(sel['ci95'][p][0] <= true[p] <= sel['ci95'][p][1]
-                                   for p in parameters)
+                    hits += _judge(report, name, true, parts)[1]
+                right, named, within, covered = (int(h) for h in hits)
                 rows.append((kind, name, value, right, named, within, covered, seeds,
                              float(np.max(ratio)), float(np.max(seconds))))
                 if show:
@@ -449,6 +433,40 @@ def misplaced_tendon(params, tendon='tendon_2', by=MISPLACED_ANGLE_RAD):
         for t in params.tendons))
 
 
+def _judge(report, name, true, parts):
+    """
+    Score one detection run against the truth ``true`` ({parameter: value}) of ``name``.
+
+    ``parts``: [(parameter, null)]. Return (the selected labels, (right effect set, right
+    set or the truth named indistinguishable, each parameter within 30 %, the truth in
+    every 95 % interval)), each 0 or 1.
+    """
+    names = [entry_label(e) for e in report['selected_effects']]
+    alike = report['verdict'].get('indistinguishable') or {}
+    named = names == [name] or \
+        [name] in [a['effects'] for a in alike.get('alternatives', [])]
+    if names != [name]:
+        return names, (0, int(named), 0, 0)
+    sel = report['selected_effects'][0]
+    within = all(abs(sel['parameters'][p] - true[p]) <= 0.3 * abs(true[p] - null)
+                 for p, null in parts)
+    covered = all(sel['ci95'][p][0] <= true[p] <= sel['ci95'][p][1] for p, _ in parts)
+    return names, (1, 1, int(within), int(covered))
+
+
+def _coverage_rows(kind, name, true, found, got, seeds):
+    """Return the coverage table's rows: per parameter, inside, SD, half width, bias."""
+    rows = []
+    for p, t in true.items():
+        est = np.array(got[p])
+        inside = int(np.sum((est[:, 1] <= t) & (t <= est[:, 2])))
+        rows.append((kind, name, p, t, found, inside, seeds,
+                     float(np.std(est[:, 0], ddof=1)) if seeds > 1 else float('nan'),
+                     float(np.mean(est[:, 2] - est[:, 1])) / 2 / 1.96,
+                     float(np.mean(est[:, 0])) - t))
+    return rows
+
+
 def entry_label(entry):
     """Return the label of a report entry: ``tendon_bias.tendon_2`` for per-tendon ones."""
     return f"{entry['name']}.{entry['tendon']}" if entry.get('tendon') else entry['name']
@@ -490,25 +508,16 @@ def controller3d_detection(seeds, show=None):
             for value in ladder:
                 truth = effect.apply(ARM3D, value)
                 true = dict(zip([p for p, _ in parts], _values(value)))
-                right = within = covered = named = 0
+                hits = np.zeros(4, int)     # right, named, within, covered
                 ratio, seconds, claims = [], [], []
                 for seed in range(seeds):
                     report = controller3d_run(truth, kind, 900 + seed)
                     seconds.append(report['seconds'])
-                    names = [entry_label(e) for e in report['selected_effects']]
-                    claims.append('+'.join(names) or 'none')
                     ratio.append(report['after']['heldout_rmse_m'] / report['noise_floor_m'])
-                    alike = report['verdict'].get('indistinguishable') or {}
-                    named += names == [name] or \
-                        [name] in [a['effects'] for a in alike.get('alternatives', [])]
-                    if names != [name]:
-                        continue
-                    right += 1
-                    sel = report['selected_effects'][0]
-                    within += all(abs(sel['parameters'][p] - true[p]) <= 0.3 * abs(true[p] - null)
-                                  for p, null in parts)
-                    covered += all(sel['ci95'][p][0] <= true[p] <= sel['ci95'][p][1]
-                                   for p, _ in parts)
+                    names, hit = _judge(report, name, true, parts)
+                    claims.append('+'.join(names) or 'none')
+                    hits += hit
+                right, named, within, covered = (int(h) for h in hits)
                 rows.append((kind, name, value, right, named, within, covered, seeds,
                              float(np.max(ratio)), float(np.max(seconds)), claims))
                 if show:
@@ -562,15 +571,10 @@ def controller3d_coverage(seeds, show=None):
                 found += bool(report['selected_effects'])
                 for p in true:
                     got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
-            for p, t in true.items():
-                est = np.array(got[p])
-                inside = int(np.sum((est[:, 1] <= t) & (t <= est[:, 2])))
-                rows.append((kind, name, p, t, found, inside, seeds,
-                             float(np.std(est[:, 0], ddof=1)) if seeds > 1 else float('nan'),
-                             float(np.mean(est[:, 2] - est[:, 1])) / 2 / 1.96,
-                             float(np.mean(est[:, 0])) - t))
+            for row in _coverage_rows(kind, name, true, found, got, seeds):
+                rows.append(row)
                 if show:
-                    show(rows[-1])
+                    show(row)
     return rows
 
 
