@@ -7,6 +7,8 @@ or another engineer's run.
 """
 import itertools
 import os
+import signal
+import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,6 +40,16 @@ _COUNTER = itertools.count()
 def unique_namespace():
     """Return a namespace no other harness of this or another run uses."""
     return f'/t{os.getpid()}_{next(_COUNTER)}'
+
+
+def stop_process(proc, timeout=30):
+    """SIGINT a node process (killed if it hangs); return its stdout and stderr."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()
 
 
 def ros_env():

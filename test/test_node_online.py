@@ -10,13 +10,13 @@ tracker poses are counted by reason and leave the estimate, and every tension is
 Waits are generous: the machine is shared and loaded.
 """
 import os
-import signal
 import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
-from node_helpers import CONFIG, joint_state, Probe, qos, ros_env, unique_namespace, values
+from node_helpers import CONFIG, joint_state, Probe, qos, ros_env, stop_process, \
+    unique_namespace, values
 import numpy as np
 import pytest
 from softarm_model.bag import read_recording
@@ -49,15 +49,6 @@ def _start(config, ns):
            '-r', f'/tracker/markers:={ns}/tracker/markers']
     return subprocess.Popen(cmd, env=ros_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-
-
-def _stop(proc):
-    proc.send_signal(signal.SIGINT)
-    try:
-        return proc.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.communicate()
 
 
 def _pose(stamp_ns, xyz, frame='softarm_base'):
@@ -128,7 +119,7 @@ class _Run:
         return next(d for d in self.diags[start:] if predicate(d))
 
     def close(self):
-        out, err = _stop(self.proc)
+        out, err = stop_process(self.proc)
         self.probe.close()
         return out, err
 

@@ -6,7 +6,6 @@ core's shape (to 1e-9 m, stamps echoed), publishes diagnostics, exits 0 on SIGIN
 a traceback, and exits 1 with a one-line reason on a bad configuration.
 """
 import os
-import signal
 import subprocess
 import time
 
@@ -14,7 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from node_helpers import (assert_path, assert_tip, CONFIG, expected, joint_state, Probe, qos,
-                          ros_env, unique_namespace)
+                          ros_env, stop_process, unique_namespace)
 import pytest
 from sensor_msgs.msg import JointState
 from softarm_model.model import load_params
@@ -29,16 +28,6 @@ def _command(prefix, *extra, config=CONFIG):
     for topic in ('tendon_tensions', 'tip_pose', 'shape', 'shape_markers', '/diagnostics'):
         cmd += ['-r', f'{topic}:={prefix}/{topic.lstrip("/")}']
     return cmd + list(extra)
-
-
-def _stop(proc):
-    """SIGINT the node (killed if it hangs); return its stdout and stderr."""
-    proc.send_signal(signal.SIGINT)
-    try:
-        return proc.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.communicate()
 
 
 @pytest.fixture
@@ -89,7 +78,7 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
                          '/softarm_shape: internal', '/softarm_shape: model health',
                          '/softarm_shape: online', '/softarm_shape: tracker'}
     finally:
-        out, err = _stop(proc)
+        out, err = stop_process(proc, timeout=20)
     assert proc.returncode == 0, err
     assert 'Traceback' not in err and 'Traceback' not in out, err
 
@@ -125,7 +114,7 @@ def test_three_tendon_file_starts_and_answers_in_3d(probe):
                                                       if m.header.stamp == want))
         assert abs(positions[:, 2] - result.z).max() < 1e-9
     finally:
-        out, err = _stop(proc)
+        out, err = stop_process(proc, timeout=20)
     assert proc.returncode == 0, err
     assert 'Traceback' not in err and 'Traceback' not in out, err
 
