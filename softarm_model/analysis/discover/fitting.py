@@ -167,10 +167,14 @@ class Discoverer:
         value = found.x if found.fun <= sse[best] else grid[best]
         return float(value), sensitivity
 
-    def coarse_gain(self, base, effect, value):
-        """Return the RMS [m] that ``value`` of ``effect`` removes on the coarse-fit rows."""
+    def coarse_gain(self, base_resid, base, effect, value):
+        """
+        Return the RMS [m] that ``value`` of ``effect`` removes on the coarse-fit rows.
+
+        ``base_resid``: the residual of ``base`` on every analysed sample (already solved).
+        """
         rows = self.fit_rows
-        before = self.model.residual(base, rows, 'fit')[:, :self.axes]
+        before = base_resid[rows, :self.axes]
         after = self.model.residual(effect.apply(base, value), rows, 'fit')[:, :self.axes]
         ok = np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1)
         if not ok.any():

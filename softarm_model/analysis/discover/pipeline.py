@@ -143,7 +143,7 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
                     entries.append(entry)
                     continue
                 if job.axes == 3 and len(parts) == 1:
-                    removed = job.coarse_gain(base, parts[0], value[0])
+                    removed = job.coarse_gain(ref_resid, base, parts[0], value[0])
                     if removed < SCREEN_FRACTION * max(CLAIM_M, CLAIM_FLOOR_FRACTION *
                                                        (floor or 0.0)):
                         entry.update(identifiable=True, fit=None, evidence=None,
