@@ -43,6 +43,7 @@ import time
 import numpy as np
 
 from softarm_model.analysis.discover import discover
+from softarm_model.analysis.discover.report import entry_label
 from softarm_model.analysis.simulate import (add_faults, antagonistic_profile, controller_profile,
                                              creep, Faults, hold_profile, Noise, out_of_plane,
                                              simulate, sweep_levels, tracker_rotation)
@@ -422,7 +423,7 @@ def candidate3d(name):
 
 def parts3d(effect):
     """Return [(name in the report entry, null)] of the 3-D arm's parts of ``effect``."""
-    return [(getattr(p, 'quantity', None) or p.parameter, p.null)
+    return [(effects.quantity(p), p.null)
             for p in effects.parts_of(effect, ARM3D)]
 
 
@@ -465,11 +466,6 @@ def _coverage_rows(kind, name, true, found, got, seeds):
                      float(np.mean(est[:, 2] - est[:, 1])) / 2 / 1.96,
                      float(np.mean(est[:, 0])) - t))
     return rows
-
-
-def entry_label(entry):
-    """Return the label of a report entry: ``tendon_bias.tendon_2`` for per-tendon ones."""
-    return f"{entry['name']}.{entry['tendon']}" if entry.get('tendon') else entry['name']
 
 
 def best_candidate(report):

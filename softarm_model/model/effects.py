@@ -199,6 +199,11 @@ def label(effect):
     return f'{effect.name}.{item}' if item else effect.name
 
 
+def quantity(part):
+    """Return a scalar part's name inside its report entry (a per-tendon effect's quantity)."""
+    return getattr(part, 'quantity', None) or part.parameter
+
+
 def _registration_part(parameter, field, bound, meaning):
     return Effect('tracker_registration', parameter, field, 0.0, (-bound, bound), 'sensor',
                   meaning)

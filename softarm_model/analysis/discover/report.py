@@ -6,12 +6,7 @@ import numpy as np
 from softarm_model.analysis import replay
 from softarm_model.analysis.discover.rules import GRID_POINTS, mse3, rmse
 from softarm_model.model import EFFECTS
-from softarm_model.model.effects import catalog, label, parts_of
-
-
-def _quantity(part):
-    """Return a parameter's name inside its entry (a per-tendon effect's quantity)."""
-    return getattr(part, 'quantity', None) or part.parameter
+from softarm_model.model.effects import catalog, label, parts_of, quantity
 
 
 def _meaning(part):
@@ -32,7 +27,7 @@ def effect_entries(fit, names=None):
                 entry['tendon'] = part.tendon
             entry.update({'parameters': {}, 'ci95': {}, 'se': {}, 'bounds': {},
                           'at_bound': False, 'near_bound': [], 'meaning': _meaning(part)})
-        name = _quantity(part)
+        name = quantity(part)
         entry['parameters'][name] = float(fit.values[j])
         entry['ci95'][name] = [float(v) for v in fit.ci[j]]
         entry['se'][name] = float(fit.se[j])
@@ -57,16 +52,16 @@ def candidate_entry(entry, base_rmse, params):
     out.update(identifiable=entry['identifiable'], sensitivity_m=entry['sensitivity_m'])
     parts = parts_of(effect, params)
     if 'screened_rms_m' in entry:
-        out.update(parameters={_quantity(p): None for p in parts}, heldout_rmse_m=base_rmse,
+        out.update(parameters={quantity(p): None for p in parts}, heldout_rmse_m=base_rmse,
                    score=None, claimable=False, screened_rms_m=entry['screened_rms_m'],
                    note='screened out: its coarse fit removes '
                         f'{entry["screened_rms_m"] * 1e3:.3f} mm RMS in sample, less than '
                         'half of what a claim needs, so it is not fitted on held-out blocks')
         return out
     if not entry['identifiable']:
-        steps = ', '.join(f'{_quantity(p)} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
+        steps = ', '.join(f'{quantity(p)} by {(p.bounds[1] - p.bounds[0]) / (GRID_POINTS - 1):g}'
                           for p in parts)
-        out.update(parameters={_quantity(p): None for p in parts},
+        out.update(parameters={quantity(p): None for p in parts},
                    heldout_rmse_m=base_rmse, score=None, claimable=False,
                    note='unidentifiable: for these data the predictions do not move when '
                         f'{steps} either side of its current value, so it is not fitted')
@@ -75,7 +70,7 @@ def candidate_entry(entry, base_rmse, params):
     own, = effect_entries(fit, {label(effect)})
     out.update({'parameters': own['parameters'], 'ci95': own['ci95'],
                 'near_bound': own['near_bound'],
-                'model_parameters': {_entry_label(e): e['parameters']
+                'model_parameters': {entry_label(e): e['parameters']
                                      for e in effect_entries(fit)},
                 'heldout_rmse_m': rmse(ev['heldout_mse']), 'score': ev['score'],
                 'removed_rms_m': ev['removed_rms_m'], 'needed_rms_m': ev['needed_rms_m'],
@@ -83,7 +78,7 @@ def candidate_entry(entry, base_rmse, params):
                 'paired_z': ev['paired_z'], 'delta_bic': ev['delta_bic'],
                 'checks': ev['checks'], 'claimable': ev['claimable'],
                 'at_bound': any(b == 'at' for b in fit.at_bound), 'model': fit.names,
-                'fold_values': {_quantity(e): [float(v) for v in fit.fold_values[:, j]]
+                'fold_values': {quantity(e): [float(v) for v in fit.fold_values[:, j]]
                                 for j, e in enumerate(fit.effects)
                                 if label(e) == label(effect)}})
     if 'confounded_with' in entry:
@@ -96,8 +91,9 @@ def candidate_entry(entry, base_rmse, params):
     return out
 
 
-def _entry_label(entry):
-    return f"{entry['name']}.{entry['tendon']}" if 'tendon' in entry else entry['name']
+def entry_label(entry):
+    """Return the label of a report entry: ``tendon_bias.tendon_2`` for per-tendon ones."""
+    return f"{entry['name']}.{entry['tendon']}" if entry.get('tendon') else entry['name']
 
 
 @dataclass(frozen=True)
