@@ -244,17 +244,11 @@ def controller_coverage(seeds, show=None):
             effect = EFFECTS[name]
             value = ladder[1]
             true = dict(zip([p.parameter for p in effect.components], _values(value)))
-            found, got = 0, {p: [] for p in true}
-            for seed in range(seeds):
-                rec = simulate(effect.apply(PAPER, value),
-                               *controller_profiles(kind, 1100 + seed),
-                               noise=CONTROLLER_NOISE, seed=1100 + seed)
-                report = report_dict(discover(rec, PAPER, effects=[name], max_effects=1))
-                chosen = report['selected_effects'] or report['candidates']
-                found += bool(report['selected_effects'])
-                for p in true:
-                    got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
-            for row in _coverage_rows(kind, name, true, found, got, seeds):
+            reports = [report_dict(discover(
+                simulate(effect.apply(PAPER, value), *controller_profiles(kind, 1100 + seed),
+                         noise=CONTROLLER_NOISE, seed=1100 + seed),
+                PAPER, effects=[name], max_effects=1)) for seed in range(seeds)]
+            for row in _coverage_rows(kind, name, true, reports):
                 rows.append(row)
                 if show:
                     show(row)
@@ -455,8 +449,20 @@ def _judge(report, name, true, parts):
     return names, (1, 1, int(within), int(covered))
 
 
-def _coverage_rows(kind, name, true, found, got, seeds):
-    """Return the coverage table's rows: per parameter, inside, SD, half width, bias."""
+def _coverage_rows(kind, name, true, reports):
+    """
+    Return the coverage table's rows of one effect's ``reports`` (one per seed).
+
+    Per parameter of ``true``: claimed, truth inside, SD, mean half width / 1.96, bias. The
+    estimate is the selected one, else the (only) candidate's.
+    """
+    seeds = len(reports)
+    found = sum(bool(r['selected_effects']) for r in reports)
+    got = {p: [] for p in true}
+    for report in reports:
+        chosen = report['selected_effects'] or report['candidates']
+        for p in true:
+            got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
     rows = []
     for p, t in true.items():
         est = np.array(got[p])
@@ -559,15 +565,10 @@ def controller3d_coverage(seeds, show=None):
             effect = candidate3d(name)
             value = ladder[1]
             true = dict(zip([p for p, _ in parts3d(effect)], _values(value)))
-            found, got = 0, {p: [] for p in true}
-            for seed in range(seeds):
-                report = controller3d_run(effect.apply(ARM3D, value), kind, 1100 + seed,
-                                          effects=[name], max_effects=1)
-                chosen = report['selected_effects'] or report['candidates']
-                found += bool(report['selected_effects'])
-                for p in true:
-                    got[p].append((chosen[0]['parameters'][p], *chosen[0]['ci95'][p]))
-            for row in _coverage_rows(kind, name, true, found, got, seeds):
+            reports = [controller3d_run(effect.apply(ARM3D, value), kind, 1100 + seed,
+                                        effects=[name], max_effects=1)
+                       for seed in range(seeds)]
+            for row in _coverage_rows(kind, name, true, reports):
                 rows.append(row)
                 if show:
                     show(row)
