@@ -355,17 +355,19 @@ def print_controller(out, seeds):
           f'plots): {seconds:.1f} s (target 20 s)')
 
 
+def _print_coverage_row(cells):
+    """Print one row of a coverage table (``_coverage_rows``)."""
+    kind, name, parameter, true, found, inside, n, sd, half, bias = cells
+    print(f'| {kind} | {name} | {parameter} = {true:g} | {found}/{n} | {inside}/{n} | '
+          f'{sd:.3g} | {half:.3g} | {bias:+.2g} |', flush=True)
+
+
 def print_controller_coverage(out, seeds):
     """Run and print section 5d."""
-    def row(cells):
-        kind, name, parameter, true, found, inside, n, sd, half, bias = cells
-        print(f'| {kind} | {name} | {parameter} = {true:g} | {found}/{n} | {inside}/{n} | '
-              f'{sd:.3g} | {half:.3g} | {bias:+.2g} |', flush=True)
-
     print_table_head('Controller-like recordings: 95 % interval coverage (moderate '
                      'magnitude)', '| profile | effect | true value | claimed | truth inside | '
                      'SD of estimates | mean CI half-width / 1.96 | mean bias |')
-    out['controller_coverage'] = controller_coverage(seeds, row)
+    out['controller_coverage'] = controller_coverage(seeds, _print_coverage_row)
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -620,16 +622,11 @@ def print_controller3d(out, seeds, command_time=True, clean=True):
 
 def print_controller3d_coverage(out, seeds):
     """Run and print section 6d."""
-    def row(cells):
-        kind, name, parameter, true, found, inside, n, sd, half, bias = cells
-        print(f'| {kind} | {name} | {parameter} = {true:g} | {found}/{n} | {inside}/{n} | '
-              f'{sd:.3g} | {half:.3g} | {bias:+.2g} |', flush=True)
-
     print_table_head('3-D controller-like recordings: 95 % interval coverage (moderate '
                      'magnitude, only the true effect fitted)',
                      '| profile | effect | true value | claimed | truth inside | '
                      'SD of estimates | mean CI half-width / 1.96 | mean bias |')
-    out['controller3d_coverage'] = controller3d_coverage(seeds, row)
+    out['controller3d_coverage'] = controller3d_coverage(seeds, _print_coverage_row)
 
 
 def print_detection(out, seeds):
