@@ -8,6 +8,7 @@ Properties: a bad input is a ValueError (CLI) or a one-line problem (node), neve
 exception; the message account always adds up; the gate's verdict is the bag reader's; an
 OK shape is the arm's to the grid's error, or its status says UNRESOLVED.
 """
+import dataclasses
 import math
 import os
 import shutil
@@ -20,6 +21,7 @@ from softarm_model.analysis.simulate import hold_profile, simulate
 from softarm_model.bag import cdr, read_recording, Topic, write_recording
 from softarm_model.bag.recording_io import _tensions, TENSIONS
 from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES, solve
+from softarm_model.model.params import FIELD_LOCAL
 from softarm_model.model.inputs import check_tension_sample, REASONS, RejectedInput, verdict
 import yaml
 
@@ -27,6 +29,7 @@ FAST = settings(max_examples=int(os.environ.get('SOFTARM_FUZZ_EXAMPLES', '300'))
                 deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 START = 1767225600.0
+I_SUPPORT_3T = os.path.join(os.path.dirname(__file__), '..', 'config', 'i_support_3t.yaml')
 
 
 @pytest.fixture(scope='module')
@@ -231,3 +234,23 @@ def test_inverse_answers_any_finite_target_with_a_status(config, target):
         with np.errstate(over='ignore'):    # beyond 1.8e308 m the honest distance is inf
             want = scale * float(np.linalg.norm((tip - goal) / scale))
         assert math.isclose(answer.distance, want, rel_tol=1e-9, abs_tol=1e-9)
+
+
+@FAST
+@given(name=st.sampled_from(sorted(FIELD_LOCAL)),
+       value=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 200),
+                       st.booleans(), st.none(), st.text(max_size=3)),
+       spatial=st.booleans())
+def test_field_local_replace_equals_a_full_rebuild(name, value, spatial):
+    """ArmParams.replace of one field-local scalar: the same params or the same error."""
+    base = load_params(I_SUPPORT_3T) if spatial else ArmParams()
+    try:
+        expected = dataclasses.replace(base, **{name: value})
+    except ValueError as err:
+        with pytest.raises(ValueError) as got:
+            base.replace(**{name: value})
+        assert str(got.value) == str(err)
+        return
+    fast = base.replace(**{name: value})
+    assert fast == expected and hash(fast) == hash(expected)
+    assert fast.__dict__ == expected.__dict__

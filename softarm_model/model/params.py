@@ -138,6 +138,9 @@ _SCALARS = ('length', 'tendon_offset', 'mass', 'nodes', 'tolerance', 'max_iterat
             'payload_mass', 'base_tilt', 'base_tilt_y', 'ei_scale', 'sensor_offset',
             'time_offset', 'viscoelastic_tau', 'tension_bias', 'direction_threshold',
             'gj_ratio')
+# Scalars whose check involves no other field (length, tendon_offset and mass do: anchors,
+# the per-tendon offsets, the body): ``ArmParams.replace`` validates these alone.
+FIELD_LOCAL = frozenset(_SCALARS) - {'length', 'tendon_offset', 'mass'}
 
 
 def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
@@ -146,6 +149,15 @@ def _check(name, value, low=-math.inf, high=math.inf, low_open=False):
     if value < low or value > high or (low_open and value == low):
         bracket = '(' if low_open else '['
         raise ValueError(f'{name} must lie in {bracket}{low}, {high}], got {value!r}')
+
+
+def _check_scalar(name, value):
+    low, high = PARAMETERS[name][1]
+    if name in INTEGER_PARAMETERS:
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise ValueError(f'{name} must be an integer in [{low}, {high}], got {value!r}')
+    else:
+        _check(name, value, low, high, low_open=name in OPEN_BELOW)
 
 
 def _tuple_of(name, value, kind):
@@ -194,15 +206,7 @@ class ArmParams:
 
     def __post_init__(self):
         for name in _SCALARS:
-            value = getattr(self, name)
-            low, high = PARAMETERS[name][1]
-            if name in INTEGER_PARAMETERS:
-                if isinstance(value, bool) or not isinstance(value, int) or \
-                        not low <= value <= high:
-                    raise ValueError(f'{name} must be an integer in [{low}, {high}], '
-                                     f'got {value!r}')
-            else:
-                _check(name, value, low, high, low_open=name in OPEN_BELOW)
+            _check_scalar(name, getattr(self, name))
         g = self.gravity
         if isinstance(g, (str, bytes, dict)) or g is None or np.ndim(g) != 1 or \
                 len(g) not in (2, 3) or not all(isinstance(v, (int, float)) and
@@ -234,7 +238,21 @@ class ArmParams:
         check_arm(self.length, self.tendons, self.body, self.markers)
 
     def replace(self, **changes):
-        """Return a validated copy with ``changes`` applied."""
+        """
+        Return a validated copy with ``changes`` applied.
+
+        Changes to scalars no other field's check involves (``FIELD_LOCAL``) validate those
+        fields alone: the rest were validated when ``self`` was made, so the copy is as
+        valid as a full rebuild would find it, at a fraction of the cost (the estimators
+        and fits apply one scalar at a time).
+        """
+        if changes and FIELD_LOCAL.issuperset(changes):
+            for name, value in changes.items():
+                _check_scalar(name, value)
+            copy = object.__new__(ArmParams)
+            copy.__dict__.update(self.__dict__)
+            copy.__dict__.update(changes)
+            return copy
         return replace(self, **changes)
 
     @property
