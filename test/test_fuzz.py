@@ -21,8 +21,8 @@ from softarm_model.analysis.simulate import hold_profile, simulate
 from softarm_model.bag import cdr, read_recording, Topic, write_recording
 from softarm_model.bag.recording_io import _tensions, TENSIONS
 from softarm_model.model import ArmParams, load_params, MODEL_PARAMETER_NAMES, solve
-from softarm_model.model.params import FIELD_LOCAL
 from softarm_model.model.inputs import check_tension_sample, REASONS, RejectedInput, verdict
+from softarm_model.model.params import FIELD_LOCAL
 import yaml
 
 FAST = settings(max_examples=int(os.environ.get('SOFTARM_FUZZ_EXAMPLES', '300')),

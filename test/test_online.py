@@ -5,8 +5,8 @@ import os
 import numpy as np
 import pytest
 from softarm_model.analysis.drift import Drift, DRIFT_CHUNKS
-from softarm_model.analysis.online import observe, OnlineEstimator, run_online, \
-    tip_covariance, track_recording
+from softarm_model.analysis.online import observe, OnlineEstimator, RELINEARISE_EVERY, \
+    RELINEARISE_M, run_online, tip_covariance, track_recording
 from softarm_model.analysis.recording import predict
 from softarm_model.analysis.simulate import controller_profile, Noise, simulate
 from softarm_model.cli import main
@@ -208,3 +208,31 @@ def test_run_online_counts_solver_failures_and_nan():
     assert run.counts['updated'] == 1 and run.counts['not_finite'] == 1
     assert run.estimates[1, 0] == run.estimates[0, 0]
     assert 'tendon_friction' in EFFECTS
+
+
+def test_reused_jacobian_is_the_every_sample_filter():
+    """The relinearisation policy: the same estimates as a Jacobian per sample, fewer solves."""
+    params = ArmParams()
+    drift = [Drift(select(params, ['ei_scale'])[0], 1.0, 1.15)]
+    params, recording = _recording(duration=30.0, drift=drift, seed=4)
+    prediction = predict(params, recording)
+    runs, jacobians = [], []
+    for every, moved in ((1, 0.0), (RELINEARISE_EVERY, RELINEARISE_M)):
+        estimator = OnlineEstimator(params, ['ei_scale'], sigma_m=SIGMA,
+                                    relinearise_every=every, relinearise_m=moved)
+        made = [0]
+        jacobian = estimator._jacobian
+
+        def counted(*args, jacobian=jacobian, made=made):
+            made[0] += 1
+            return jacobian(*args)
+        estimator._jacobian = counted
+        runs.append(track_recording(estimator, recording, prediction))
+        jacobians.append(made[0])
+    every_sample, reused = runs
+    assert jacobians[0] == every_sample.stamps.size
+    assert jacobians[1] < 0.6 * jacobians[0]
+    # The two filters differ by far less than either's uncertainty, throughout.
+    gap = np.abs(reused.estimates[:, 0] - every_sample.estimates[:, 0])
+    assert np.max(gap / every_sample.sigmas[:, 0]) < 0.1
+    assert np.allclose(reused.sigmas, every_sample.sigmas, rtol=0.05)

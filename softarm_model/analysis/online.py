@@ -16,7 +16,11 @@ The live loop's core: track slowly drifting parameters from tracker samples (iss
   ``analysis.recording.predict`` for one sample: ``solve`` on the tensions through the
   registered tension hooks, then ``effects.sensor_pose`` (and ``register`` for markers).
 - **Jacobian**: central finite differences of that prediction (one-sided at a bound),
-  relinearised every ``relinearise_every`` samples.
+  made anew when the prediction has moved more than ``relinearise_m`` in any coordinate
+  since the last one, a tendon's direction (friction sign) has flipped, or
+  ``relinearise_every`` samples have passed; in between the last one is reused. It sets
+  the gain only, never the prediction; on a 50 Hz controller trajectory the defaults make
+  half as many Jacobians and move the estimates by under 0.1 sigma (a test).
 - **Gate**: a sample whose innovation's Mahalanobis distance exceeds the chi-square
   ``gate_probability`` quantile is rejected and counted; the estimator is untouched.
 - **Bounds**: an estimate that reaches its bound is clipped to it, frozen and flagged.
@@ -46,6 +50,8 @@ from softarm_model.model.scalars import select
 PRIOR_FRACTION = 0.1        # default prior sigma: this fraction of the bound range
 DRIFT_FRACTION = 0.002      # default drift rate: this fraction of the range per sqrt(s)
 FD_FRACTION = 1e-3          # finite-difference step: this fraction of the bound range
+RELINEARISE_EVERY = 10      # a new parameter Jacobian at least every this many samples
+RELINEARISE_M = 5e-4        # ... and when the prediction has moved this much since [m]
 TENSION_STEP_N = 1e-3       # finite-difference step of the tension Jacobian [N]
 DEFAULT_SIGMA_M = 5e-4      # tracker noise per axis when none is given [m]
 SIGMA_FLOOR_M = 1e-5        # smallest per-axis noise used (a planar tracker's exact z = 0)
@@ -170,7 +176,8 @@ class OnlineEstimator:
     """An EKF on the tracked parameters of ``params`` (see the module docstring)."""
 
     def __init__(self, params, names, *, sigma_m=DEFAULT_SIGMA_M, prior_sigma=None,
-                 drift_rate=None, relinearise_every=1, gate_probability=GATE_PROBABILITY,
+                 drift_rate=None, relinearise_every=RELINEARISE_EVERY,
+                 relinearise_m=RELINEARISE_M, gate_probability=GATE_PROBABILITY,
                  health_window_s=HEALTH_WINDOW_S, warn_ratio=WARN_RATIO,
                  error_ratio=ERROR_RATIO, freeze_after_s=FREEZE_AFTER_S, tension_sigma_n=0.0,
                  marker_arc=None):
@@ -202,6 +209,8 @@ class OnlineEstimator:
                              f'bounds')
         if int(relinearise_every) < 1:
             raise ValueError(f'relinearise_every must be >= 1, got {relinearise_every!r}')
+        if not relinearise_m >= 0.0:
+            raise ValueError(f'relinearise_m must be >= 0, got {relinearise_m!r}')
         if not 0.0 < gate_probability < 1.0:
             raise ValueError(f'gate_probability must lie in (0, 1), got {gate_probability!r}')
         if not 0.0 < warn_ratio <= error_ratio:
@@ -212,6 +221,7 @@ class OnlineEstimator:
             raise ValueError(f'online estimation does not apply history effects '
                              f'({", ".join(active)}) yet: switch them off')
         self.relinearise_every = int(relinearise_every)
+        self.relinearise_m = float(relinearise_m)
         self.gate_probability = float(gate_probability)
         self._chi2 = chi2
         self._gates = {}
@@ -233,8 +243,9 @@ class OnlineEstimator:
         self.counts = {'updated': 0, 'gated': 0, 'frozen': 0, 'solver_failed': 0,
                        'not_finite': 0}
         self._last = None           # stamp of the last time propagation
-        self._since = 0
+        self._since = 0             # samples since the last Jacobian
         self._H = None
+        self._linearised = None     # (prediction, directions) of the last Jacobian
         self._window = deque()
         self._level, self._level_since = 'OK', None
         self._warm = None
@@ -314,6 +325,17 @@ class OnlineEstimator:
             H[:, i] = (values[1] - values[0]) / (high - low)
         return H
 
+    def _stale(self, predicted, directions):
+        """Return True when the parameter Jacobian must be made anew (module docstring)."""
+        if self._H is None or self._since >= self.relinearise_every or \
+                self._H.shape[0] != predicted.size:
+            return True
+        before, flips = self._linearised
+        if (directions is None) != (flips is None) or \
+                (flips is not None and not np.array_equal(flips, directions)):
+            return True
+        return bool(np.max(np.abs(predicted - before)) > self.relinearise_m)
+
     def _tension_noise(self, tensions, directions, spec, nominal):
         """Return J_T sigma_T^2 J_T^T of the prediction (zeros when tension_sigma_n is 0)."""
         if not self.tension_sigma_n:
@@ -367,9 +389,11 @@ class OnlineEstimator:
         if self._last is not None:
             dt = max(stamp - self._last, 0.0)
             P[np.diag_indices_from(P)] += np.where(self.at_bound, 0.0, self.drift_rate ** 2) * dt
-        if self._H is None or self._since % self.relinearise_every == 0 or \
-                self._H.shape[0] != y.size:
+        if self._stale(predicted, directions):
             self._H = self._jacobian(tensions, directions, spec, predicted)
+            self._since = 0
+            self._linearised = (predicted, None if directions is None else
+                                np.array(directions, dtype=float))
         self._since += 1
         H = self._H
         S = H @ P @ H.T + R

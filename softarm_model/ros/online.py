@@ -10,9 +10,10 @@ The rules and the alignment are the core's (``analysis.live.LiveFeed``, shared w
 - the tension callback only appends to the feed's history (microseconds); aligned samples
   go to a bounded newest-wins queue that the estimator thread (``softarm online``) works
   off, so the tension path never waits for the estimator;
-- the thread's results come back to the executor through a guard condition: the served
-  params are swapped (one reference, an immutable ``ArmParams``) and ``~/residual``,
-  ``~/online_params`` and ``tip_pose_cov`` are published there;
+- the thread delivers its own results: it swaps the served params (one reference, an
+  immutable ``ArmParams``, which the next solve reads once) and publishes ``~/residual``,
+  ``~/online_params`` and ``tip_pose_cov`` itself (rcl publishers are thread-safe), so the
+  executor, and with it the tension path, wakes for no estimator result;
 - ``~/save_params`` and ``~/reset_online`` (std_srvs/Trigger).
 
 ``~/residual`` (geometry_msgs/PoseArray): header = the tracker sample's stamp and the
@@ -51,6 +52,7 @@ COV_RATE_HZ = 10.0          # tip_pose_cov at most this often
 COV_FLOOR_M = 1e-6          # added to each position standard deviation's square [m]
 ORIENTATION_VARIANCE = 1e6  # rad^2: orientation not estimated
 STOPPED_S = 1.0             # no tracker sample for this long: open loop
+GIL_SWITCH_S = 2e-4         # the node's thread switch interval [s] (the tension path's wait)
 HEALTH_LEVELS = {'OK': ros_diagnostics.OK, 'WARN': ros_diagnostics.WARN,
                  'ERROR': ros_diagnostics.ERROR}
 
@@ -94,7 +96,6 @@ class OnlineLoop:
         self._lock = threading.Lock()           # the estimator: its thread vs the services
         self._wake = threading.Condition()
         self._queue = deque()
-        self._results = deque(maxlen=QUEUE_MAX)
         self._stop = False
         self._generation = 0
         self.counts = {'superseded': 0, 'stopped': 0, 'frozen': 0}
@@ -125,7 +126,6 @@ class OnlineLoop:
             node.create_service(Trigger, '~/reset_online',
                                 wrap('the reset_online service', self._reset,
                                      lambda err, req, resp: self._failed(resp, err)))]
-        self._post = node.create_guard_condition(wrap('the online results', self._on_results))
         self._thread = threading.Thread(target=self._run, name='softarm online', daemon=True)
         self._thread.start()
 
@@ -218,14 +218,16 @@ class OnlineLoop:
             except Exception as err:        # noqa: B902 -- counted, the thread goes on
                 self._guard.record('the online estimator', err)
                 continue
-            if result is not None:
-                if result[3] is not None:
-                    next_cov = time.monotonic() + 1.0 / COV_RATE_HZ
-                self._results.append(result)
-                try:
-                    self._post.trigger()
-                except Exception:           # noqa: B902 -- the node is being destroyed
-                    return
+            if result is None:
+                continue
+            if result[3] is not None:
+                next_cov = time.monotonic() + 1.0 / COV_RATE_HZ
+            try:
+                self._deliver(*result)
+            except Exception as err:        # noqa: B902 -- counted, the thread goes on
+                if self._stop:
+                    return                  # the node is being destroyed
+                self._guard.record('the online results', err)
 
     def _work(self, item, cov_due):
         """Step the estimator on ``item`` (None: none waiting); return the result to post."""
@@ -258,17 +260,16 @@ class OnlineLoop:
                                aligned.directions, spec)
         return None if points is None else aligned.markers - points
 
-    # --- results (the executor thread) ----------------------------------------------------
+    # --- results (the estimator thread) ---------------------------------------------------
 
-    def _on_results(self):
-        while self._results:
-            generation, step, markers, cov, params = self._results.popleft()
+    def _deliver(self, generation, step, markers, cov, params):
+        with self._lock:                # a reset or rebuild meanwhile: the result is stale
             if generation != self._generation:
-                continue
+                return
             if step is not None:
                 self._on_step(step, markers, params)
-            if cov is not None:
-                self._publish_cov(*cov)
+        if cov is not None:
+            self._publish_cov(*cov)
 
     def _on_step(self, step, markers, params):
         self._last_step = step
