@@ -5,7 +5,9 @@ Two ``shape_node`` processes in the same run, one after the other, on the same p
 ``off`` (``online.parameters`` empty, no tracker publishing) and ``on``
 (``online.parameters: [ei_scale]``, this process publishing ``/tracker/tip_pose`` at
 ``--tracker-rate`` Hz: the node's newest tip pose with 0.5 mm noise, stamped as the input it
-answers; and subscribing tip_pose_cov). Tensions go in at each rate as in
+answers). Both serve ``tip_pose_cov`` (this process subscribes it in both runs, so both
+compute it: open loop from the load-cell noise, online with the estimates' covariance too),
+so the ratio is the estimator's own cost. Tensions go in at each rate as in
 bench_node_latency.py; printed side by side: latency p50 / p99, node CPU per tension input
 and the ratio on / off. Run:
 
@@ -43,10 +45,9 @@ class OnlineBench(Bench):
         self.last_tip = None
         self.create_subscription(PoseStamped, f'{prefix}/tip_pose', self.on_tip_msg,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-        self.covs = 0
-        if self.tracker_period is not None:        # heard, so the node computes it
-            self.create_subscription(PoseWithCovarianceStamped, f'{prefix}/tip_pose_cov',
-                                     self.on_cov, 10)
+        self.covs = 0                               # heard, so the node computes it
+        self.create_subscription(PoseWithCovarianceStamped, f'{prefix}/tip_pose_cov',
+                                 self.on_cov, 10)
         self.next_tracker = 0.0
         self.sent_tracker = 0
         self.rng = np.random.default_rng(0)
@@ -80,7 +81,8 @@ def run_node(label, config, args, prefix, env, extra):
     """Start the node, run every rate; return the results."""
     cmd = node_command(prefix, extra, config=config) + \
         ['-r', f'/tracker/tip_pose:={prefix}/tracker/tip_pose',
-         '-r', f'/tracker/markers:={prefix}/tracker/markers']
+         '-r', f'/tracker/markers:={prefix}/tracker/markers',
+         '-r', f'tip_pose_cov:={prefix}/tip_pose_cov']
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
     bench = OnlineBench(prefix, args.tracker_rate if label == 'on' else 0.0)
@@ -97,9 +99,10 @@ def run_node(label, config, args, prefix, env, extra):
                 return None
         run_rate(bench, executor, 100.0, 2.0, proc.pid)       # settle (and the tracker starts)
         for rate in args.rates:
-            sent = bench.sent_tracker
+            sent, covs = bench.sent_tracker, bench.covs
             result = run_rate(bench, executor, rate, args.duration, proc.pid)
             result['tracker_sent'] = bench.sent_tracker - sent
+            result['cov_hz'] = (bench.covs - covs) / args.duration
             results.append(result)
     finally:
         proc.send_signal(signal.SIGINT)
@@ -143,7 +146,7 @@ def main():
           f'{load_before}, after {load}; config {os.path.relpath(args.config, ROOT)}')
     print(f'{"rate Hz":>8} | {"p50 ms off/on":>15} | {"p99 ms off/on":>15} | '
           f'{"out/in off/on":>13} | {"CPU ms/input off/on":>20} | {"ratio":>5} | '
-          f'{"tracker sent":>12}')
+          f'{"tracker sent":>12} | {"cov Hz off/on":>13}')
     for off, on in zip(runs['off'], runs['on']):
         if not off.get('received') or not on.get('received'):
             print(f'{off["rate"]:8.0f} | no output received')
@@ -153,7 +156,8 @@ def main():
               f'{off["p99"]:6.3f} / {on["p99"]:6.3f} | '
               f'{off["received"] / off["sent"]:5.3f}/{on["received"] / on["sent"]:5.3f} | '
               f'{off["cpu_per_input_ms"]:8.3f} / {on["cpu_per_input_ms"]:8.3f} | '
-              f'{ratio:5.2f} | {on["tracker_sent"]:12d}')
+              f'{ratio:5.2f} | {on["tracker_sent"]:12d} | '
+              f'{off["cov_hz"]:5.1f} / {on["cov_hz"]:5.1f}')
     return 0
 
 

@@ -30,6 +30,7 @@ FAST = settings(max_examples=int(os.environ.get('SOFTARM_FUZZ_EXAMPLES', '300'))
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 START = 1767225600.0
 I_SUPPORT_3T = os.path.join(os.path.dirname(__file__), '..', 'config', 'i_support_3t.yaml')
+SOROMOX = os.path.join(os.path.dirname(__file__), '..', 'config', 'soromox.yaml')
 
 
 @pytest.fixture(scope='module')
@@ -254,3 +255,32 @@ def test_field_local_replace_equals_a_full_rebuild(name, value, spatial):
     fast = base.replace(**{name: value})
     assert fast == expected and hash(fast) == hash(expected)
     assert fast.__dict__ == expected.__dict__
+
+
+@FAST
+@given(name=st.sampled_from(['youngs_modulus', 'density', 'ei_law', 'ae_law']),
+       value=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 200),
+                       st.lists(st.floats(-1.0, 2.0), max_size=3), st.none(),
+                       st.text(max_size=3)))
+def test_body_replace_equals_a_full_rebuild(name, value):
+    """Body.replace of a law or the material, then ArmParams.replace: as a full rebuild."""
+    base = load_params(SOROMOX)
+    try:
+        expected = dataclasses.replace(base, body=dataclasses.replace(base.body,
+                                                                      **{name: value}))
+    except ValueError as err:
+        with pytest.raises(ValueError) as got:
+            base.replace(body=base.body.replace(**{name: value}))
+        assert str(got.value) == str(err)
+        return
+    fast = base.replace(body=base.body.replace(**{name: value}))
+    assert fast == expected and hash(fast) == hash(expected)
+    assert fast.body.__dict__ == expected.body.__dict__
+
+
+def test_a_body_of_another_shape_is_checked_against_the_arm():
+    """A new body whose radii change is checked in full: a tendon outside it is refused."""
+    base = load_params(SOROMOX)
+    thin = dataclasses.replace(base.body, radius=(0.005, 0.004, 0.003))
+    with pytest.raises(ValueError, match='larger than the body radius'):
+        base.replace(body=thin)

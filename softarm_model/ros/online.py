@@ -5,11 +5,16 @@ The rules and the alignment are the core's (``analysis.live.LiveFeed``, shared w
 ``softarm replay --online``); this is the rclpy shell around it:
 
 - subscribes ``/tracker/tip_pose`` (PoseStamped) and ``/tracker/markers`` (PoseArray),
-  remappable; a markers message is used with the tip pose of the same stamp that follows
-  it (markers first, as the bags record them), else the tip alone;
+  remappable (the names the node resolves them to); a markers message is used with the tip
+  pose of the same stamp that follows it (markers first, as the bags record them), else
+  the tip alone;
+- those subscriptions live on a small node of their own, ``<node>_tracker`` (no parameter
+  services, no rosout), spun by its own executor on the estimator thread (``softarm
+  online``): the tension executor neither wakes for a tracker message nor carries its
+  entities in its wait set;
 - the tension callback only appends to the feed's history (microseconds); aligned samples
-  go to a bounded newest-wins queue that the estimator thread (``softarm online``) works
-  off, so the tension path never waits for the estimator;
+  go to a bounded newest-wins queue that the estimator thread works off, so the tension
+  path never waits for the estimator;
 - the thread delivers its own results: it swaps the served params (one reference, an
   immutable ``ArmParams``, which the next solve reads once) and publishes ``~/residual``,
   ``~/online_params`` and ``tip_pose_cov`` itself (rcl publishers are thread-safe), so the
@@ -37,6 +42,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 import numpy as np
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from softarm_model.analysis.live import LiveFeed
 from softarm_model.analysis.online import observe
@@ -94,7 +101,7 @@ class OnlineLoop:
         self._publisher = publisher
         self.settings = settings
         self._lock = threading.Lock()           # the estimator: its thread vs the services
-        self._wake = threading.Condition()
+        self._feed_lock = threading.Lock()      # the tension history: both threads
         self._queue = deque()
         self._stop = False
         self._generation = 0
@@ -111,11 +118,19 @@ class OnlineLoop:
         wrap = guard.wrap
         sensor = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.BEST_EFFORT)
+        # Resolved by the node (its remappings), used as they are by the tracker node.
+        topics = [node.resolve_topic_name(name) for name in (TRACKER, MARKERS)]
+        self._tracker = Node(f'{node.get_name()}_tracker', namespace=node.get_namespace(),
+                             context=node.context, use_global_arguments=False,
+                             start_parameter_services=False, enable_rosout=False)
         self._subs = [
-            node.create_subscription(PoseStamped, TRACKER, wrap('the tracker callback',
-                                                                self._on_tip), sensor),
-            node.create_subscription(PoseArray, MARKERS, wrap('the markers callback',
-                                                              self._on_markers), sensor)]
+            self._tracker.create_subscription(PoseStamped, topics[0], wrap(
+                'the tracker callback', self._on_tip), sensor),
+            self._tracker.create_subscription(PoseArray, topics[1], wrap(
+                'the markers callback', self._on_markers), sensor)]
+        self._kick = self._tracker.create_guard_condition(lambda: None)
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(self._tracker)
         self._residual_pub = node.create_publisher(PoseArray, '~/residual', 10)
         self._params_pub = node.create_publisher(DiagnosticStatus, '~/online_params', 10)
         self._cov_pub = node.create_publisher(PoseWithCovarianceStamped, 'tip_pose_cov', 10)
@@ -138,11 +153,11 @@ class OnlineLoop:
                         sigma_m=settings.online_tracker_noise,
                         freeze_after_s=settings.online_freeze_after_s,
                         max_age_s=settings.online_max_age_s)
-        if old is not None:         # the tension history and the counts go on
-            feed._stamps, feed._values, feed._directions = \
-                old._stamps, old._values, old._directions
-            feed.rejected, feed.counts = old.rejected, old.counts
-        with self._lock:
+        with self._lock, self._feed_lock:
+            if old is not None:     # the tension history and the counts go on
+                feed._stamps, feed._values, feed._directions = \
+                    old._stamps, old._values, old._directions
+                feed.rejected, feed.counts = old.rejected, old.counts
             self.feed = feed
             self._generation += 1
             self._queue.clear()
@@ -167,7 +182,11 @@ class OnlineLoop:
     def tension(self, stamp, tensions, directions):
         """Keep one accepted tension input (the tension callback: no estimator work)."""
         self._latest = (stamp, tensions, directions)
-        self._offer(self.feed.tension(_seconds(stamp), tensions, directions))
+        with self._feed_lock:
+            aligned = self.feed.tension(_seconds(stamp), tensions, directions)
+        if aligned:                 # samples that waited for these tensions
+            self._offer(aligned)
+            self._kick.trigger()
 
     def _on_markers(self, msg):
         frame = msg.header.frame_id.lstrip('/')
@@ -185,49 +204,53 @@ class OnlineLoop:
         if self._markers is not None and self._markers[0] == stamp:
             _, markers_ok, markers = self._markers
             frame_ok = frame_ok and markers_ok
-        feed = self.feed
-        before = feed.rejected['marker_count']
-        self._offer(feed.sample(stamp, _point(msg.pose), markers, frame_ok))
+        with self._feed_lock:
+            feed = self.feed
+            before = feed.rejected['marker_count']
+            aligned = feed.sample(stamp, _point(msg.pose), markers, frame_ok)
+        self._offer(aligned)
         if feed.rejected['marker_count'] != before:
             self._log('warning', 'marker_count', feed.problem)
 
     def _offer(self, aligned):
         if not aligned:
             return
-        with self._wake:
+        with self._lock:
             for item in aligned:
                 if len(self._queue) >= QUEUE_MAX:
                     self._queue.popleft()
                     self.counts['superseded'] += 1
                 self._queue.append((self._generation, item))
-            self._wake.notify()
 
     # --- the estimator thread -------------------------------------------------------------
 
     def _run(self):
         next_cov = 0.0
-        while True:
-            with self._wake:
-                if not self._queue and not self._stop:
-                    self._wake.wait(timeout=1.0 / COV_RATE_HZ)
-                if self._stop:
+        while not self._stop:
+            try:        # the tracker callbacks, or the kick of a waiting sample, or a timeout
+                self._executor.spin_once(timeout_sec=1.0 / COV_RATE_HZ)
+            except Exception as err:        # noqa: B902 -- shut down, or counted
+                if self._stop or not self._node.context.ok():
                     return
-                item = self._queue.popleft() if self._queue else None
-            try:
-                result = self._work(item, time.monotonic() >= next_cov)
-            except Exception as err:        # noqa: B902 -- counted, the thread goes on
-                self._guard.record('the online estimator', err)
-                continue
-            if result is None:
-                continue
-            if result[3] is not None:
-                next_cov = time.monotonic() + 1.0 / COV_RATE_HZ
-            try:
-                self._deliver(*result)
-            except Exception as err:        # noqa: B902 -- counted, the thread goes on
-                if self._stop:
-                    return                  # the node is being destroyed
-                self._guard.record('the online results', err)
+                self._guard.record('the tracker executor', err)
+            while not self._stop:
+                with self._lock:
+                    item = self._queue.popleft() if self._queue else None
+                cov_due = time.monotonic() >= next_cov
+                if item is None and not cov_due:
+                    break
+                try:
+                    result = self._work(item, cov_due)
+                    if result is not None:
+                        if result[3] is not None:
+                            next_cov = time.monotonic() + 1.0 / COV_RATE_HZ
+                        self._deliver(*result)
+                except Exception as err:    # noqa: B902 -- counted, the thread goes on
+                    if self._stop:
+                        return              # the node is being destroyed
+                    self._guard.record('the online estimator', err)
+                if item is None:
+                    break
 
     def _work(self, item, cov_due):
         """Step the estimator on ``item`` (None: none waiting); return the result to post."""
@@ -428,8 +451,13 @@ class OnlineLoop:
         return [model, online, tracker]
 
     def close(self):
-        """Stop the estimator thread."""
-        with self._wake:
-            self._stop = True
-            self._wake.notify()
+        """Stop the estimator thread and destroy the tracker node."""
+        self._stop = True
+        try:
+            self._kick.trigger()
+        except Exception:                   # noqa: B902 -- the context is already shut down
+            pass
         self._thread.join(timeout=2.0)
+        if not self._thread.is_alive():
+            self._executor.shutdown(timeout_sec=0.0)
+            self._tracker.destroy_node()
