@@ -205,8 +205,8 @@ class Harness:
     def wait_answer(self, stamp_ns, timeout=10.0):
         """Spin until the tip_pose and shape answering ``stamp_ns`` have arrived."""
         stamp = ros_convert.stamp_from_ns(stamp_ns)
-        self.spin_until(lambda: any(m.header.stamp == stamp for m in self.shapes[-5:]) and
-                        any(m.header.stamp == stamp for m in self.tips[-5:]), timeout)
+        self.spin_until(lambda: any(m.header.stamp == stamp for m in reversed(self.shapes)) and
+                        any(m.header.stamp == stamp for m in reversed(self.tips)), timeout)
 
     def wait_diagnostics(self, predicate, timeout=10.0):
         """Spin until a new diagnostics message satisfies ``predicate``; return it."""

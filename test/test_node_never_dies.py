@@ -158,9 +158,19 @@ def test_a_keep_all_flood_is_answered_during_it_newest_last(make):
         stop.set()
         flood.join()
     assert answered_during > 0, 'no answer while the flood went on'
-    # What DDS delivered of the flood is drained; then one more input is the newest.
-    h.spin_until(lambda: h.node._gate.counts['received'] == h.node._publisher.counts[
-        'published'] + h.node._publisher.counts['superseded'], timeout=60)
+    # The flood is drained (on a loaded machine DDS goes on delivering its backlog for
+    # seconds after it stops): every input received is answered or superseded, and none has
+    # come for a second. Then one more input is the newest.
+    quiet = {'received': -1, 'since': time.monotonic()}
+
+    def drained():
+        received = h.node._gate.counts['received']
+        if received != quiet['received']:
+            quiet.update(received=received, since=time.monotonic())
+        counts = h.node._publisher.counts
+        return received == counts['published'] + counts['superseded'] and \
+            time.monotonic() - quiet['since'] > 1.0
+    h.spin_until(drained, timeout=120)
     tip, _ = h.solve_one((6.0, 0.0), stamp_ns=sent[-1][0] + 10 ** 6)
     assert_tip(tip, expected(h.params(), (6.0, 0.0)))
     assert_tip(h.tips[-1], expected(h.params(), (6.0, 0.0)))
