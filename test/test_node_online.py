@@ -31,12 +31,13 @@ from std_srvs.srv import Trigger
 import yaml
 
 EXE = find_executable('shape_node')
+I_SUPPORT_3T = os.path.join(os.path.dirname(CONFIG), 'i_support_3t.yaml')
 SPEED = 2.0             # playback rate
 WAIT_S = 120.0          # startup and answers on a loaded machine
 
 
-def _params_file(path, **online):
-    doc = read_yaml(CONFIG, 'config')
+def _params_file(path, base=CONFIG, **online):
+    doc = read_yaml(base, 'config')
     doc['/**/softarm_shape']['ros__parameters']['online'] = online
     path.write_text(yaml.safe_dump(doc))
     return str(path)
@@ -62,8 +63,9 @@ def _pose(stamp_ns, xyz, frame='softarm_base'):
 class _Run:
     """The node process and this test's probe: publishers, subscriptions, service clients."""
 
-    def __init__(self, config):
+    def __init__(self, config, names=('tendon_1', 'tendon_2')):
         self.ns = unique_namespace()
+        self.names = tuple(names)
         self.probe = Probe()
         node, ns = self.probe.node, self.ns
         self.tips, self.residuals, self.covs, self.params, self.diags = [], [], [], [], []
@@ -99,7 +101,7 @@ class _Run:
         deadline = time.monotonic() + WAIT_S
         while not any(m.header.stamp == want for m in self.tips[-20:]):
             assert self.proc.poll() is None and time.monotonic() < deadline, 'no tip pose'
-            self.tension_pub.publish(joint_state(tensions, stamp_ns))
+            self.tension_pub.publish(joint_state(tensions, stamp_ns, self.names))
             self._spin(want, 5.0)
 
     def _spin(self, want, seconds):
@@ -145,7 +147,7 @@ def _play(run, recording, start_ns):
             run.probe.executor.spin_once(timeout_sec=0.0)
             time.sleep(0.001)
         if kind == 0:
-            run.tension_pub.publish(joint_state(recording.tensions[i], stamp_ns))
+            run.tension_pub.publish(joint_state(recording.tensions[i], stamp_ns, run.names))
         else:
             run.tracker_pub.publish(_pose(stamp_ns, recording.tip[i]))
     return start_ns + int(round((recording.tension_stamps[-1] - t0) * 1e9))
@@ -228,6 +230,33 @@ def test_tracks_drift_serves_covariance_saves_resets_and_rejects_bad_poses(
             stamp += int(20e6)
             run.tracker_pub.publish(_pose(stamp - int(5e6), recording.tip[-1]))
             run.answer(recording.tensions[-1 - k], stamp)
+    finally:
+        out, err = run.close()
+    assert 'Traceback' not in err, err
+
+
+def test_tracks_drift_on_a_three_tendon_arm(tmp_path):
+    """The 3-D model in the loop: ei_scale 1.0 -> 1.15 on the 3-tendon I-Support arm."""
+    bag = tmp_path / 'bag3'
+    assert main(['simulate', '--params', I_SUPPORT_3T, '--profile', 'controller',
+                 '--duration', '40', '--drift', 'ei_scale=1.0:1.15', '--out', str(bag)]) == 0
+    names = load_params(I_SUPPORT_3T).tendon_names
+    recording = read_recording(str(bag), tendon_names=names)[0]
+    run = _Run(_params_file(tmp_path / 'p3.yaml', base=I_SUPPORT_3T, parameters=['ei_scale']),
+               names=names)
+    try:
+        stamp = run.probe.node.get_clock().now().nanoseconds - int(50e9)
+        run.answer(recording.tensions[0], stamp)
+        _play(run, recording, stamp + int(1e9))
+        run.spin_until(lambda: len(run.params) > 100)
+        _settle(run)
+        value, sigma, frozen = _estimate(run.params[-1])
+        assert frozen == 'false'
+        assert abs(value - 1.15) < max(3 * sigma, 0.02 * 1.15), (value, sigma)
+        residual = np.array([[m.poses[0].position.x, m.poses[0].position.y,
+                              m.poses[0].position.z] for m in run.residuals[-200:]])
+        assert np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) < 3e-3
+        assert abs(residual[:, 2]).max() > 0.0         # the 3-D arm's z is measured
     finally:
         out, err = run.close()
     assert 'Traceback' not in err, err
