@@ -428,3 +428,19 @@ def test_cold_solves_of_the_tentacle_reach_the_batch_shapes():
         cold = solve(params, row)
         assert cold.ok, row
         np.testing.assert_allclose(cold.sensor, sensor, atol=1e-6)
+
+
+@pytest.mark.parametrize('body', [
+    Body(stations=(0.0, 0.305, 0.36), radius=(0.01541, 0.00642, 0.0048),
+         youngs_modulus=3e5, density=1318.0),
+    Body(stations=(0.0, 0.1, 0.2, 0.3), kind='profiles', ei=(1.0, 2.0, 0.5, 0.1),
+         ae=(1.0, 1.0, 1.0, 1.0), gj=(1.0, 1.0, 1.0, 1.0),
+         mass_per_length=(0.3, 0.1, 0.2, 0.05))])
+def test_mass_beyond_is_the_mass_between_s_and_the_end(body):
+    """Body.mass_beyond (the solver's weight table, vectorised) is mass_between, bit for bit."""
+    s = np.concatenate([np.linspace(0.0, body.length, 37), body.stations])
+    expected = [body.mass_between(x, body.length) for x in s]
+    assert np.array_equal(body.mass_beyond(s), expected)         # the same sums, bits
+    assert body.mass_beyond(body.length) == 0.0
+    assert float(body.mass_beyond(0.0)) == pytest.approx(body.mass_between(0.0, body.length),
+                                                         rel=1e-14)

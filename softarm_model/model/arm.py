@@ -6,7 +6,7 @@ in the cross-section's y-z plane from +y toward +z. A tendon at angle theta sits
 d(s) (0, cos theta, sin theta) in the cross-section frame and, pulled alone, bends the arm
 toward the azimuth theta. Every error names its field as it appears in the params file.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -14,6 +14,11 @@ import numpy as np
 # Gauss-Legendre nodes on [0, 1] (3 points, exact to degree 5: r(s)^2 of a linear taper).
 _GL_X = np.array([0.5 - math.sqrt(0.15), 0.5, 0.5 + math.sqrt(0.15)])
 _GL_W = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+def _gauss(values):
+    """Gauss-Legendre sum over the last axis (``np.dot(_GL_W, v)`` term by term)."""
+    return values[..., 0] * _GL_W[0] + values[..., 1] * _GL_W[1] + values[..., 2] * _GL_W[2]
 
 
 def _finite(field, value):
@@ -94,6 +99,24 @@ class Marker:
         object.__setattr__(self, 'offset', _vector(f'{field}.offset', self.offset, 3))
 
 
+def _law(name, value):
+    """Return a body law's coefficients, checked: a factor > 0 from 0 to LAW_CHECK_N."""
+    coeffs = _vector(f'body.{name}', value)
+    low = min(np.polyval(coeffs, np.linspace(0.0, LAW_CHECK_N, 101))) if coeffs else 0
+    if low <= 0:
+        raise ValueError(f'body.{name} must give a factor > 0 for tensions 0 to '
+                         f'{LAW_CHECK_N:g} N, got {list(coeffs)}')
+    return coeffs
+
+
+def _material(name, value):
+    """Return a radius body's youngs_modulus or density, checked (finite, > 0)."""
+    value = _finite(f'body.{name}', value)
+    if value <= 0.0:
+        raise ValueError(f'body.{name} must be > 0, got {value:g}')
+    return value
+
+
 BODY_KINDS = ('radius', 'profiles')
 LAW_CHECK_N = 100.0     # a body's stiffness factors must stay positive up to this drive [N]
 
@@ -126,12 +149,7 @@ class Body:
 
     def __post_init__(self):
         for name in ('ei_law', 'ae_law'):
-            coeffs = _vector(f'body.{name}', getattr(self, name))
-            low = min(np.polyval(coeffs, np.linspace(0.0, LAW_CHECK_N, 101))) if coeffs else 0
-            if low <= 0:
-                raise ValueError(f'body.{name} must give a factor > 0 for tensions 0 to '
-                                 f'{LAW_CHECK_N:g} N, got {list(coeffs)}')
-            object.__setattr__(self, name, coeffs)
+            object.__setattr__(self, name, _law(name, getattr(self, name)))
         st = _vector('body.stations', self.stations)
         object.__setattr__(self, 'stations', st)
         if len(st) < 2 or st[0] != 0.0 or any(b <= a for a, b in zip(st, st[1:])):
@@ -150,15 +168,35 @@ class Body:
                     raise ValueError(f'body.{name} must be > 0 everywhere along s, got {v:g} '
                                      f'at s = {s:g} m')
         if self.kind == 'radius':
-            for name, low in (('youngs_modulus', 0.0), ('density', 0.0)):
-                value = _finite(f'body.{name}', getattr(self, name))
-                if value <= low:
-                    raise ValueError(f'body.{name} must be > 0, got {value:g}')
-                object.__setattr__(self, name, value)
+            for name in ('youngs_modulus', 'density'):
+                object.__setattr__(self, name, _material(name, getattr(self, name)))
             nu = _finite('body.poisson_ratio', self.poisson_ratio)
             if not -1.0 < nu <= 0.5:
                 raise ValueError(f'body.poisson_ratio must lie in (-1, 0.5], got {nu:g}')
             object.__setattr__(self, 'poisson_ratio', nu)
+
+    def replace(self, **changes):
+        """
+        Return a validated copy with ``changes`` applied.
+
+        The laws, and a radius body's material (``youngs_modulus``, ``density``), are checked
+        alone: no other field's check involves them (the calibration changes them often).
+        """
+        local = {'ei_law', 'ae_law'} | ({'youngs_modulus', 'density'}
+                                        if self.kind == 'radius' else set())
+        if not changes or not local.issuperset(changes):
+            return replace(self, **changes)
+        checked = {name: (_law if name.endswith('_law') else _material)(name, value)
+                   for name, value in changes.items()}
+        copy = object.__new__(Body)
+        copy.__dict__.update(self.__dict__)
+        copy.__dict__.update(checked)
+        return copy
+
+    def same_shape(self, other):
+        """Return True when ``other`` is a body of the same stations, kind and radii."""
+        return isinstance(other, Body) and (self.stations, self.kind, self.radius) == \
+            (other.stations, other.kind, other.radius)
 
     @property
     def length(self):
@@ -185,6 +223,23 @@ class Body:
                     self.density * area)
         return tuple(self._linear(getattr(self, name), s)
                      for name in ('ei', 'ae', 'gj', 'mass_per_length'))
+
+    def mass_beyond(self, s):
+        """
+        Mass [kg] from each arc length ``s`` to the end: ``mass_between(s, L)``, vectorised.
+
+        The same sums in the same order, so the same bits.
+        """
+        s = np.asarray(s, dtype=float)
+        st = np.asarray(self.stations)
+        lo, hi = st[:-1], st[1:]
+        piece = (hi - lo) * _gauss(self.section(lo[:, None] + (hi - lo)[:, None] * _GL_X)[3])
+        k = np.clip(np.searchsorted(st, s, side='right') - 1, 0, piece.size - 1)
+        span = np.maximum(hi[k] - s, 0.0)
+        total = 0.0 + span * _gauss(self.section(s[..., None] + span[..., None] * _GL_X)[3])
+        for j in range(1, piece.size):          # the whole pieces beyond, base to tip
+            total = total + np.where(k < j, piece[j], 0.0)
+        return total
 
     def mass_between(self, a, b):
         """Mass [kg] between arc lengths a <= b (exact for both kinds)."""

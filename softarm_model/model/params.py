@@ -244,16 +244,22 @@ class ArmParams:
         Changes to scalars no other field's check involves (``FIELD_LOCAL``) validate those
         fields alone: the rest were validated when ``self`` was made, so the copy is as
         valid as a full rebuild would find it, at a fraction of the cost (the estimators
-        and fits apply one scalar at a time).
+        and fits apply one scalar at a time). So does a new ``body`` alone of the same
+        shape (``Body.same_shape``: its stations, kind and radii; a calibration's material
+        and laws), which the cross-field checks would find as they found the old one.
         """
-        if changes and FIELD_LOCAL.issuperset(changes):
+        body = changes.get('body')
+        if set(changes) == {'body'} and self.body is not None and self.body.same_shape(body):
+            pass    # a body of the same shape: the cross-field checks find what they found
+        elif changes and FIELD_LOCAL.issuperset(changes):
             for name, value in changes.items():
                 _check_scalar(name, value)
-            copy = object.__new__(ArmParams)
-            copy.__dict__.update(self.__dict__)
-            copy.__dict__.update(changes)
-            return copy
-        return replace(self, **changes)
+        else:
+            return replace(self, **changes)
+        copy = object.__new__(ArmParams)
+        copy.__dict__.update(self.__dict__)
+        copy.__dict__.update(changes)
+        return copy
 
     @property
     def spatial(self):

@@ -423,24 +423,10 @@ def compiled3d(params):
     length = params.length
     tendons = params.arm_tendons
     body = params.body
-    breaks = {0.0, length}
-    breaks.update(t.anchor for t in tendons)
-    breaks.update(m.s for m in params.markers)
-    if body is not None:
-        breaks.update(body.stations)
-    breaks = sorted(breaks)
-    cuts = [breaks[0]] + [b for a, b in zip(breaks, breaks[1:]) if b - a > 1e-12 * length]
-    cuts[-1] = length
-    steps = params.nodes - 1
-    if len(cuts) == 2:
-        X = np.linspace(0.0, length, params.nodes)
-    else:
-        pieces = [np.linspace(a, b, max(1, round(steps * (b - a) / length)) + 1)[:-1]
-                  for a, b in zip(cuts, cuts[1:])]
-        X = np.concatenate(pieces + [[length]])
-    half = np.empty(2 * X.size - 1)
-    half[0::2] = X
-    half[1::2] = X[:-1] + 0.5 * np.diff(X)
+    X, half, act, marker_index = _grid(length, params.nodes,
+                                       tuple(t.anchor for t in tendons),
+                                       tuple(m.s for m in params.markers),
+                                       () if body is None else body.stations)
     if body is None:
         rho0 = params.mass / length
         w = rho0 * (length - half) + params.payload_mass
@@ -451,19 +437,15 @@ def compiled3d(params):
         ae_c = np.asarray(params.ae.coefficients, dtype=float)
         ranges = (*params.ei.calibrated_range, *params.ae.calibrated_range)
     else:
-        w = np.array([body.mass_between(s, length) for s in half]) + params.payload_mass
+        w = body.mass_beyond(half) + params.payload_mass
         fei, fae, fgj, _ = (np.asarray(v, dtype=float) for v in body.section(half))
         ei_c = np.asarray(body.ei_law, dtype=float)
         ae_c = np.asarray(body.ae_law, dtype=float)
         ranges = (0.0, math.inf, 0.0, math.inf)
     angles = np.array([t.angle for t in tendons])
     d = np.array([t.offset_at(half) for t in tendons]).reshape(len(tendons), half.size)
-    act = np.array([[1.0 if t.anchor >= b - 1e-12 * length else 0.0 for b in X[1:]]
-                    for t in tendons]).reshape(len(tendons), X.size - 1)
     kc = np.array([*params.gravity_vector3, params.mu, params.ei_scale, params.sensor_offset,
                    *ranges])
-    marker_index = np.array([int(np.argmin(np.abs(X - m.s))) for m in params.markers],
-                            dtype=int)
     marker_offset = np.array([m.offset for m in params.markers]).reshape(-1, 3)
     out = {'X': X, 'kc': kc, 'w': w, 'fae': fae, 'fei': fei, 'fgj': fgj, 'd': d, 'act': act,
            'cth': np.cos(angles), 'sth': np.sin(angles), 'ei_c': ei_c, 'ae_c': ae_c,
@@ -476,6 +458,35 @@ def compiled3d(params):
     out['args'] = _kernel_args(out)
     out['names'] = params.tendon_names
     return out
+
+
+@functools.lru_cache(maxsize=32)
+def _grid(length, nodes, anchors, marker_s, stations):
+    """
+    Return the 3-D grid X, its half-step points, the tendons' spans and the marker nodes.
+
+    ``nodes`` nodes, more where needed so that every tendon anchor, body station and marker
+    lies on a node; a fit changes none of these, so the grid is built once (read-only).
+    """
+    breaks = sorted({0.0, length, *anchors, *marker_s, *stations})
+    cuts = [breaks[0]] + [b for a, b in zip(breaks, breaks[1:]) if b - a > 1e-12 * length]
+    cuts[-1] = length
+    steps = nodes - 1
+    if len(cuts) == 2:
+        X = np.linspace(0.0, length, nodes)
+    else:
+        pieces = [np.linspace(a, b, max(1, round(steps * (b - a) / length)) + 1)[:-1]
+                  for a, b in zip(cuts, cuts[1:])]
+        X = np.concatenate(pieces + [[length]])
+    half = np.empty(2 * X.size - 1)
+    half[0::2] = X
+    half[1::2] = X[:-1] + 0.5 * np.diff(X)
+    act = np.array([[1.0 if anchor >= b - 1e-12 * length else 0.0 for b in X[1:]]
+                    for anchor in anchors]).reshape(len(anchors), X.size - 1)
+    marker_index = np.array([int(np.argmin(np.abs(X - s))) for s in marker_s], dtype=int)
+    for array in (X, half, act, marker_index):
+        array.setflags(write=False)
+    return X, half, act, marker_index
 
 
 def _kernel_args(c):
@@ -576,10 +587,18 @@ def _shoot3d_batch(params, args, arm, dirs, guess, jac, curves, info, cold=False
         _kernel3d.shoot(arm[0], dirs[0], *args, params.tolerance, params.max_iterations,
                         guess[0], jac[0], True, curves[0], info[0])
         return
-    order = np.arange(n, dtype=np.int64) if cold else _neighbour_order(arm, dirs)
+    order = np.arange(n, dtype=np.int64) if cold else _neighbour_order_of(arm, dirs)
     chunks = n if cold else min(numba.get_num_threads(), max(1, n // 64))
-    _kernel3d.shoot_batch(arm, dirs, *args, params.tolerance, params.max_iterations,
-                          guess, jac, order, chunks, curves, info)
+    threads = numba.get_num_threads()
+    if chunks == 1 < threads:
+        # One run: on one thread, without waking the pool (on a busy machine that costs
+        # more than a small batch's solves; the same compiled run, the same bits).
+        numba.set_num_threads(1)
+    try:
+        _kernel3d.shoot_batch(arm, dirs, *args, params.tolerance, params.max_iterations,
+                              guess, jac, order, chunks, curves, info)
+    finally:
+        numba.set_num_threads(threads)
 
 
 def _solve3d_single(params, c, measured, dirs, initial):
@@ -604,6 +623,21 @@ def _shoot3d_single(params, c, measured, dirs, initial, refine=True):
         _kernel3d.shoot(arm, dirs, *c['args'], params.tolerance, params.max_iterations, _NAN3,
                         _NAN9, refine, curve, info)
     return curve, info
+
+
+_ORDERS = {}        # input bytes: order (a fit solves the same few batches of inputs often)
+
+
+def _neighbour_order_of(arm, dirs):
+    """Return ``_neighbour_order(arm, dirs)``, remembered for the last 16 inputs."""
+    key = (arm.shape, arm.tobytes(), dirs.tobytes())
+    order = _ORDERS.pop(key, None)
+    if order is None:
+        order = _neighbour_order(arm, dirs)
+        if len(_ORDERS) >= 16:
+            del _ORDERS[next(iter(_ORDERS))]
+    _ORDERS[key] = order        # the newest last
+    return order
 
 
 def _neighbour_order(arm, dirs):

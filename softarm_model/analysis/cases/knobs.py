@@ -1,5 +1,4 @@
 """What a static 3-D fit can adjust: the stiffness knobs and the catalog candidates."""
-from dataclasses import replace
 import math
 
 from softarm_model.model import StiffnessLaw
@@ -24,14 +23,14 @@ def _scale_body(params, factor):
     if body is None or body.kind != 'radius':
         raise ValueError('calibrating a static 3-D arm needs a body given by radius and '
                          'youngs_modulus (body.radius)')
-    return params.replace(body=replace(body, youngs_modulus=body.youngs_modulus * factor))
+    return params.replace(body=body.replace(youngs_modulus=body.youngs_modulus * factor))
 
 
 def _law(params, name, slope):
     body = arm_params(params).body
     law = tuple(getattr(body, name))
     base = law[-1] if law else 1.0
-    return params.replace(body=replace(body, **{name: (float(slope), base)}))
+    return params.replace(body=body.replace(**{name: (float(slope), base)}))
 
 
 KNOBS = {
