@@ -247,6 +247,7 @@ class OnlineEstimator:
         self._H = None
         self._linearised = None     # (prediction, directions) of the last Jacobian
         self._window = deque()
+        self._window_sum = 0.0      # of the window's values (a running mean, O(1) a sample)
         self._level, self._level_since = 'OK', None
         self._warm = None
         self._params = self.base
@@ -349,10 +350,12 @@ class OnlineEstimator:
         return self._gates[m]
 
     def _health(self, stamp, value, m):
-        self._window.append((stamp, min(value, self._gate(m) / m)))
+        value = min(value, self._gate(m) / m)
+        self._window.append((stamp, value))
+        self._window_sum += value
         while self._window and self._window[0][0] < stamp - self.window_s:
-            self._window.popleft()
-        ratio = float(np.mean([v for _, v in self._window]))
+            self._window_sum -= self._window.popleft()[1]
+        ratio = self._window_mean()
         level = LEVELS[0] if ratio < self.warn_ratio or \
             len(self._window) < HEALTH_MIN_SAMPLES else \
             LEVELS[1] if ratio < self.error_ratio else LEVELS[2]
@@ -408,15 +411,20 @@ class OnlineEstimator:
         if d2 > self._gate(y.size):
             return self._finish(stamp, tip, tip_m - tip, d2, 'gated', health)
         active = ~self.at_bound
-        Ha = H[:, active]
-        Pa = P[np.ix_(active, active)]
-        S = Ha @ Pa @ Ha.T + R
-        K = np.linalg.solve(S, Ha @ Pa).T
         x = self.x.copy()
-        x[active] += K @ v
-        A = np.eye(active.sum()) - K @ Ha
-        P[np.ix_(active, active)] = A @ Pa @ A.T + K @ R @ K.T
-        if not active.all():        # the frozen ones keep their variances, not the covariance
+        if active.all():            # the common case: S as above (Joseph form below)
+            K = np.linalg.solve(S, H @ P).T
+            x += K @ v
+            A = np.eye(x.size) - K @ H
+            P = A @ P @ A.T + K @ R @ K.T
+        else:                       # the frozen ones keep their variances, not the covariance
+            Ha = H[:, active]
+            Pa = P[np.ix_(active, active)]
+            S = Ha @ Pa @ Ha.T + R
+            K = np.linalg.solve(S, Ha @ Pa).T
+            x[active] += K @ v
+            A = np.eye(active.sum()) - K @ Ha
+            P[np.ix_(active, active)] = A @ Pa @ A.T + K @ R @ K.T
             P[np.ix_(active, ~active)] = A @ P[np.ix_(active, ~active)]
             P[np.ix_(~active, active)] = P[np.ix_(active, ~active)].T
         for i, (lo, hi) in enumerate(self.bounds):
@@ -427,9 +435,11 @@ class OnlineEstimator:
         self._params = self._apply(x)
         return self._finish(stamp, tip, tip_m - tip, d2, 'updated', health)
 
+    def _window_mean(self):
+        return max(self._window_sum, 0.0) / len(self._window) if self._window else 0.0
+
     def _skip(self, stamp, reason, tip, d2):
-        health = Health(self._level, float(np.mean([v for _, v in self._window]))
-                        if self._window else 0.0,
+        health = Health(self._level, self._window_mean(),
                         float(stamp - self._level_since) if self._level_since is not None
                         else 0.0, len(self._window))
         return self._finish(stamp, tip, np.full(3, np.nan), d2, reason, health)
