@@ -243,7 +243,7 @@ class Prediction:
         return dataclasses.replace(self, **changed)
 
 
-def predict(params, recording, stamps=None, initial=None, lag_free=False):
+def predict(params, recording, stamps=None, initial=None, lag_free=False, solved=None):
     """
     Predict the tracker sensor pose at ``stamps`` (default: the tracker stamps).
 
@@ -253,6 +253,8 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     before it is interpolated; ``Prediction.tensions`` and the directions stay the measured
     ones. ``lag_free``: tendon
     directions flip at the turning points (offline analysis), else as the node flips them.
+    ``solved``: the solve of these stamps for params equal in ``effects.solve_inputs`` (a
+    registration change alone), used instead of solving again.
     """
     stamps = recording.tracker_stamps if stamps is None else np.asarray(stamps, dtype=float)
     count = len(arm_params(params).tendon_names)
@@ -273,9 +275,9 @@ def predict(params, recording, stamps=None, initial=None, lag_free=False):
     quaternion = None
     result = None
     if np.any(covered):
-        result = solve_batch(arm_params(params),
-                             effects.hooked_tensions(params, reaching[covered]),
-                             directions[covered], initial)
+        result = solved if solved is not None else solve_batch(
+            arm_params(params), effects.hooked_tensions(params, reaching[covered]),
+            directions[covered], initial)
         if result.spatial:
             # Tip plus sensor_offset along the tip tangent, in 3-D, seen through the sensor
             # effects (tracker_registration); no planar angle.

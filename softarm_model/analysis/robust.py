@@ -72,10 +72,17 @@ def outlier_mask(deviation, scale=None, k=OUTLIER_K):
 
 
 def _nan_median(values, axis):
-    """Return the median along ``axis`` ignoring NaN (NaN where none is finite)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter('ignore', RuntimeWarning)
-        return np.nanmedian(values, axis=axis)
+    """
+    Return the median along ``axis`` ignoring NaN (NaN where none is finite).
+
+    ``np.nanmedian``'s value, bit for bit, from one sort (NaN sorts last): its masked-array
+    path costs about 3x as much on these small axes.
+    """
+    ordered = np.sort(values, axis=axis)
+    count = np.expand_dims(np.count_nonzero(~np.isnan(values), axis=axis), axis)
+    low = np.take_along_axis(ordered, np.maximum(count - 1, 0) // 2, axis)
+    high = np.take_along_axis(ordered, np.minimum(count // 2, ordered.shape[axis] - 1), axis)
+    return np.where(count == 0, np.nan, (low + high) / 2).squeeze(axis)
 
 
 def _neighbours(stamps, values, segment, offsets):

@@ -93,6 +93,19 @@ def arm_params(params):
     return params.arm if isinstance(params, SensorFrame) else params
 
 
+def solve_inputs(params):
+    """
+    Return what the arm's solve of ``params`` depends on: ``params`` less the registration.
+
+    ``tracker_registration`` acts on the solved sensor only (``sensor_pose``): two params
+    equal here give the same solve (``Predictor`` reuses it).
+    """
+    if not isinstance(params, SensorFrame):
+        return params
+    return params.arm if not params.values else \
+        dataclasses.replace(params, **dict.fromkeys(REGISTRATION_FIELDS, 0.0))
+
+
 def registration(params):
     """
     Return the ``tracker_registration`` values of ``params`` (zeros for plain ArmParams).

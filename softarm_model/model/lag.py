@@ -25,6 +25,7 @@ two samplings of one piecewise-linear signal that both hold its corners give the
 """
 import hashlib
 
+import numba
 import numpy as np
 
 CACHE_SIZE = 8      # lagged series kept (discovery predicts one recording at many values)
@@ -80,16 +81,18 @@ def _filter(tau, stamps, series):
     if not series.shape[0]:
         return out
     a, b = lag_coefficients(tau, stamps)
-    columns = series.reshape(series.shape[0], -1)
+    columns = np.ascontiguousarray(series.reshape(series.shape[0], -1))
     flat = out.reshape(series.shape[0], -1)
-    weight_new, weight_old = (1.0 - b).tolist(), (b - a).tolist()
-    decay = a.tolist()
-    for j in range(columns.shape[1]):
-        u = columns[:, j].tolist()
-        y = u[0]
-        lagged = [y]
-        for k in range(len(decay)):       # plain floats: a few ms for 10^4 samples
-            y = decay[k] * y + weight_new[k] * u[k + 1] + weight_old[k] * u[k]
-            lagged.append(y)
-        flat[:, j] = lagged
+    _recurrence(a, 1.0 - b, b - a, columns, flat)
     return out
+
+
+@numba.njit(cache=True)
+def _recurrence(decay, weight_new, weight_old, u, out):
+    """T_arm[k+1] = a T_arm[k] + (1 - b) T[k+1] + (b - a) T[k], column by column (in place)."""
+    for j in range(u.shape[1]):
+        y = u[0, j]
+        out[0, j] = y
+        for k in range(decay.shape[0]):
+            y = decay[k] * y + weight_new[k] * u[k + 1, j] + weight_old[k] * u[k, j]
+            out[k + 1, j] = y

@@ -145,6 +145,12 @@ class SolveResult:
         """Batch size (1 for a single solve)."""
         return int(np.size(self.status))
 
+    def warm_start(self, index):
+        """Return what a warm start reads (status, m0, slope, jacobian) at batch ``index``."""
+        fields = {k: getattr(self, k) for k in ('status', 'm0', 'slope', 'jacobian')}
+        return SolveResult._of(model=self.model, **{k: v if v is None else v[index]
+                                                    for k, v in fields.items()})
+
     @classmethod
     def _of(cls, **fields):
         """Build one from trusted solver output: the frozen __init__ costs ~4 us a call."""

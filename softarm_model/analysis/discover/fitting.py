@@ -135,14 +135,21 @@ class Discoverer:
             v_up[j], v_down[j] = up, down
             rows = self.jac_rows
             key = 'jac' if rows is None else 'jac_bins'
-            r_up = self.model.residual(with_effects(self.params, effects, v_up), rows, key)
-            r_dn = self.model.residual(with_effects(self.params, effects, v_down), rows, key)
+            # 3-D: each side warm-started from the solve at ``values`` (fit's last on all).
+            r_up = self.model.residual(with_effects(self.params, effects, v_up), rows, key,
+                                       like=rows is not None)
+            r_dn = self.model.residual(with_effects(self.params, effects, v_down), rows, key,
+                                       like=rows is not None)
             column = -(r_up - r_dn)[:, :self.axes] / (up - down)
             jac[:, :, j] = column if rows is None else column[self.bins]
         return np.nan_to_num(jac)
 
     def scalar_fit(self, base, effect):
-        """Grid then bounded Brent on the coarse-fit rows: (value, sensitivity [m])."""
+        """
+        Grid then bounded Brent on the coarse-fit rows: (value, sensitivity [m], residual).
+
+        ``residual``: the coarse-fit rows' residual at ``value`` (the 3-D screen's).
+        """
         rows = self.fit_rows
         lo, hi = effect.bounds
         grid = np.unique(np.clip(np.concatenate([np.linspace(lo, hi, GRID_POINTS),
@@ -158,42 +165,54 @@ class Discoverer:
         sensitivity = float(np.nanmax(moved)) if np.isfinite(moved).any() else 0.0
         best = int(np.argmin(sse))
         if sensitivity < UNIDENTIFIABLE_M:
-            return effect.value(base), sensitivity
+            return effect.value(base), sensitivity, None
         a, b = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
-        found = optimize.minimize_scalar(
-            lambda v: penalised_sse(self.model.residual(effect.apply(base, v), rows, 'fit'),
-                                    self.axes),
-            bounds=(a, b), method='bounded', options={'xatol': 2e-3 * (hi - lo)})
-        value = found.x if found.fun <= sse[best] else grid[best]
-        return float(value), sensitivity
+        tried = {}
 
-    def coarse_gain(self, base_resid, base, effect, value):
-        """
-        Return the RMS [m] that ``value`` of ``effect`` removes on the coarse-fit rows.
+        def objective(v):
+            tried[v] = self.model.residual(effect.apply(base, v), rows, 'fit')
+            return penalised_sse(tried[v], self.axes)
 
-        ``base_resid``: the residual of ``base`` on every analysed sample (already solved).
+        found = optimize.minimize_scalar(objective, bounds=(a, b), method='bounded',
+                                         options={'xatol': 2e-3 * (hi - lo)})
+        value = min(tried, key=lambda v: abs(v - found.x))   # the point it returns
+        if found.fun <= sse[best]:
+            return float(value), sensitivity, tried[value]
+        return float(grid[best]), sensitivity, residuals[best]
+
+    def coarse_gain(self, base_resid, residual):
         """
-        rows = self.fit_rows
-        before = base_resid[rows, :self.axes]
-        after = self.model.residual(effect.apply(base, value), rows, 'fit')[:, :self.axes]
+        Return the RMS [m] a coarse fit removes on the coarse-fit rows.
+
+        ``base_resid``: the residual of the model it extends on every analysed sample
+        (already solved); ``residual``: the coarse fit's on the coarse-fit rows.
+        """
+        if residual is None:
+            return 0.0
+        before = base_resid[self.fit_rows, :self.axes]
+        after = residual[:, :self.axes]
         ok = np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1)
         if not ok.any():
             return 0.0
         gain = np.mean(np.sum(before[ok] ** 2, axis=1)) - np.mean(np.sum(after[ok] ** 2, axis=1))
         return math.sqrt(max(float(gain), 0.0))
 
-    def multi_start(self, base, effect):
+    def multi_start(self, base, effect, reference=None):
         """
-        Start a multi-parameter effect at its current values: (values, sensitivity [m]).
+        Start a multi-parameter effect at its current values: (values, sensitivity [m], residual).
 
         The Gauss-Newton polish of ``fit`` takes it from there (such effects are close to
         linear near null); the sensitivity is the least any one parameter moves the
-        predictions over one grid step either side.
+        predictions over one grid step either side. With ``reference`` (the residual of
+        ``base`` on every analysed sample), ``residual`` is the coarse fit's on the coarse-fit
+        rows: one bounded Gauss-Newton step from the start, its Jacobian the differences over
+        those grid steps (the 3-D screen's; no further prediction but the step's). Else None.
         """
         rows = self.fit_rows
         values = list(effect.value(base))
-        moved = []
-        for j, part in enumerate(parts_of(effect, base)):
+        parts = parts_of(effect, base)
+        moved, columns = [], []
+        for j, part in enumerate(parts):
             lo, hi = part.bounds
             step = (hi - lo) / (GRID_POINTS - 1)
             up, down = list(values), list(values)
@@ -202,7 +221,20 @@ class Discoverer:
             r_dn = self.model.residual(effect.apply(base, down), rows, 'fit')
             norm = np.linalg.norm((r_up - r_dn)[:, :self.axes], axis=1)
             moved.append(float(np.nanmax(norm)) if np.isfinite(norm).any() else 0.0)
-        return values, min(moved)
+            columns.append(-(r_up - r_dn)[:, :self.axes] / (up[j] - down[j]))
+        if reference is None or min(moved) < UNIDENTIFIABLE_M:
+            return values, min(moved), None
+        jac = np.stack(columns, axis=-1)
+        before = reference[rows, :self.axes]
+        ok = np.isfinite(before).all(axis=1) & np.isfinite(jac).all(axis=(1, 2))
+        if not ok.any():
+            return values, min(moved), None
+        lower = np.array([p.bounds[0] for p in parts]) - values
+        upper = np.array([p.bounds[1] for p in parts]) - values
+        delta = box_lstsq(jac[ok].reshape(-1, len(parts)), before[ok].reshape(-1), lower, upper)
+        stepped = np.clip(np.array(values) + delta, lower + values, upper + values)
+        return values, min(moved), self.model.residual(effect.apply(base, list(stepped)), rows,
+                                                       'fit')
 
     def fit(self, effects, start, sensitivity, iterations=None):
         """
@@ -256,7 +288,7 @@ class Discoverer:
             fold = refit(self.bin_block != b)
             fold_values.append(fold)
             heldout[rows] = self.model.residual(with_effects(self.params, effects, fold), rows,
-                                                f'fold{b}')
+                                                f'fold{b}', like=self.axes == 3)
         ci, se = self.jackknife(effects, values, full, jac, resid, one_sided=False)
         # At a bound of its plausible range (other than the neutral value): the effect is
         # probably standing in for something else, and the interval means little.

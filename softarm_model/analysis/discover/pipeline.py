@@ -117,6 +117,8 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
     # 2-4. Candidates, one effect at a time, each stage against the model it extends. When
     # the best of a stage is ambiguous, the next stage also extends its near-equals.
     stages, parents, final_entry = [], [None], None
+    # 3-D: a candidate whose coarse fit removes less than this is not fitted on the blocks.
+    screen_m = SCREEN_FRACTION * max(CLAIM_M, CLAIM_FLOOR_FRACTION * (floor or 0.0))
     for stage in range(max(max_effects, 1)):
         entries, seen = [], set()
         for parent in parents:
@@ -132,20 +134,20 @@ def discover(recording, params=None, *, folds=5, max_effects=2, tracker_noise=No
                     continue
                 seen.add(key)
                 if len(parts) == 1:
-                    value, sensitivity = job.scalar_fit(base, parts[0])
+                    value, sensitivity, coarse = job.scalar_fit(base, parts[0])
                     value = [value]
                 else:
-                    value, sensitivity = job.multi_start(base, effect)
+                    value, sensitivity, coarse = job.multi_start(
+                        base, effect, ref_resid if job.axes == 3 else None)
                 entry = {'name': effect.name, 'effect': effect, 'parent': parent,
                          'sensitivity_m': sensitivity}
                 if sensitivity < UNIDENTIFIABLE_M:
                     entry.update(identifiable=False, fit=None, evidence=None)
                     entries.append(entry)
                     continue
-                if job.axes == 3 and len(parts) == 1:
-                    removed = job.coarse_gain(ref_resid, base, parts[0], value[0])
-                    if removed < SCREEN_FRACTION * max(CLAIM_M, CLAIM_FLOOR_FRACTION *
-                                                       (floor or 0.0)):
+                if job.axes == 3:
+                    removed = job.coarse_gain(ref_resid, coarse)
+                    if removed < screen_m:
                         entry.update(identifiable=True, fit=None, evidence=None,
                                      screened_rms_m=removed)
                         entries.append(entry)

@@ -3,10 +3,16 @@ import numpy as np
 from scipy import optimize
 
 from softarm_model.analysis.recording import predict
+from softarm_model.model.effects import solve_inputs
 
 
 class Predictor:
-    """Predictions at the analysed tracker samples, counted and warm-started."""
+    """
+    Predictions at the analysed tracker samples, counted and warm-started.
+
+    Each ``key`` keeps its last solve, the next one's warm start; a prediction that differs
+    from it in the tracker registration alone (``effects.solve_inputs``) reuses it.
+    """
 
     def __init__(self, recording, index):
         self.recording = recording
@@ -18,28 +24,39 @@ class Predictor:
         self.length = None
         self._warm = {}
 
-    def run(self, params, rows=None, key=None):
-        """Return (residual (m, 3), phi residual (m,), Prediction) at ``rows``."""
+    def run(self, params, rows=None, key=None, like=None):
+        """
+        Return (residual (m, 3), phi residual (m,), Prediction) at ``rows``.
+
+        ``like``: start from the last solve on all samples (a fold's refit, a Jacobian's
+        step are near the full fit) rather than from this key's.
+        """
         stamps = self.stamps if rows is None else self.stamps[rows]
         key = 'all' if rows is None else key
-        initial = self._warm.get(key)
+        inputs = solve_inputs(params)
+        inputs_last, initial = self._warm.get(key, (None, None))
         # (A one-sample batch is not warm-started: solve's single path expects a scalar.)
         if initial is not None and (len(initial) != stamps.size or stamps.size == 1):
             initial = None
+        solved = initial if initial is not None and inputs_last == inputs else None
+        full = self._warm.get('all', (None, None))[1]
+        if like and solved is None and full is not None and len(full) == self.size and \
+                stamps.size > 1:
+            initial = full.warm_start(rows)
         prediction = predict(params, self.recording, stamps=stamps, initial=initial,
-                             lag_free=True)
+                             lag_free=True, solved=solved)
         self.evaluations += 1
         if key is not None and prediction.result is not None and \
                 len(prediction.result) == stamps.size:
-            self._warm[key] = prediction.result
+            self._warm[key] = (inputs, prediction.result)
         measured = self.measured if rows is None else self.measured[rows]
         phi = self.phi if rows is None else self.phi[rows]
         dphi = np.angle(np.exp(1j * (phi - prediction.phi)))
         return measured - prediction.sensor, dphi, prediction
 
-    def residual(self, params, rows=None, key=None):
+    def residual(self, params, rows=None, key=None, like=None):
         """Return only the position part, shape (m, 3), of ``run``."""
-        return self.run(params, rows, key)[0]
+        return self.run(params, rows, key, like)[0]
 
 
 def with_effects(params, effects, values):

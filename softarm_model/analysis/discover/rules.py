@@ -16,10 +16,10 @@ CONFOUNDED_COS = 0.95           # two effects move the predictions (almost) alik
 EXPLAINED_M = 0.25e-3           # excess over the floor still called noise [m]
 EXPLAINED_FLOOR_FRACTION = 0.3  # ... or this fraction of the floor, if larger
 FIT_SAMPLES = 2000              # samples for the coarse fit (decimated evenly)
-# A 3-D batch solve costs about 4x a planar one. There the coarse fit uses half the samples
-# and the Gauss-Newton Jacobian is differenced at one sample per residual bin (BIN_S):
+# A 3-D batch solve costs about 4x a planar one. There the coarse fit uses a quarter of the
+# samples and the Gauss-Newton Jacobian is differenced at one sample per residual bin (BIN_S):
 # within 0.1 s it does not change beyond the finite-difference error.
-FIT_SAMPLES_3D = 1000
+FIT_SAMPLES_3D = 500
 # ... and a candidate whose coarse fit removes less than this share of the RMS a claim
 # needs (in sample, which a held-out gain does not exceed) is not fitted on the blocks.
 SCREEN_FRACTION = 0.5
