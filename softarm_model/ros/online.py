@@ -11,7 +11,9 @@ The rules and the alignment are the core's (``analysis.live.LiveFeed``, shared w
 - those subscriptions live on a small node of their own, ``<node>_tracker`` (no parameter
   services, no rosout), spun by its own executor on the estimator thread (``softarm
   online``): the tension executor neither wakes for a tracker message nor carries its
-  entities in its wait set;
+  entities in its wait set. That executor is rclpy's ``EventsExecutor`` (public, in
+  ``rclpy.experimental``): a ``SingleThreadedExecutor`` wake-up costs about 4 ms of
+  interpreter time on this machine, four times the estimator step it would serve;
 - the tension callback only appends to the feed's history (microseconds); aligned samples
   go to a bounded newest-wins queue that the estimator thread works off, so the tension
   path never waits for the estimator;
@@ -42,7 +44,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 import numpy as np
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from softarm_model.analysis.live import LiveFeed
@@ -53,6 +54,10 @@ from softarm_model.ros import convert as ros_convert
 from softarm_model.ros import diagnostics as ros_diagnostics
 from softarm_model.ros.diagnostics import fmt
 from std_srvs.srv import Trigger
+try:        # rclpy's executor in C++ (Jazzy 7.1.5 on): a wake-up costs microseconds, not ms
+    from rclpy.experimental import EventsExecutor as TrackerExecutor
+except ImportError:                         # an older rclpy
+    from rclpy.executors import SingleThreadedExecutor as TrackerExecutor
 
 QUEUE_MAX = 4               # aligned samples waiting for the estimator (newest wins)
 COV_RATE_HZ = 10.0          # tip_pose_cov at most this often
@@ -128,8 +133,7 @@ class OnlineLoop:
                 'the tracker callback', self._on_tip), sensor),
             self._tracker.create_subscription(PoseArray, topics[1], wrap(
                 'the markers callback', self._on_markers), sensor)]
-        self._kick = self._tracker.create_guard_condition(lambda: None)
-        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor = TrackerExecutor(context=node.context)
         self._executor.add_node(self._tracker)
         self._residual_pub = node.create_publisher(PoseArray, '~/residual', 10)
         self._params_pub = node.create_publisher(DiagnosticStatus, '~/online_params', 10)
@@ -186,7 +190,7 @@ class OnlineLoop:
             aligned = self.feed.tension(_seconds(stamp), tensions, directions)
         if aligned:                 # samples that waited for these tensions
             self._offer(aligned)
-            self._kick.trigger()
+            self._executor.wake()   # the estimator thread works them off now
 
     def _on_markers(self, msg):
         frame = msg.header.frame_id.lstrip('/')
@@ -454,7 +458,7 @@ class OnlineLoop:
         """Stop the estimator thread and destroy the tracker node."""
         self._stop = True
         try:
-            self._kick.trigger()
+            self._executor.wake()
         except Exception:                   # noqa: B902 -- the context is already shut down
             pass
         self._thread.join(timeout=2.0)
