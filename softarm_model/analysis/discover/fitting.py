@@ -8,8 +8,8 @@ from scipy import optimize, stats
 
 from softarm_model.analysis.discover.predictor import blocks, box_lstsq, Predictor, with_effects
 from softarm_model.analysis.discover.rules import BIN_S, FIT_SAMPLES, FIT_SAMPLES_3D, \
-    GRID_POINTS, JACKKNIFE_GROUPS, NEAR_BOUND_FRACTION, penalised_sse, STEP_FRACTION, \
-    UNIDENTIFIABLE_M
+    GRID_POINTS, GRID_STRIDE_3D, JACKKNIFE_GROUPS, NEAR_BOUND_FRACTION, penalised_sse, \
+    STEP_FRACTION, UNIDENTIFIABLE_M
 from softarm_model.analysis.discover.tensions import denoised_tensions
 from softarm_model.model import effects
 from softarm_model.model.effects import label, parts_of
@@ -102,6 +102,7 @@ class Discoverer:
         coarse = FIT_SAMPLES_3D if self.axes == 3 else FIT_SAMPLES
         stride = max(1, math.ceil(samples.size / coarse))
         self.fit_rows = np.arange(0, samples.size, stride)
+        self.grid_rows = self.fit_rows[::GRID_STRIDE_3D] if self.axes == 3 else self.fit_rows
         # Bins never straddle a hold/ramp unit, so every bin lies in one block and one group.
         start = samples.stamps[0] if samples.size else 0.0
         window = np.floor((samples.stamps - start) / BIN_S).astype(int)
@@ -148,13 +149,17 @@ class Discoverer:
         """
         Grid then bounded Brent on the coarse-fit rows: (value, sensitivity [m], residual).
 
-        ``residual``: the coarse-fit rows' residual at ``value`` (the 3-D screen's).
+        In 3-D the grid (and the sensitivity) sees every other coarse-fit row
+        (``GRID_STRIDE_3D``). ``residual``: the coarse-fit rows' residual at ``value`` (the
+        3-D screen's).
         """
         rows = self.fit_rows
         lo, hi = effect.bounds
         grid = np.unique(np.clip(np.concatenate([np.linspace(lo, hi, GRID_POINTS),
                                                  [effect.null, effect.value(base)]]), lo, hi))
-        residuals = [self.model.residual(effect.apply(base, g), rows, 'fit') for g in grid]
+        key = 'grid' if self.grid_rows.size < rows.size else 'fit'
+        residuals = [self.model.residual(effect.apply(base, g), self.grid_rows, key)
+                     for g in grid]
         sse = np.array([penalised_sse(r, self.axes) for r in residuals])
         # Sensitivity near the current value: how far the predictions move between the grid
         # points either side of it (a clock shift inside long static holds moves nothing,
@@ -176,6 +181,13 @@ class Discoverer:
         found = optimize.minimize_scalar(objective, bounds=(a, b), method='bounded',
                                          options={'xatol': 2e-3 * (hi - lo)})
         value = min(tried, key=lambda v: abs(v - found.x))   # the point it returns
+        if key == 'grid':
+            # The grid saw fewer rows. Brent's bracket holds a best point inside it; it stops
+            # short of a bound, so a best point there is scored again on Brent's rows.
+            if 0 < best < grid.size - 1:
+                return float(value), sensitivity, tried[value]
+            sse[best] = objective(grid[best])
+            residuals[best] = tried[grid[best]]
         if found.fun <= sse[best]:
             return float(value), sensitivity, tried[value]
         return float(grid[best]), sensitivity, residuals[best]

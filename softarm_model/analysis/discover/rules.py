@@ -20,6 +20,7 @@ FIT_SAMPLES = 2000              # samples for the coarse fit (decimated evenly)
 # samples and the Gauss-Newton Jacobian is differenced at one sample per residual bin (BIN_S):
 # within 0.1 s it does not change beyond the finite-difference error.
 FIT_SAMPLES_3D = 500
+GRID_STRIDE_3D = 2              # ... the grid of a scalar fit on every other one (Brent on all)
 # ... and a candidate whose coarse fit removes less than this share of the RMS a claim
 # needs (in sample, which a held-out gain does not exceed) is not fitted on the blocks.
 SCREEN_FRACTION = 0.5
