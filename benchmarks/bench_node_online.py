@@ -12,6 +12,7 @@ bench_node_latency.py; printed side by side: latency p50 / p99, node CPU per ten
 and the ratio on / off. Run:
 
     .venv/bin/python benchmarks/bench_node_online.py                 # 30 s per rate
+    .venv/bin/python benchmarks/bench_node_online.py --duration 15 --rates 100 --repeats 4
     .venv/bin/python benchmarks/bench_node_online.py --duration 20 --rates 1000
 """
 import argparse
@@ -125,39 +126,51 @@ def main():
     parser.add_argument('--tracker-rate', type=float, default=50.0, help='tracker rate [Hz]')
     parser.add_argument('--config', default=os.path.join(ROOT, 'config', 'softarm.yaml'))
     parser.add_argument('--domain-id', type=int, default=60 + os.getpid() % 20)
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='pairs of runs (off, then on) to take the median ratio of')
     args = parser.parse_args()
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     rclpy.init(domain_id=args.domain_id)
-    runs = {}
+    pairs = []
     load_before = ', '.join(f'{v:.2f}' for v in os.getloadavg())
     try:
-        for i, (label, extra) in enumerate((('off', []),
-                                            ('on', ['online.parameters:=[ei_scale]']))):
-            runs[label] = run_node(label, args.config, args, f'/bench_online_{os.getpid()}_{i}',
-                                   env, extra)
-            if runs[label] is None:
-                return 1
+        for repeat in range(args.repeats):      # off, on, off, on, ...: the load drifts
+            runs = {}
+            for i, (label, extra) in enumerate((('off', []),
+                                                ('on', ['online.parameters:=[ei_scale]']))):
+                runs[label] = run_node(label, args.config, args,
+                                       f'/bench_online_{os.getpid()}_{repeat}_{i}', env, extra)
+                if runs[label] is None:
+                    return 1
+            pairs.append(runs)
     finally:
         rclpy.try_shutdown()
     load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
     print(f'shape_node estimator off vs on (ei_scale, tracker {args.tracker_rate:g} Hz), '
-          f'{args.duration:g} s per rate, {os.cpu_count()} cores, load average before '
-          f'{load_before}, after {load}; config {os.path.relpath(args.config, ROOT)}')
+          f'{args.duration:g} s per rate, {args.repeats} pair(s) off/on, {os.cpu_count()} cores, '
+          f'load average before {load_before}, after {load}; config '
+          f'{os.path.relpath(args.config, ROOT)}')
     print(f'{"rate Hz":>8} | {"p50 ms off/on":>15} | {"p99 ms off/on":>15} | '
           f'{"out/in off/on":>13} | {"CPU ms/input off/on":>20} | {"ratio":>5} | '
           f'{"tracker sent":>12} | {"cov Hz off/on":>13}')
-    for off, on in zip(runs['off'], runs['on']):
-        if not off.get('received') or not on.get('received'):
-            print(f'{off["rate"]:8.0f} | no output received')
-            continue
-        ratio = on['cpu_per_input_ms'] / off['cpu_per_input_ms']
-        print(f'{off["rate"]:8.0f} | {off["p50"]:6.3f} / {on["p50"]:6.3f} | '
-              f'{off["p99"]:6.3f} / {on["p99"]:6.3f} | '
-              f'{off["received"] / off["sent"]:5.3f}/{on["received"] / on["sent"]:5.3f} | '
-              f'{off["cpu_per_input_ms"]:8.3f} / {on["cpu_per_input_ms"]:8.3f} | '
-              f'{ratio:5.2f} | {on["tracker_sent"]:12d} | '
-              f'{off["cov_hz"]:5.1f} / {on["cov_hz"]:5.1f}')
+    ratios = {}
+    for runs in pairs:
+        for off, on in zip(runs['off'], runs['on']):
+            if not off.get('received') or not on.get('received'):
+                print(f'{off["rate"]:8.0f} | no output received')
+                continue
+            ratio = on['cpu_per_input_ms'] / off['cpu_per_input_ms']
+            ratios.setdefault(off['rate'], []).append(ratio)
+            print(f'{off["rate"]:8.0f} | {off["p50"]:6.3f} / {on["p50"]:6.3f} | '
+                  f'{off["p99"]:6.3f} / {on["p99"]:6.3f} | '
+                  f'{off["received"] / off["sent"]:5.3f}/{on["received"] / on["sent"]:5.3f} | '
+                  f'{off["cpu_per_input_ms"]:8.3f} / {on["cpu_per_input_ms"]:8.3f} | '
+                  f'{ratio:5.2f} | {on["tracker_sent"]:12d} | '
+                  f'{off["cov_hz"]:5.1f} / {on["cov_hz"]:5.1f}')
+    for rate, values in ratios.items():
+        print(f'{rate:8.0f} Hz: CPU ratio on / off, median of {len(values)}: '
+              f'{float(np.median(values)):.2f} (range {min(values):.2f}-{max(values):.2f})')
     return 0
 
 

@@ -12,14 +12,15 @@ The rules and the alignment are the core's (``analysis.live.LiveFeed``, shared w
   services, no rosout), spun by its own executor on the estimator thread (``softarm
   online``): the tension executor neither wakes for a tracker message nor carries its
   entities in its wait set. That executor is rclpy's ``EventsExecutor`` (public, in
-  ``rclpy.experimental``): a ``SingleThreadedExecutor`` wake-up costs about 4 ms of
-  interpreter time on this machine, four times the estimator step it would serve;
+  ``rclpy.experimental``): a ``SingleThreadedExecutor`` wake-up costs about 1 ms of
+  interpreter time on this machine, as much as the estimator step it would serve;
 - the tension callback only appends to the feed's history (microseconds); aligned samples
   go to a bounded newest-wins queue that the estimator thread works off, so the tension
   path never waits for the estimator;
 - the thread delivers its own results: it swaps the served params (one reference, an
   immutable ``ArmParams``, which the next solve reads once) and publishes ``~/residual``,
-  ``~/online_params`` and ``tip_pose_cov`` itself (rcl publishers are thread-safe), so the
+  ``~/online_params`` (the newest, at most ``PARAMS_RATE_HZ``; a freeze at once) and
+  ``tip_pose_cov`` itself (rcl publishers are thread-safe), so the
   executor, and with it the tension path, wakes for no estimator result;
 - ``~/save_params`` and ``~/reset_online`` (std_srvs/Trigger).
 
@@ -61,6 +62,7 @@ except ImportError:                         # an older rclpy
 
 QUEUE_MAX = 4               # aligned samples waiting for the estimator (newest wins)
 COV_RATE_HZ = 10.0          # tip_pose_cov at most this often
+PARAMS_RATE_HZ = 10.0       # ~/online_params at most this often (the newest; a freeze at once)
 COV_FLOOR_M = 1e-6          # added to each position standard deviation's square [m]
 ORIENTATION_VARIANCE = 1e6  # rad^2: orientation not estimated
 STOPPED_S = 1.0             # no tracker sample for this long: open loop
@@ -117,6 +119,8 @@ class OnlineLoop:
         self._stopped = False
         self._last_step = None
         self._said_frozen = False
+        self._status_due = 0.0                  # monotonic time ~/online_params may go again
+        self._status_pending = None             # the newest step not yet in ~/online_params
         self.feed = None
         self.served = params
         self._build(params, settings)
@@ -168,6 +172,7 @@ class OnlineLoop:
         self.served = params
         self._last_step = None
         self._said_frozen = False
+        self._status_pending = None
 
     def retune(self, params, settings):
         """Take new parameter values: a new model or online setup starts the estimator anew."""
@@ -237,6 +242,8 @@ class OnlineLoop:
                 if self._stop or not self._node.context.ok():
                     return
                 self._guard.record('the tracker executor', err)
+            with self._lock:        # the newest estimates, once they are due
+                self._publish_status()
             while not self._stop:
                 with self._lock:
                     item = self._queue.popleft() if self._queue else None
@@ -311,7 +318,11 @@ class OnlineLoop:
             ([] if markers is None else [_pose_at(m) for m in markers])
         self._residual_pub.publish(msg)
         if self.feed.names:
-            self._params_pub.publish(self._params_status(step))
+            frozen = step.frozen or any(step.at_bound)
+            self._status_pending = step
+            if frozen != self._said_frozen:     # a freeze goes out at once
+                self._status_due = 0.0
+            self._publish_status()
         if step.frozen or any(step.at_bound):
             if not self._said_frozen:
                 self._said_frozen = True
@@ -319,6 +330,15 @@ class OnlineLoop:
                 self._node.get_logger().warning(
                     f'online estimates frozen: {self._frozen_reason(step)}; the node keeps '
                     f'serving with them')
+
+    def _publish_status(self):
+        """Publish the newest step's ``~/online_params`` if one waits and it is due."""
+        step = self._status_pending
+        if step is None or time.monotonic() < self._status_due:
+            return
+        self._status_pending = None
+        self._status_due = time.monotonic() + 1.0 / PARAMS_RATE_HZ
+        self._params_pub.publish(self._params_status(step))
 
     def _frozen_reason(self, step):
         estimator = self.feed.estimator
@@ -378,6 +398,7 @@ class OnlineLoop:
         self._publisher.params = params
         self._last_step = None
         self._said_frozen = False
+        self._status_pending = None
         response.success = True
         response.message = 'online estimator reset to the prior' if self.feed.names else \
             'online estimation is off (online.parameters empty); health reset'
