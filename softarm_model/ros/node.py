@@ -51,7 +51,7 @@ from softarm_model.ros import goals as ros_goals
 from softarm_model.ros.diagnostics import fmt as _fmt
 from softarm_model.ros.gate import InputGate, Newest, REJECT_REASONS, Throttle  # noqa: F401
 from softarm_model.ros.guard import CallbackGuard
-from softarm_model.ros.online import GIL_SWITCH_S, OnlineLoop
+from softarm_model.ros.online import OnlineLoop
 from softarm_model.ros.param_services import ParameterServices
 from softarm_model.ros.parameters import (coerce, declarations,  # noqa: F401
                                           INPUT_DEPTH_MAX, NODE_PARAMETERS, online_problem,
@@ -556,9 +556,6 @@ def _run(args):
     managed = LIFECYCLE_FLAG in argv[:argv.index('--ros-args') if '--ros-args' in argv else None]
     if managed:
         argv.remove(LIFECYCLE_FLAG)
-    # The estimator thread (ros/online.py) holds the GIL between its solves: a tension
-    # arriving meanwhile waits for the switch interval (Python's default 5 ms).
-    sys.setswitchinterval(GIL_SWITCH_S)
     rclpy.init(args=argv)
     node = None
     try:

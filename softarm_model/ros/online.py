@@ -66,7 +66,6 @@ PARAMS_RATE_HZ = 10.0       # ~/online_params at most this often (the newest; a 
 COV_FLOOR_M = 1e-6          # added to each position standard deviation's square [m]
 ORIENTATION_VARIANCE = 1e6  # rad^2: orientation not estimated
 STOPPED_S = 1.0             # no tracker sample for this long: open loop
-GIL_SWITCH_S = 2e-4         # the node's thread switch interval [s] (the tension path's wait)
 HEALTH_LEVELS = {'OK': ros_diagnostics.OK, 'WARN': ros_diagnostics.WARN,
                  'ERROR': ros_diagnostics.ERROR}
 
