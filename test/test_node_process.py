@@ -22,6 +22,10 @@ from softarm_model.ros.locate import find_executable
 
 EXE = find_executable('shape_node')
 
+# Start and first answer: a fresh install (the colcon job) compiles the solver's kernels
+# first, 40-110 s on 2 cores; the 3-D kernel is a second compile.
+STARTUP_S = 180.0
+
 
 def _command(prefix, *extra, config=CONFIG):
     cmd = [EXE, '--ros-args', '--params-file', config]
@@ -51,7 +55,7 @@ def test_entry_point_answers_across_processes_and_stops_cleanly(probe):
                             stderr=subprocess.PIPE, text=True)
     try:
         params = load_params(CONFIG)
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + STARTUP_S
         stamp = node.get_clock().now().nanoseconds
         while not tips:                 # the node starts, matches, answers
             assert proc.poll() is None and time.monotonic() < deadline
@@ -97,7 +101,7 @@ def test_three_tendon_file_starts_and_answers_in_3d(probe):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         params = load_params(config)
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + STARTUP_S
         stamp = node.get_clock().now().nanoseconds
         want = ros_convert.stamp_from_ns(stamp)
         while not (any(m.header.stamp == want for m in tips) and
