@@ -235,7 +235,7 @@ class OnlineLoop:
     def _run(self):
         next_cov = 0.0
         while not self._stop:
-            try:        # the tracker callbacks, or the kick of a waiting sample, or a timeout
+            try:        # a tracker callback, a wake() for a waiting sample, or the timeout
                 self._executor.spin_once(timeout_sec=1.0 / COV_RATE_HZ)
             except Exception as err:        # noqa: B902 -- shut down, or counted
                 if self._stop or not self._node.context.ok():
